@@ -1,0 +1,287 @@
+"""Domain types: robots, tasks, maps and missions.
+
+These are frozen pydantic models, so one definition both validates what users write (the mission
+file is only a serialisation of `Mission`) and serves the core as plain immutable values. Nothing
+here reads files; `bnmrta.io.mission_file` does that.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from enum import StrEnum
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+Point = tuple[float, float]
+
+#: Skill-condition probabilities P(K=Good | has the skill) of Chapter 6 (Tables 6.8, 6.13, 6.16);
+#: a skill not named here defaults to the camera/arm/sensor value.
+DEFAULT_SKILL_CONDITION: dict[str, float] = {"driving": 0.8, "camera": 0.9, "arm": 0.9, "sensor": 0.9}
+DEFAULT_CONDITION_OTHER = 0.9
+
+_ID = r"^[A-Za-z_][A-Za-z0-9_.\-]*$"
+_SKILL = r"^[a-z][a-z0-9_\-]*$"
+
+
+class Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class RobotType(StrEnum):
+    """Node B: a single-task or multi-task robot."""
+
+    ST = "ST"
+    MT = "MT"
+
+
+class Priority(StrEnum):
+    """Task priority for Rule VI; `rank` orders them, highest first."""
+
+    HIGH = "high"
+    MEDIUM = "medium"
+    LOW = "low"
+
+    @property
+    def rank(self) -> int:
+        """0 for the highest priority."""
+        return _PRIORITY_RANK[self]
+
+
+_PRIORITY_RANK = {Priority.HIGH: 0, Priority.MEDIUM: 1, Priority.LOW: 2}
+
+
+class Robot(Frozen):
+    """One robot as the task networks see it (evidence for nodes A, B, D, E and the skills)."""
+
+    id: Annotated[str, Field(pattern=_ID)]
+    type: RobotType = RobotType.ST
+    other_tasks: Annotated[int, Field(ge=0)] = 0
+    skills: tuple[Annotated[str, Field(pattern=_SKILL)], ...]
+    skill_condition: dict[str, Annotated[float, Field(ge=0.0, le=1.0)]] = Field(
+        default_factory=dict
+    )
+    battery: Annotated[float, Field(gt=0.0, lt=100.0)]
+    position: Point
+    speed: Annotated[float, Field(gt=0.0)] = 2.0
+    failed: bool = False
+    failed_skills: tuple[str, ...] = ()
+
+    @field_validator("skills")
+    @classmethod
+    def _unique_skills(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        if len(set(v)) != len(v):
+            raise ValueError(f"skill listed twice: {sorted(v)}")
+        return v
+
+    @model_validator(mode="after")
+    def _conditions_name_own_skills(self) -> Robot:
+        for s in self.skill_condition:
+            if s not in self.skills:
+                raise ValueError(f"skill_condition names {s!r}, which the robot does not have")
+        for s in self.failed_skills:
+            if s not in self.skills:
+                raise ValueError(f"failed_skills names {s!r}, which the robot does not have")
+        if not all(math.isfinite(c) for c in self.position):
+            raise ValueError("position must be finite")
+        return self
+
+    @property
+    def a_state(self) -> int:
+        """Node A's state index: 0, 1, 2 or 'more than 2' (3)."""
+        return min(self.other_tasks, 3)
+
+    @property
+    def working(self) -> bool:
+        return not self.failed
+
+    def condition(self, skill: str) -> float:
+        """P(condition = Good | has the skill) for a skill this robot has."""
+        if skill in self.skill_condition:
+            return self.skill_condition[skill]
+        return DEFAULT_SKILL_CONDITION.get(skill, DEFAULT_CONDITION_OTHER)
+
+    def skill_failed(self, skill: str) -> bool:
+        """A failed robot loses its driving (Table 6.9); `failed_skills` names others."""
+        return skill in self.failed_skills or (self.failed and skill == "driving")
+
+
+class TeamSize(Frozen):
+    """How many robots a task takes: exactly `count`, or every working robot with `all_with`."""
+
+    count: int | None = None
+    all_with: str | None = None
+
+    @model_validator(mode="after")
+    def _one_of(self) -> TeamSize:
+        if (self.count is None) == (self.all_with is None):
+            raise ValueError("give either a robot count or all:SKILL")
+        if self.count is not None and self.count < 1:
+            raise ValueError("a task needs at least one robot")
+        return self
+
+    @property
+    def is_multi(self) -> bool:
+        return self.all_with is not None or (self.count or 0) > 1
+
+    def __str__(self) -> str:
+        return f"all:{self.all_with}" if self.all_with else str(self.count)
+
+
+def parse_team_size(value: Any) -> TeamSize:
+    """Accept `1`, `3` or `"all:camera"` as the mission file writes them."""
+    if isinstance(value, TeamSize):
+        return value
+    if isinstance(value, dict):
+        return TeamSize.model_validate(value)
+    if isinstance(value, bool):
+        raise ValueError("robots must be a positive integer or 'all:SKILL'")
+    if isinstance(value, int):
+        return TeamSize(count=value)
+    if isinstance(value, str):
+        m = re.fullmatch(r"all:([a-z][a-z0-9_\-]*)", value.strip())
+        if m:
+            return TeamSize(all_with=m.group(1))
+        if value.strip().isdigit():
+            return TeamSize(count=int(value))
+    raise ValueError(f"robots must be a positive integer or 'all:SKILL', not {value!r}")
+
+
+class Task(Frozen):
+    """One task of a mission (Tables 8.1 and 9.1)."""
+
+    id: Annotated[str, Field(pattern=_ID)]
+    robots: TeamSize = TeamSize(count=1)
+    skills: tuple[Annotated[str, Field(pattern=_SKILL)], ...]
+    target: Point
+    deliver_to: Point | None = None
+    work_time: Annotated[float, Field(ge=0.0)] = 0.0
+    priority: Priority = Priority.MEDIUM
+    release: str = "start"
+    target_present: bool = True
+
+    @field_validator("robots", mode="before")
+    @classmethod
+    def _team(cls, v: Any) -> TeamSize:
+        return parse_team_size(v)
+
+    @field_validator("skills")
+    @classmethod
+    def _skills(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        if not v:
+            raise ValueError("a task needs at least one skill")
+        if len(set(v)) != len(v):
+            raise ValueError(f"skill listed twice: {list(v)}")
+        return v
+
+    @field_validator("release")
+    @classmethod
+    def _release(cls, v: str) -> str:
+        if v == "start" or re.fullmatch(r"(found|completed|released):" + _ID[1:-1], v):
+            return v
+        if re.fullmatch(r"t=\d+(\.\d+)?", v):
+            return v
+        raise ValueError(
+            f"release must be 'start', 't=SECONDS', 'found:TASK', 'completed:TASK' or "
+            f"'released:TASK', not {v!r}"
+        )
+
+    @property
+    def is_multi(self) -> bool:
+        return self.robots.is_multi
+
+
+class Box(Frozen):
+    """An axis-aligned obstacle in inches; `known: false` obstacles are found by sensing."""
+
+    min: Point
+    max: Point
+    known: bool = True
+    appears_at: Annotated[float, Field(ge=0.0)] = 0.0
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Box:
+        if not (self.min[0] < self.max[0] and self.min[1] < self.max[1]):
+            raise ValueError(f"obstacle min {self.min} must be below max {self.max}")
+        return self
+
+
+class MapSpec(Frozen):
+    bounds: tuple[Point, Point] = ((-30.0, -30.0), (30.0, 30.0))
+    resolution: Annotated[float, Field(gt=0.0)] = 1.0
+    obstacles: tuple[Box, ...] = ()
+
+    @model_validator(mode="after")
+    def _bounds(self) -> MapSpec:
+        (x0, y0), (x1, y1) = self.bounds
+        if not (x0 < x1 and y0 < y1):
+            raise ValueError("map bounds must be [[xmin, ymin], [xmax, ymax]]")
+        return self
+
+
+SystemKind = Literal["centralized", "decentralized", "distributed"]
+
+
+class Mission(Frozen):
+    """A team, its tasks and the rules: everything the MRTA process needs to start."""
+
+    name: str = "mission"
+    threshold: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.05
+    robots: tuple[Robot, ...]
+    tasks: tuple[Task, ...]
+    cpts: str = "expert"
+    skills: tuple[str, ...] | None = None
+    map: MapSpec | None = None
+    costs: dict[str, dict[str, Annotated[float, Field(ge=0.0)]]] = Field(default_factory=dict)
+    extra: dict[str, Any] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Mission:
+        if not self.robots:
+            raise ValueError("a mission needs at least one robot")
+        rids = [r.id for r in self.robots]
+        tids = [t.id for t in self.tasks]
+        for kind, ids in (("robot", rids), ("task", tids)):
+            dup = sorted({i for i in ids if ids.count(i) > 1})
+            if dup:
+                raise ValueError(f"duplicate {kind} id {dup[0]!r}")
+        known = set(self.skills) if self.skills is not None else None
+        have = {s for r in self.robots for s in r.skills}
+        catalogue = known if known is not None else have | set(DEFAULT_SKILL_CONDITION)
+        for r in self.robots:
+            for s in r.skills:
+                if known is not None and s not in known:
+                    raise ValueError(f"robot {r.id}: unknown skill {s!r}")
+        for t in self.tasks:
+            for s in t.skills:
+                if s not in catalogue:
+                    raise ValueError(f"task {t.id}: unknown skill {s!r}")
+            if t.robots.all_with is not None and t.robots.all_with not in catalogue:
+                raise ValueError(f"task {t.id}: unknown skill {t.robots.all_with!r} in robots")
+            dep = t.release.partition(":")[2]
+            if dep and dep not in tids:
+                raise ValueError(f"task {t.id}: release names unknown task {dep!r}")
+        for rid, row in self.costs.items():
+            if rid not in rids:
+                raise ValueError(f"costs: unknown robot {rid!r}")
+            for tid in row:
+                if tid not in tids:
+                    raise ValueError(f"costs.{rid}: unknown task {tid!r}")
+        return self
+
+    def robot(self, rid: str) -> Robot:
+        for r in self.robots:
+            if r.id == rid:
+                return r
+        raise KeyError(rid)
+
+    def task(self, tid: str) -> Task:
+        for t in self.tasks:
+            if t.id == tid:
+                return t
+        raise KeyError(tid)
+
+    @property
+    def released_at_start(self) -> tuple[Task, ...]:
+        return tuple(t for t in self.tasks if t.release == "start")
