@@ -16,10 +16,9 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 Point = tuple[float, float]
 
-#: Skill-condition probabilities P(K=Good | has the skill) of Chapter 6 (Tables 6.8, 6.13, 6.16);
-#: a skill not named here defaults to the camera/arm/sensor value.
-DEFAULT_SKILL_CONDITION: dict[str, float] = {"driving": 0.8, "camera": 0.9, "arm": 0.9, "sensor": 0.9}
-DEFAULT_CONDITION_OTHER = 0.9
+#: Skills every mission knows without declaring them (the thesis's four); a mission may declare
+#: its own catalogue with `skills:`.
+BUILTIN_SKILLS: tuple[str, ...] = ("driving", "camera", "arm", "sensor")
 
 _ID = r"^[A-Za-z_][A-Za-z0-9_.\-]*$"
 _SKILL = r"^[a-z][a-z0-9_\-]*$"
@@ -96,12 +95,6 @@ class Robot(Frozen):
     def working(self) -> bool:
         return not self.failed
 
-    def condition(self, skill: str) -> float:
-        """P(condition = Good | has the skill) for a skill this robot has."""
-        if skill in self.skill_condition:
-            return self.skill_condition[skill]
-        return DEFAULT_SKILL_CONDITION.get(skill, DEFAULT_CONDITION_OTHER)
-
     def skill_failed(self, skill: str) -> bool:
         """A failed robot loses its driving (Table 6.9); `failed_skills` names others."""
         return skill in self.failed_skills or (self.failed and skill == "driving")
@@ -158,7 +151,7 @@ class Task(Frozen):
     deliver_to: Point | None = None
     work_time: Annotated[float, Field(ge=0.0)] = 0.0
     priority: Priority = Priority.MEDIUM
-    release: str = "start"
+    release: tuple[str, ...] = ("start",)
     target_present: bool = True
 
     @field_validator("robots", mode="before")
@@ -175,17 +168,32 @@ class Task(Frozen):
             raise ValueError(f"skill listed twice: {list(v)}")
         return v
 
-    @field_validator("release")
+    @field_validator("release", mode="before")
     @classmethod
-    def _release(cls, v: str) -> str:
-        if v == "start" or re.fullmatch(r"(found|completed|released):" + _ID[1:-1], v):
-            return v
-        if re.fullmatch(r"t=\d+(\.\d+)?", v):
-            return v
-        raise ValueError(
-            f"release must be 'start', 't=SECONDS', 'found:TASK', 'completed:TASK' or "
-            f"'released:TASK', not {v!r}"
-        )
+    def _release(cls, v: Any) -> tuple[str, ...]:
+        conds = (v,) if isinstance(v, str) else tuple(v) if isinstance(v, list | tuple) else None
+        if not conds:
+            raise ValueError("release must be a condition or a list of conditions")
+        for c in conds:
+            ok = isinstance(c, str) and (
+                c == "start"
+                or re.fullmatch(r"(found|completed|released):" + _ID[1:-1], c) is not None
+                or re.fullmatch(r"t=\d+(\.\d+)?", c) is not None)
+            if not ok:
+                raise ValueError(
+                    f"release must be 'start', 't=SECONDS', 'found:TASK', 'completed:TASK' or "
+                    f"'released:TASK' (or a list of them, all required), not {c!r}")
+        if "start" in conds and len(conds) > 1:
+            raise ValueError("'start' cannot be combined with other release conditions")
+        return conds
+
+    @property
+    def at_start(self) -> bool:
+        return self.release == ("start",)
+
+    def release_dependencies(self) -> tuple[str, ...]:
+        """Task ids this task's release waits on."""
+        return tuple(c.partition(":")[2] for c in self.release if ":" in c)
 
     @property
     def is_multi(self) -> bool:
@@ -223,6 +231,39 @@ class MapSpec(Frozen):
 SystemKind = Literal["centralized", "decentralized", "distributed"]
 
 
+class SystemSpec(Frozen):
+    """The MRS set-up of Chapter 7: who may run the auction.
+
+    centralized: a fixed auctioneer on `controller`; decentralized: `teams` with their `leaders`,
+    the auctioneer chosen among the leaders; distributed: every robot may run the auction, the
+    auctioneer is elected (and re-elected when it fails).
+    """
+
+    kind: SystemKind = "distributed"
+    controller: str | None = None
+    teams: dict[str, tuple[str, ...]] = Field(default_factory=dict)
+    leaders: dict[str, str] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _shape(self) -> SystemSpec:
+        if self.kind == "centralized" and self.controller is None:
+            raise ValueError("a centralized system needs a controller")
+        if self.kind == "decentralized":
+            if not self.teams:
+                raise ValueError("a decentralized system needs teams")
+            for team in self.teams:
+                if team not in self.leaders:
+                    raise ValueError(f"team {team!r} has no leader")
+            for team, leader in self.leaders.items():
+                if leader not in self.teams.get(team, ()):
+                    raise ValueError(f"leader {leader!r} is not in team {team!r}")
+        return self
+
+
+def _system(v: Any) -> Any:
+    return {"kind": v} if isinstance(v, str) else v
+
+
 class Mission(Frozen):
     """A team, its tasks and the rules: everything the MRTA process needs to start."""
 
@@ -234,7 +275,13 @@ class Mission(Frozen):
     skills: tuple[str, ...] | None = None
     map: MapSpec | None = None
     costs: dict[str, dict[str, Annotated[float, Field(ge=0.0)]]] = Field(default_factory=dict)
+    system: SystemSpec = SystemSpec()
     extra: dict[str, Any] = Field(default_factory=dict)
+
+    @field_validator("system", mode="before")
+    @classmethod
+    def _sys(cls, v: Any) -> Any:
+        return _system(v)
 
     @model_validator(mode="after")
     def _consistent(self) -> Mission:
@@ -248,7 +295,7 @@ class Mission(Frozen):
                 raise ValueError(f"duplicate {kind} id {dup[0]!r}")
         known = set(self.skills) if self.skills is not None else None
         have = {s for r in self.robots for s in r.skills}
-        catalogue = known if known is not None else have | set(DEFAULT_SKILL_CONDITION)
+        catalogue = known if known is not None else have | set(BUILTIN_SKILLS)
         for r in self.robots:
             for s in r.skills:
                 if known is not None and s not in known:
@@ -259,9 +306,14 @@ class Mission(Frozen):
                     raise ValueError(f"task {t.id}: unknown skill {s!r}")
             if t.robots.all_with is not None and t.robots.all_with not in catalogue:
                 raise ValueError(f"task {t.id}: unknown skill {t.robots.all_with!r} in robots")
-            dep = t.release.partition(":")[2]
-            if dep and dep not in tids:
-                raise ValueError(f"task {t.id}: release names unknown task {dep!r}")
+            for dep in t.release_dependencies():
+                if dep not in tids:
+                    raise ValueError(f"task {t.id}: release names unknown task {dep!r}")
+        sysids = ([self.system.controller] if self.system.controller else []) + [
+            r for team in self.system.teams.values() for r in team]
+        for rid in sysids:
+            if rid not in rids:
+                raise ValueError(f"system: unknown robot {rid!r}")
         for rid, row in self.costs.items():
             if rid not in rids:
                 raise ValueError(f"costs: unknown robot {rid!r}")
@@ -284,4 +336,4 @@ class Mission(Frozen):
 
     @property
     def released_at_start(self) -> tuple[Task, ...]:
-        return tuple(t for t in self.tasks if t.release == "start")
+        return tuple(t for t in self.tasks if t.at_start)
