@@ -66,6 +66,8 @@ class Robot(Frozen):
     speed: Annotated[float, Field(gt=0.0)] = 2.0
     failed: bool = False
     failed_skills: tuple[str, ...] = ()
+    sensor_range: Annotated[float, Field(ge=0.0)] = 6.0
+    battery_drain: Annotated[float, Field(ge=0.0)] = 0.0005
 
     @field_validator("skills")
     @classmethod
@@ -228,6 +230,49 @@ class MapSpec(Frozen):
         return self
 
 
+class Fault(Frozen):
+    """Something that happens to the world at a given mission time (Sec. 8.6, 9.4, 9.5).
+
+    robot_failure: `robot` stops for good; skill_degradation: `robot`'s `skill` condition drops
+    to `condition`; obstacle: `obstacle` appears (unknown to the robots until sensed).
+    """
+
+    at: Annotated[float, Field(ge=0.0)]
+    kind: Literal["robot_failure", "skill_degradation", "obstacle"]
+    robot: str | None = None
+    skill: str | None = None
+    condition: Annotated[float, Field(ge=0.0, le=1.0)] | None = None
+    obstacle: Box | None = None
+
+    @model_validator(mode="after")
+    def _fields(self) -> Fault:
+        need = {"robot_failure": ("robot",), "skill_degradation": ("robot", "skill", "condition"),
+                "obstacle": ("obstacle",)}[self.kind]
+        for name in need:
+            if getattr(self, name) is None:
+                raise ValueError(f"a {self.kind} fault needs {name!r}")
+        return self
+
+
+class NetworkSpec(Frozen):
+    """The simulated network between robots: latency and what it loses or repeats."""
+
+    delay: Annotated[float, Field(ge=0.0)] = 0.005
+    jitter: Annotated[float, Field(ge=0.0)] = 0.0
+    drop: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+    duplicate: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+
+
+class WorldSpec(Frozen):
+    """Simulated-world parameters that are not per robot."""
+
+    detect_probability: Annotated[float, Field(ge=0.0, le=1.0)] = 1.0
+    detect_time: Annotated[float, Field(ge=0.0)] = 3.0
+    tick: Annotated[float, Field(gt=0.0)] = 0.25
+    bid_timeout: Annotated[float, Field(gt=0.0)] = 1.0
+    time_limit: Annotated[float, Field(gt=0.0)] = 3600.0
+
+
 SystemKind = Literal["centralized", "decentralized", "distributed"]
 
 
@@ -276,6 +321,10 @@ class Mission(Frozen):
     map: MapSpec | None = None
     costs: dict[str, dict[str, Annotated[float, Field(ge=0.0)]]] = Field(default_factory=dict)
     system: SystemSpec = SystemSpec()
+    faults: tuple[Fault, ...] = ()
+    network: NetworkSpec = NetworkSpec()
+    world: WorldSpec = WorldSpec()
+    seed: int = 0
     extra: dict[str, Any] = Field(default_factory=dict)
 
     @field_validator("system", mode="before")
@@ -314,6 +363,12 @@ class Mission(Frozen):
         for rid in sysids:
             if rid not in rids:
                 raise ValueError(f"system: unknown robot {rid!r}")
+        for f in self.faults:
+            if f.robot is not None and f.robot not in rids:
+                raise ValueError(f"faults: unknown robot {f.robot!r}")
+            if f.robot is not None and f.skill is not None and f.skill not in self.robot(
+                    f.robot).skills:
+                raise ValueError(f"faults: robot {f.robot} has no skill {f.skill!r}")
         for rid, row in self.costs.items():
             if rid not in rids:
                 raise ValueError(f"costs: unknown robot {rid!r}")
