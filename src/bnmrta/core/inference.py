@@ -85,7 +85,8 @@ def _gbar(p_good: FloatArray, g: FloatArray) -> FloatArray:
     p = np.where(states == 0, p_good[..., None, :], 1.0 - p_good[..., None, :])
     conf = p.prod(axis=-1)                                         # (..., 2^k)
     gflat = g.reshape(2, 2**k, 2)                                  # (C, K..., G)
-    return np.einsum("...q,cqg->...cg", conf, gflat)
+    out: FloatArray = np.einsum("...q,cqg->...cg", conf, gflat)
+    return out
 
 
 def success_rate_matrix(robots: Sequence[Robot], tasks: Sequence[Task], tables: TableSet,
@@ -130,8 +131,10 @@ def _rates(ev: Evidence, tasks: Sequence[Task], tables: TableSet, d_idx: IntArra
         inner_yes = np.einsum("rtf,rtg,tfg->rt", f, gbar[:, :, 0, :], h_tab[:, 0, :, :, 0])
         hsum = h_tab.sum(axis=-1)                                   # (Tg, C, F, G)
         inner_all = np.einsum("rtf,rtcg,tcfg->rtc", f, gbar, hsum)
-        num = pc[:, None, 0] * pd[0] * inner_yes
-        den = pc[:, None, 0] * pd[0] * inner_all[..., 0] + pc[:, None, 1] * pd[1] * inner_all[..., 1]
+        w_yes = pc[:, None, 0] * pd[0]
+        w_no = pc[:, None, 1] * pd[1]
+        num = w_yes * inner_yes
+        den = w_yes * inner_all[..., 0] + w_no * inner_all[..., 1]
         with np.errstate(invalid="ignore", divide="ignore"):
             out[:, tidx] = np.where(den > 0, num / den, 0.0)
     return out

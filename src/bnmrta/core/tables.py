@@ -64,7 +64,7 @@ def battery_bin(volts: float | FloatArray,
 
 def cost_bin_labels(n_bins: int = N_COST_BINS, width: float = COST_BIN_WIDTH) -> tuple[str, ...]:
     last = f"more than {(n_bins - 1) * width:g} s"
-    return tuple(f"{i * width:g}-{(i + 1) * width:g} s" for i in range(n_bins - 1)) + (last,)
+    return (*tuple(f"{i * width:g}-{(i + 1) * width:g} s" for i in range(n_bins - 1)), last)
 
 
 def battery_labels(edges: tuple[float, ...] = BATTERY_EDGES) -> tuple[str, ...]:
@@ -132,7 +132,7 @@ class TableSet:
         if bad.any():
             idx = tuple(int(i) for i in np.argwhere(bad)[0])
             raise TableError(f"table set {self.name!r}, node {node}, entry {list(idx)}: "
-                             f"{arr[idx]!r} is not a probability in [0, 1]")
+                             f"{float(arr[idx]):g} is not a probability in [0, 1]")
         if may_be_unnormalised and not self.normalised:
             return
         sums = arr.sum(axis=-1)
@@ -240,8 +240,8 @@ class TableSet:
 
         def arr(node: str, v: Any) -> FloatArray:
             try:
-                if isinstance(v, Mapping) and set(v) == {"yes"}:
-                    return binary(np.asarray(v["yes"], dtype=np.float64))
+                if isinstance(v, Mapping) and len(v) == 1 and _is_yes(next(iter(v))):
+                    return binary(np.asarray(next(iter(v.values())), dtype=np.float64))
                 out = np.asarray(v, dtype=np.float64)
             except (TypeError, ValueError) as e:
                 raise TableError(f"table set {label!r}, node {node}: not a numeric table "
@@ -252,7 +252,7 @@ class TableSet:
             v = data.get(node)
             if v is None:
                 return {}
-            if not isinstance(v, Mapping) or "yes" in v:
+            if not isinstance(v, Mapping) or any(_is_yes(key) for key in v):
                 return {"*": arr(node, v)}
             return {str(s): arr(f"{node}[{s}]", t) for s, t in v.items()}
 
@@ -284,6 +284,11 @@ class TableSet:
             k_failed=arr("K_failed", data["K_failed"]) if "K_failed" in data else base.k_failed,
             meta=dict(data.get("meta", {})),
         )
+
+
+def _is_yes(key: Any) -> bool:
+    """The `yes:` shorthand key; YAML 1.1 reads a bare `yes` as the boolean True."""
+    return key is True or key == "yes"
 
 
 def _expert_f() -> FloatArray:

@@ -42,8 +42,8 @@ class Grid:
     def __post_init__(self) -> None:
         (x0, y0), (x1, y1) = self.spec.bounds
         res = self.spec.resolution
-        self.nx = int(round((x1 - x0) / res)) + 1
-        self.ny = int(round((y1 - y0) / res)) + 1
+        self.nx = round((x1 - x0) / res) + 1
+        self.ny = round((y1 - y0) / res) + 1
         self.blocked = np.zeros((self.nx, self.ny), dtype=bool)
         for box in self.spec.obstacles:
             if box.known and box.appears_at == 0.0:
@@ -58,10 +58,10 @@ class Grid:
         """Block every lattice point strictly inside the box or on its boundary."""
         (x0, y0) = self.spec.bounds[0]
         res = self.spec.resolution
-        i0 = max(int(math.ceil((box.min[0] - x0) / res - 1e-9)), 0)
-        i1 = min(int(math.floor((box.max[0] - x0) / res + 1e-9)), self.nx - 1)
-        j0 = max(int(math.ceil((box.min[1] - y0) / res - 1e-9)), 0)
-        j1 = min(int(math.floor((box.max[1] - y0) / res + 1e-9)), self.ny - 1)
+        i0 = max(math.ceil((box.min[0] - x0) / res - 1e-9), 0)
+        i1 = min(math.floor((box.max[0] - x0) / res + 1e-9), self.nx - 1)
+        j0 = max(math.ceil((box.min[1] - y0) / res - 1e-9), 0)
+        j1 = min(math.floor((box.max[1] - y0) / res + 1e-9), self.ny - 1)
         if i0 <= i1 and j0 <= j1:
             self.blocked[i0:i1 + 1, j0:j1 + 1] = True
 
@@ -82,7 +82,7 @@ class Grid:
             raise PlanningError(f"point {tuple(p)} is outside the map bounds "
                                 f"{[list(b) for b in self.spec.bounds]}")
         res = self.spec.resolution
-        return int(round((p[0] - x0) / res)), int(round((p[1] - y0) / res))
+        return round((p[0] - x0) / res), round((p[1] - y0) / res)
 
     def point(self, c: tuple[int, int]) -> Point:
         (x0, y0) = self.spec.bounds[0]
