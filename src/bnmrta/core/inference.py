@@ -108,33 +108,75 @@ def success_rate_matrix(robots: Sequence[Robot], tasks: Sequence[Task], tables: 
 
 
 def _rates(ev: Evidence, tasks: Sequence[Task], tables: TableSet, d_idx: IntArray) -> FloatArray:
+    """Evaluate num / den for every pair.
+
+    gbar depends on a task only through its skill tuple and its G table, so it is computed once
+    per distinct (skills, G, H) and folded with H into per-robot terms. Tasks are then sorted
+    into contiguous blocks sharing those terms and their F table, so each pair costs two table
+    look-ups and a few multiply-adds on broadcast columns.
+    """
     n_r, n_t = d_idx.shape
-    out = np.empty((n_r, n_t))
+    out = np.zeros((n_r, n_t))
     if n_t == 0 or n_r == 0:
         return out
     pc = tables.c[ev.a, ev.b]                                      # (R, C)
     col = {s: j for j, s in enumerate(ev.skills)}
-    groups: dict[tuple[int, int], list[int]] = {}
+    combos: dict[tuple[tuple[str, ...], int, int], int] = {}
+    fids: dict[int, int] = {}
+    gs: list[FloatArray] = []
+    hs: list[FloatArray] = []
+    fs: list[FloatArray] = []
+    group = np.empty((n_t, 2), dtype=np.int64)
     for t, task in enumerate(tasks):
         g = tables.g_for(task.id, len(task.skills))
-        groups.setdefault((len(task.skills), id(g)), []).append(t)
-    for (k, _), idx in groups.items():
-        tidx = np.array(idx)
-        g = tables.g_for(tasks[idx[0]].id, k)
-        sk = np.array([[col[s] for s in tasks[t].skills] for t in idx])  # (Tg, k)
-        gbar = _gbar(ev.p_good[:, sk], g)                          # (R, Tg, C, G)
-        f_tab = np.stack([tables.f_for(tasks[t].id) for t in idx])  # (Tg, D, E, F)
-        h_tab = np.stack([tables.h_for(tasks[t].id) for t in idx])  # (Tg, C, F, G, H)
-        d = d_idx[:, tidx]                                          # (R, Tg)
-        f = f_tab[np.arange(len(idx))[None, :], d, ev.e[:, None]]  # (R, Tg, F)
-        pd = tables.d[:, d]                                         # (C, R, Tg)
-        inner_yes = np.einsum("rtf,rtg,tfg->rt", f, gbar[:, :, 0, :], h_tab[:, 0, :, :, 0])
-        hsum = h_tab.sum(axis=-1)                                   # (Tg, C, F, G)
-        inner_all = np.einsum("rtf,rtcg,tcfg->rtc", f, gbar, hsum)
-        w_yes = pc[:, None, 0] * pd[0]
-        w_no = pc[:, None, 1] * pd[1]
+        h = tables.h_for(task.id)
+        f = tables.f_for(task.id)
+        key = (task.skills, id(g), id(h))
+        if key not in combos:
+            combos[key] = len(combos)
+            gs.append(g)
+            hs.append(h)
+        if id(f) not in fids:
+            fids[id(f)] = len(fids)
+            fs.append(f)
+        group[t] = combos[key], fids[id(f)]
+    a_yes = np.empty((len(combos), 2, n_r))                         # [u, F, r]
+    a_all = np.empty((len(combos), 2, 2, n_r))                      # [u, C, F, r]
+    for (skills, _, _), u in combos.items():
+        gbar = _gbar(ev.p_good[:, [col[s] for s in skills]], gs[u])  # (R, C, G)
+        h = hs[u]
+        a_yes[u] = (gbar[:, 0, :] @ h[0, :, :, 0].T).T
+        a_all[u] = np.einsum("rcg,cfg->cfr", gbar, h.sum(axis=-1))
+    n_e = tables.n_battery_bins
+    d_const = bool(np.all(tables.d == tables.d[0, 0]))
+    order = np.lexsort((group[:, 1], group[:, 0]))
+    keys = group[order]
+    cuts = np.flatnonzero(np.any(np.diff(keys, axis=0) != 0, axis=1)) + 1
+    bounds = np.concatenate(([0], cuts, [n_t]))
+    d_sorted = d_idx[:, order]
+    out_sorted = np.empty((n_r, n_t))
+    e_col = ev.e[:, None]
+    for lo, hi in itertools.pairwise(bounds.tolist()):
+        u, fi = int(keys[lo, 0]), int(keys[lo, 1])
+        d = d_sorted[:, lo:hi]
+        flat = d * n_e + e_col
+        f_tab = fs[fi].reshape(-1, 2)
+        f_yes = np.take(f_tab[:, 0], flat)
+        f_no = np.take(f_tab[:, 1], flat)
+        ay, aa = a_yes[u], a_all[u]
+        inner_yes = f_yes * ay[0, :, None] + f_no * ay[1, :, None]
+        all_yes = f_yes * aa[0, 0, :, None] + f_no * aa[0, 1, :, None]
+        all_no = f_yes * aa[1, 0, :, None] + f_no * aa[1, 1, :, None]
+        if d_const:
+            w_yes: FloatArray | float = pc[:, 0, None] * tables.d[0, 0]
+            w_no: FloatArray | float = pc[:, 1, None] * tables.d[0, 0]
+        else:
+            w_yes = pc[:, 0, None] * np.take(tables.d[0], d)
+            w_no = pc[:, 1, None] * np.take(tables.d[1], d)
         num = w_yes * inner_yes
-        den = w_yes * inner_all[..., 0] + w_no * inner_all[..., 1]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            out[:, tidx] = np.where(den > 0, num / den, 0.0)
+        den = w_yes * all_yes + w_no * all_no
+        block = np.zeros_like(num)
+        np.divide(num, den, out=block, where=den > 0)
+        out_sorted[:, lo:hi] = block
+    out[:, order] = out_sorted
     return out
