@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Annotated, TypeVar
 
 import typer
+from rich import box
 from rich.console import Console
 from rich.table import Table
 
@@ -63,7 +64,8 @@ def rates(
         if as_json:
             sys.stdout.write(json.dumps(rt.to_json_dict()) + "\n")
             return
-        table = Table(title=f"Success rates: {m.name} (tables: {ts.name})")
+        out.print(f"Success rates, {m.name} (tables: {ts.name}, threshold {m.threshold:g})")
+        table = Table(box=box.SIMPLE_HEAD)
         table.add_column("")
         for t in rt.tasks:
             table.add_column(t, justify="right")
