@@ -1,0 +1,638 @@
+"""The exact Selection Stage: the proven best allocation under Rules I-VI and Eq. 6.8.
+
+Order (REPRODUCING.md section 2, docs/allocation.md): Rule VI (allocated tasks per priority,
+highest first), Rule IV (allocated tasks), Rule V (assigned robots), Eq. 6.8, then the robot-order
+tie-break of `result.tie_vector`. Everything is compared in integers: Eq. 6.8 is
+
+    V = sum over allocated t of (1 / k_t) sum_{r in team t} q[r, t]
+
+and `lcm * V` is an integer (`problem.weight`), so ties are exact and HiGHS never has to tell two
+numbers apart that differ by less than one unit.
+
+How the order is solved, and why each step is exact:
+
+1. Task choice (Rules VI, IV, V) is a MILP over y_t = "task t is allocated" with the robots'
+   assignment x relaxed to [0, 1]. For a fixed 0/1 y, the x constraints (each robot at most one
+   task, each allocated count task exactly k_t robots, an `all:` task its whole team) form a
+   bipartite incidence matrix, totally unimodular with an integral right-hand side: the
+   relaxation has the same optimum as the integer problem for every y, so only y needs branching.
+   Rule IV needs no stage of its own: it is the sum of Rule VI's counts, fixed once they are.
+   The counts are maximised in one solve with integer weights when that is provably exact
+   (`_count_weights`), otherwise one solve per level.
+2. Eq. 6.8 is maximised over the same model with the counts pinned by `>=` rows (the counts are
+   lexicographic maxima, so `>=` on every count forces equality).
+3. The teams for the chosen y are recomputed by `linear_sum_assignment` on integer costs (each
+   MR task expanded into k_t slots): an exact assignment optimum, floats holding integers < 2**53.
+   Exact robot potentials from Bellman-Ford on the exchange graph are then checked in integers:
+   a dual certificate that the teams are optimal for this task set, and their tight graph tells
+   whether another optimal set of teams exists (an alternating cycle or path).
+4. A second MILP asks whether another task set reaches the same counts and at least the same V;
+   if none does, the task set is the unique optimum.
+5. Only when 3 or 4 finds a tie does `_tie_break` run: it fixes the assignment vector position by
+   position in task-major, robot-minor order, each time asking HiGHS whether an optimal allocation
+   with a lower robot exists (binary x now). Every answer it returns is re-checked in integers.
+
+Fast path: when every task can be allocated at once (always so for a pure SR instance whose
+tasks can all be matched), steps 1, 2 and 4 are unnecessary: every count is at its maximum and
+step 3 alone is the proof. This is the assignment problem that scales to 1000 x 1000.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import sparse
+from scipy.optimize import Bounds, LinearConstraint, linear_sum_assignment, milp
+from scipy.sparse.csgraph import (
+    NegativeCycleError,
+    bellman_ford,
+    breadth_first_order,
+    connected_components,
+)
+
+from bnmrta.allocation.problem import AllocationProblem
+from bnmrta.allocation.result import Allocation, exact_value, make_allocation, rank_key
+
+Teams = dict[int, tuple[int, ...]]
+
+#: The largest integer objective we let HiGHS optimise in one weighted solve; beyond it the
+#: counting stages are solved one level at a time. Far below 2**53, and small enough that HiGHS's
+#: 1e-6 feasibility and gap tolerances are orders of magnitude below one unit.
+MAX_WEIGHTED_OBJECTIVE = 2**31
+#: Largest Eq. 6.8 value in integer units handed to HiGHS as a constraint row.
+MAX_VALUE_UNITS = 2**50
+#: Certification rounds before giving up (each either proves or strictly improves).
+MAX_ROUNDS = 50
+
+
+class _Deadline:
+    def __init__(self, limit: float | None) -> None:
+        self.start = time.perf_counter()
+        self.limit = limit
+
+    def remaining(self) -> float | None:
+        if self.limit is None:
+            return None
+        return max(self.limit - (time.perf_counter() - self.start), 1e-3)
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.start
+
+
+class _TimeUp(Exception):
+    """A stage hit the time limit; carries the best allocation known and what is unproven."""
+
+    def __init__(self, teams: Teams, status: str, gap: float | None) -> None:
+        super().__init__(status)
+        self.teams = teams
+        self.status = status
+        self.gap = gap
+
+
+# --------------------------------------------------------------------------- exact teams
+
+
+def assign_teams(problem: AllocationProblem, tasks_on: Sequence[int]) -> Teams | None:
+    """The best teams (exact, Eq. 6.8) for exactly the tasks `tasks_on`, or None if impossible."""
+    teams: Teams = {}
+    taken: set[int] = set()
+    count_tasks: list[int] = []
+    for t in sorted(tasks_on):
+        if not problem.staffable[t]:
+            return None
+        fixed = problem.fixed_team[t]
+        if fixed is None:
+            count_tasks.append(t)
+            continue
+        if not taken.isdisjoint(fixed):
+            return None
+        taken.update(fixed)
+        teams[t] = fixed
+    if not count_tasks:
+        return teams
+    pool = np.array([r for r in range(problem.n_robots) if r not in taken], dtype=np.int64)
+    slots = np.repeat(np.array(count_tasks, dtype=np.int64),
+                      [problem.team_size[t] for t in count_tasks])
+    if len(slots) > len(pool):
+        return None
+    ok = problem.eligible[np.ix_(pool, slots)]
+    per = np.array([problem.lcm // problem.team_size[t] for t in slots], dtype=np.int64)
+    w = problem.q[np.ix_(pool, slots)] * per[None, :]
+    cost = np.where(ok, -w.astype(np.float64), np.inf)
+    try:
+        rows, cols = linear_sum_assignment(cost)
+    except ValueError:  # no assignment avoids the forbidden pairs
+        return None
+    if len(cols) < len(slots) or not np.isfinite(cost[rows, cols]).all():
+        return None
+    members: dict[int, list[int]] = {t: [] for t in count_tasks}
+    for i, j in zip(rows, cols, strict=True):
+        members[int(slots[j])].append(int(pool[i]))
+    for t, rs in members.items():
+        teams[t] = tuple(sorted(rs))
+    return teams
+
+
+@dataclass
+class TeamCertificate:
+    """Exact robot potentials proving `teams` optimal for their task set, and uniqueness."""
+
+    potentials: dict[int, int] = field(default_factory=dict)
+    unique: bool = True
+
+
+def certify_teams(problem: AllocationProblem, teams: Teams) -> TeamCertificate:
+    """Prove in integers that no other teams for the same tasks have a larger Eq. 6.8.
+
+    LP duality for the b-matching: potentials u_r >= 0 (0 for idle robots) and v_t with
+    u_r + v_t >= w[r, t] for every eligible pair and equality on the chosen pairs. They are the
+    shortest distances from a source in the exchange graph (edge a -> b of length
+    w[a, t] - w[b, t] when a holds t and b could take a's place), which has no negative cycle
+    exactly when the teams are optimal. The chosen teams are the only optimal ones iff the graph
+    of tight exchanges has no cycle and no path from a zero-potential robot in a team to an idle
+    robot (every other optimum differs by such alternating cycles and paths).
+    """
+    count_tasks = [t for t in sorted(teams) if problem.fixed_team[t] is None]
+    if not count_tasks:
+        return TeamCertificate()
+    n_r = problem.n_robots
+    in_pool = np.ones(n_r, dtype=np.bool_)
+    for t, team in teams.items():
+        if problem.fixed_team[t] is not None:
+            in_pool[list(team)] = False
+    pool = np.flatnonzero(in_pool)
+    n = len(pool)
+    node = np.full(n_r, -1, dtype=np.int64)
+    node[pool] = np.arange(n)
+    holds = np.zeros(n_r, dtype=np.bool_)
+    cands: dict[int, NDArray[np.int64]] = {}
+    wts: dict[int, NDArray[np.int64]] = {}
+    src: list[NDArray[np.int64]] = []
+    dst: list[NDArray[np.int64]] = []
+    lens: list[NDArray[np.int64]] = []
+    for t in count_tasks:
+        cand = pool[problem.eligible[pool, t]]
+        w_c = problem.q[cand, t].astype(np.int64) * (problem.lcm // problem.team_size[t])
+        cands[t], wts[t] = cand, w_c
+        for a in teams[t]:
+            holds[a] = True
+            keep = cand != a
+            src.append(np.full(int(keep.sum()), node[a], dtype=np.int64))
+            dst.append(node[cand[keep]])
+            lens.append(problem.weight(a, t) - w_c[keep])
+    s = np.concatenate([*src, np.full(n, n, dtype=np.int64)])
+    d = np.concatenate([*dst, np.arange(n, dtype=np.int64)])
+    ln = np.concatenate([*lens, np.zeros(n, dtype=np.int64)])
+    order = np.lexsort((d, s))
+    s, d, ln = s[order], d[order], ln[order]
+    indptr = np.searchsorted(s, np.arange(n + 2)).astype(np.int64)
+    graph = sparse.csr_matrix((ln.astype(np.float64), d, indptr), shape=(n + 1, n + 1))
+    try:
+        dist = bellman_ford(graph, directed=True, indices=n)
+    except NegativeCycleError:
+        raise RuntimeError("internal error: teams are not optimal for their task set") from None
+    u = np.zeros(n_r, dtype=np.int64)
+    u[pool] = np.rint(-dist[:n]).astype(np.int64)
+    # The certificate, checked exactly in integers: dual feasibility and complementary slackness.
+    if (u[pool] < 0).any() or (u[pool[~holds[pool]]] != 0).any():
+        raise RuntimeError("internal error: team certificate failed (robot potentials)")
+    ts: list[NDArray[np.int64]] = []
+    td: list[NDArray[np.int64]] = []
+    for t in count_tasks:
+        vals = {problem.weight(a, t) - int(u[a]) for a in teams[t]}
+        if len(vals) != 1:
+            raise RuntimeError("internal error: team certificate failed (task potential)")
+        v_t = vals.pop()
+        slack = u[cands[t]] + v_t - wts[t]
+        if (slack < 0).any():
+            raise RuntimeError("internal error: team certificate failed (dual feasibility)")
+        tight = cands[t][(slack == 0) & ~np.isin(cands[t], teams[t])]
+        for a in teams[t]:
+            ts.append(np.full(len(tight), node[a], dtype=np.int64))
+            td.append(node[tight])
+    e_s = np.concatenate(ts) if ts else np.zeros(0, dtype=np.int64)
+    e_d = np.concatenate(td) if td else np.zeros(0, dtype=np.int64)
+    if len(e_s) == 0:
+        return TeamCertificate(potentials={int(r): int(u[r]) for r in pool}, unique=True)
+    tight_graph = sparse.csr_matrix((np.ones(len(e_s)), (e_s, e_d)), shape=(n + 1, n + 1))
+    n_comp, _ = connected_components(tight_graph, directed=True, connection="strong")
+    unique = n_comp == n + 1
+    if unique:
+        starts = node[pool[holds[pool] & (u[pool] == 0)]]
+        if len(starts):
+            links = sparse.csr_matrix(
+                (np.ones(len(e_s) + len(starts)),
+                 (np.concatenate([e_s, np.full(len(starts), n)]),
+                  np.concatenate([e_d, starts]))), shape=(n + 1, n + 1))
+            reach = breadth_first_order(links, n, directed=True, return_predecessors=False)
+            idle = np.zeros(n + 1, dtype=np.bool_)
+            idle[node[pool[~holds[pool]]]] = True
+            unique = not idle[reach].any()
+    return TeamCertificate(potentials={int(r): int(u[r]) for r in pool}, unique=unique)
+
+
+# --------------------------------------------------------------------------- the MILP model
+
+
+class _Model:
+    """Variables: x[r, t] for each eligible pair of a staffable count task, then y[t]."""
+
+    def __init__(self, problem: AllocationProblem) -> None:
+        self.p = problem
+        n_t = problem.n_tasks
+        pairs = [(r, t) for t in range(n_t) if problem.fixed_team[t] is None
+                 and problem.staffable[t]
+                 for r in np.flatnonzero(problem.eligible[:, t]).tolist()]
+        self.pairs = pairs
+        self.nx = len(pairs)
+        self.n = self.nx + n_t
+        self.xr = np.array([r for r, _ in pairs], dtype=np.int64)
+        self.xt = np.array([t for _, t in pairs], dtype=np.int64)
+        rows: list[int] = []
+        cols: list[int] = []
+        vals: list[float] = []
+        # robot rows: each robot takes at most one task (Rule I)
+        rows.extend(self.xr.tolist())
+        cols.extend(range(self.nx))
+        vals.extend([1.0] * self.nx)
+        for t in range(n_t):
+            team = problem.fixed_team[t]
+            if team is not None and problem.staffable[t]:
+                for r in team:
+                    rows.append(r)
+                    cols.append(self.nx + t)
+                    vals.append(1.0)
+        n_r = problem.n_robots
+        # task rows: a count task takes exactly k_t robots or none (Rule II)
+        for j in range(self.nx):
+            rows.append(n_r + int(self.xt[j]))
+            cols.append(j)
+            vals.append(1.0)
+        for t in range(n_t):
+            if problem.fixed_team[t] is None:
+                rows.append(n_r + t)
+                cols.append(self.nx + t)
+                vals.append(-float(problem.team_size[t]))
+        a = sparse.csr_matrix((vals, (rows, cols)), shape=(n_r + n_t, self.n))
+        lo = np.concatenate([np.full(n_r, -np.inf), np.zeros(n_t)])
+        hi = np.concatenate([np.ones(n_r), np.zeros(n_t)])
+        self.base = LinearConstraint(a, lo, hi)
+        self.ub = np.ones(self.n)
+        for t in range(n_t):
+            if not problem.staffable[t]:
+                self.ub[self.nx + t] = 0.0
+        self.value = np.zeros(self.n)  # Eq. 6.8 in integer units
+        self.value[: self.nx] = [problem.weight(r, t) for r, t in pairs]
+        for t in range(n_t):
+            team = problem.fixed_team[t]
+            if team is not None and problem.staffable[t]:
+                self.value[self.nx + t] = sum(problem.weight(r, t) for r in team)
+        self.robots_row = np.zeros(self.n)
+        self.robots_row[self.nx:] = problem.team_size
+        self.level_rows = []
+        for p in problem.levels:
+            row = np.zeros(self.n)
+            for t in range(n_t):
+                if problem.priority[t] == p:
+                    row[self.nx + t] = 1.0
+            self.level_rows.append(row)
+
+    def count_rows(self, counts: Sequence[int], robots: int) -> list[LinearConstraint]:
+        """Pin the Rule VI counts and Rule V's robots at their lexicographic maxima."""
+        out = [LinearConstraint(row.reshape(1, -1), c - 0.5, np.inf)
+               for row, c in zip(self.level_rows, counts, strict=True)]
+        out.append(LinearConstraint(self.robots_row.reshape(1, -1), robots - 0.5, np.inf))
+        return out
+
+    def solve(self, objective: NDArray[np.float64], extra: Sequence[LinearConstraint],
+              deadline: _Deadline, *, binary_x: bool = False,
+              lb: NDArray[np.float64] | None = None,
+              ub: NDArray[np.float64] | None = None) -> _Solved:
+        """Maximise `objective`; HiGHS with a zero relative gap."""
+        integrality = np.ones(self.n)
+        if not binary_x:
+            integrality[: self.nx] = 0
+        options: dict[str, object] = {"mip_rel_gap": 0.0, "presolve": True}
+        rem = deadline.remaining()
+        if rem is not None:
+            options["time_limit"] = rem
+        res = milp(-objective, constraints=[self.base, *extra], integrality=integrality,
+                   bounds=Bounds(np.zeros(self.n) if lb is None else lb,
+                                 self.ub if ub is None else ub), options=options)
+        y = None
+        if res.x is not None:
+            y = [t for t in range(self.p.n_tasks) if res.x[self.nx + t] > 0.5]
+        bound = getattr(res, "mip_dual_bound", None)
+        return _Solved(status=int(res.status), tasks_on=y, x=res.x,
+                       bound=None if bound is None else -float(bound),
+                       value=None if res.fun is None else -float(res.fun))
+
+    def teams_from_x(self, x: NDArray[np.float64]) -> Teams:
+        teams: dict[int, list[int]] = {}
+        for j in np.flatnonzero(x[: self.nx] > 0.5):
+            teams.setdefault(int(self.xt[j]), []).append(int(self.xr[j]))
+        for t in range(self.p.n_tasks):
+            team = self.p.fixed_team[t]
+            if team is not None and x[self.nx + t] > 0.5:
+                teams[t] = list(team)
+        return {t: tuple(sorted(rs)) for t, rs in teams.items()}
+
+
+@dataclass
+class _Solved:
+    status: int
+    tasks_on: list[int] | None
+    x: NDArray[np.float64] | None
+    bound: float | None
+    value: float | None
+
+    @property
+    def optimal(self) -> bool:
+        return self.status == 0 and self.x is not None
+
+    @property
+    def infeasible(self) -> bool:
+        return self.status == 2
+
+
+# --------------------------------------------------------------------------- stages
+
+
+def _count_weights(problem: AllocationProblem) -> list[int] | None:
+    """Integer weights W_j with: sum_j W_j c_j + n_robots ranks allocations exactly like the
+    lexicographic (c_0, c_1, ..., n_robots), or None when they would be too large.
+
+    Proof: let n_j be the number of tasks at level j and N an upper bound on assigned robots.
+    Set W_last = N + 1 and W_{j-1} = W_j (n_j + 1). By induction the tail
+    sum_{i >= j} W_i c_i + n_robots <= sum_{i >= j} W_i n_i + N < W_{j-1}, so the first level
+    where two allocations differ decides the weighted sum, and n_robots decides only when all
+    counts agree.
+    """
+    n_robot_max = min(problem.n_robots, sum(problem.team_size))
+    sizes = [sum(1 for t in range(problem.n_tasks) if problem.priority[t] == p)
+             for p in problem.levels]
+    weights = [0] * len(sizes)
+    w = n_robot_max + 1
+    for j in range(len(sizes) - 1, -1, -1):
+        weights[j] = w
+        w *= sizes[j] + 1
+    if w > MAX_WEIGHTED_OBJECTIVE:
+        return None
+    return weights
+
+
+def _best_counts(model: _Model, deadline: _Deadline) -> tuple[list[int], int, _Solved]:
+    """Stage 1: the lexicographic maximum of (Rule VI counts, Rule V robots)."""
+    p = model.p
+    weights = _count_weights(p)
+    if weights is not None:
+        obj = sum((w * row for w, row in zip(weights, model.level_rows, strict=True)),
+                  start=np.zeros(model.n)) + model.robots_row
+        res = model.solve(obj, [], deadline)
+        _require(res, "Rule VI/V counts")
+        assert res.x is not None
+        best = [round(float(row @ res.x)) for row in model.level_rows]
+        return best, round(float(model.robots_row @ res.x)), res
+    counts: list[int] = []
+    extra: list[LinearConstraint] = []
+    for j, row in enumerate(model.level_rows):
+        res = model.solve(row, extra, deadline)
+        _require(res, f"Rule VI level {p.levels[j]}")
+        assert res.x is not None
+        counts.append(round(float(row @ res.x)))
+        extra.append(LinearConstraint(row.reshape(1, -1), counts[-1] - 0.5, np.inf))
+    res = model.solve(model.robots_row, extra, deadline)
+    _require(res, "Rule V robots")
+    assert res.x is not None
+    return counts, round(float(model.robots_row @ res.x)), res
+
+
+def _require(res: _Solved, stage: str) -> None:
+    if res.optimal:
+        return
+    if res.status == 1:
+        raise _TimeUp({}, f"time limit in the {stage} stage; best allocation not proven", None)
+    raise RuntimeError(f"HiGHS failed in the {stage} stage (status {res.status})")
+
+
+def _counts_of(problem: AllocationProblem, teams: Teams) -> tuple[list[int], int]:
+    key = rank_key(problem, teams)
+    return list(key[0]), key[2]
+
+
+def _units_to_rate(problem: AllocationProblem, units: float) -> float:
+    return units / (problem.scale * problem.lcm)
+
+
+def _tie_break(problem: AllocationProblem, model: _Model, counts: Sequence[int], robots: int,
+               best: Teams, deadline: _Deadline) -> Teams:
+    """The lexicographically largest assignment vector among the optimal allocations.
+
+    Position by position in (task, robot) order, a position is fixed to 1 when some optimal
+    allocation agreeing with everything fixed so far has it, else to 0; the current witness
+    answers most positions for free, and one HiGHS query per block of lower robots settles the
+    rest. Any allocation HiGHS returns is re-checked exactly; a better one than `best` restarts
+    the search from it.
+    """
+    target = exact_value(problem, best)
+    witness = dict(best)
+    lb = np.zeros(model.n)
+    ub = model.ub.copy()
+    col = {pair: j for j, pair in enumerate(model.pairs)}
+    used: set[int] = set()
+
+    def rows() -> list[LinearConstraint]:
+        return [*model.count_rows(counts, robots),
+                LinearConstraint(model.value.reshape(1, -1), target - 0.5, np.inf)]
+
+    def query(extra: list[LinearConstraint], objective: NDArray[np.float64]) -> Teams | None:
+        nonlocal target, witness
+        res = model.solve(objective, [*rows(), *extra], deadline, binary_x=True, lb=lb, ub=ub)
+        if res.status == 1:
+            raise _TimeUp(witness, "time limit while breaking ties; the allocation is optimal "
+                          "under Eq. 6.8 but the robot-order tie-break is unproven", 0.0)
+        if res.infeasible or res.x is None:
+            return None
+        if res.status != 0:
+            raise RuntimeError(f"HiGHS failed while breaking ties (status {res.status})")
+        found = model.teams_from_x(res.x)
+        problem.check(found)
+        c2, r2 = _counts_of(problem, found)
+        if c2 != list(counts) or r2 != robots:
+            raise RuntimeError("internal error: tie-break left the optimal counts")
+        value = exact_value(problem, found)
+        if value < target:
+            raise RuntimeError("internal error: tie-break left the optimal Eq. 6.8 value")
+        if value > target:
+            raise _Restart(found)
+        return found
+
+    for t in range(problem.n_tasks):
+        if not problem.staffable[t]:
+            continue
+        yj = model.nx + t
+        if t not in witness:
+            ub_y = ub[yj]
+            lb[yj] = 1.0
+            found = query([], np.zeros(model.n))
+            if found is None:
+                lb[yj] = 0.0
+                ub[yj] = 0.0
+                for r in range(problem.n_robots):
+                    if (r, t) in col:
+                        ub[col[(r, t)]] = 0.0
+                continue
+            ub[yj] = ub_y
+            witness = found
+        lb[yj] = ub[yj] = 1.0
+        if problem.fixed_team[t] is not None:
+            used.update(witness[t])
+            continue
+        prev = -1
+        for _ in range(problem.team_size[t]):
+            while True:
+                m = min(r for r in witness[t] if r > prev)
+                cand = [r for r in range(prev + 1, m)
+                        if r not in used and (r, t) in col and ub[col[(r, t)]] > 0.5]
+                if not cand:
+                    break
+                row = np.zeros(model.n)
+                obj = np.zeros(model.n)
+                for r in cand:
+                    row[col[(r, t)]] = 1.0
+                    obj[col[(r, t)]] = float(m - r)
+                found = query([LinearConstraint(row.reshape(1, -1), 1.0, np.inf)], obj)
+                if found is None:
+                    for r in cand:
+                        ub[col[(r, t)]] = 0.0
+                    break
+                witness = found
+            lb[col[(m, t)]] = ub[col[(m, t)]] = 1.0
+            prev = m
+        used.update(witness[t])
+        for r in range(problem.n_robots):
+            if (r, t) in col and r not in witness[t]:
+                ub[col[(r, t)]] = 0.0
+    return witness
+
+
+class _Restart(Exception):
+    def __init__(self, teams: Teams) -> None:
+        super().__init__("better allocation found")
+        self.teams = teams
+
+
+# --------------------------------------------------------------------------- entry point
+
+
+def solve(problem: AllocationProblem, *, seed: int | None = None,
+          time_limit: float | None = None) -> Allocation:
+    """The proven optimum under Rules I-VI, Eq. 6.8 and the robot-order tie-break.
+
+    `time_limit` (seconds) bounds the whole solve; if it bites, the result has `optimal=False`,
+    says which stage was cut in `status` and bounds the Eq. 6.8 shortfall in `gap` when known.
+    `seed` is accepted for interface compatibility; the solver is deterministic.
+    """
+    del seed
+    deadline = _Deadline(time_limit)
+    try:
+        teams, status = _solve(problem, deadline)
+    except _TimeUp as stop:
+        return make_allocation(problem, stop.teams, solver="exact", optimal=False,
+                               status=stop.status, seconds=deadline.elapsed(), gap=stop.gap)
+    return make_allocation(problem, teams, solver="exact", optimal=True, status=status,
+                           seconds=deadline.elapsed())
+
+
+def _solve(problem: AllocationProblem, deadline: _Deadline) -> tuple[Teams, str]:
+    staffable = [t for t in range(problem.n_tasks) if problem.staffable[t]]
+    if not staffable:
+        return {}, "optimal: no task can be staffed above the threshold"
+    if problem.lcm * problem.scale * max(problem.n_tasks, 1) > MAX_VALUE_UNITS:
+        raise ValueError("team sizes too varied for exact Eq. 6.8 arithmetic at this "
+                         "resolution; lower `decimals`")
+    every = assign_teams(problem, staffable)
+    if every is not None:
+        cert = certify_teams(problem, every)
+        if cert.unique:
+            return every, "optimal: every task allocated; assignment proven by exact duals"
+        model = _Model(problem)
+        counts, robots = _counts_of(problem, every)
+        return (_tie_break_loop(problem, model, counts, robots, every, deadline),
+                "optimal: every task allocated; ties broken by robot order")
+    model = _Model(problem)
+    counts, robots, _ = _best_counts(model, deadline)
+    pinned = model.count_rows(counts, robots)
+    res = model.solve(model.value, pinned, deadline)
+    if not res.optimal:
+        if res.status == 1 and res.tasks_on is not None:
+            teams = assign_teams(problem, res.tasks_on) or {}
+            gap = None
+            if res.bound is not None:
+                gap = max(_units_to_rate(problem, res.bound - exact_value(problem, teams)), 0.0)
+            raise _TimeUp(teams, "time limit in the Eq. 6.8 stage; not proven optimal", gap)
+        _require(res, "Eq. 6.8")
+    assert res.tasks_on is not None
+    teams = _exact_teams(problem, res.tasks_on)
+    excluded: list[list[int]] = [sorted(teams)]
+    value = exact_value(problem, teams)
+    tie = False
+    for _ in range(MAX_ROUNDS):
+        if sorted(teams) == staffable:
+            break  # any other task set drops a task and so a Rule VI count
+        cuts = [_no_good(model, ex) for ex in excluded]
+        rival = model.solve(model.value, [*pinned, *cuts,
+                                          LinearConstraint(model.value.reshape(1, -1),
+                                                           value - 0.5, np.inf)], deadline)
+        if rival.infeasible:
+            break
+        if rival.status == 1:
+            raise _TimeUp(teams, "time limit while proving the task set optimal", 0.0)
+        _require(rival, "certification")
+        assert rival.tasks_on is not None
+        other = _exact_teams(problem, rival.tasks_on)
+        other_value = exact_value(problem, other)
+        excluded.append(sorted(other))
+        if other_value > value:
+            teams, value = other, other_value  # HiGHS's tolerance hid it; prove again
+        elif other_value == value:
+            tie = True
+            break
+    else:
+        raise RuntimeError("exact solver: certification did not converge")
+    if not tie and not certify_teams(problem, teams).unique:
+        tie = True
+    if tie:
+        teams = _tie_break_loop(problem, model, counts, robots, teams, deadline)
+        return teams, "optimal: ties broken by robot order"
+    return teams, "optimal: unique optimum"
+
+
+def _exact_teams(problem: AllocationProblem, tasks_on: Sequence[int]) -> Teams:
+    teams = assign_teams(problem, tasks_on)
+    if teams is None:
+        raise RuntimeError("internal error: HiGHS chose a task set that cannot be staffed")
+    return teams
+
+
+def _no_good(model: _Model, on: Sequence[int]) -> LinearConstraint:
+    """sum_{t in on} (1 - y_t) + sum_{t not in on} y_t >= 1: any other task set."""
+    row = np.zeros(model.n)
+    inside = set(on)
+    for t in range(model.p.n_tasks):
+        row[model.nx + t] = -1.0 if t in inside else 1.0
+    return LinearConstraint(row.reshape(1, -1), 1.0 - len(inside), np.inf)
+
+
+def _tie_break_loop(problem: AllocationProblem, model: _Model, counts: Sequence[int],
+                    robots: int, teams: Teams, deadline: _Deadline) -> Teams:
+    for _ in range(MAX_ROUNDS):
+        try:
+            return _tie_break(problem, model, counts, robots, teams, deadline)
+        except _Restart as better:
+            teams = better.teams
+    raise RuntimeError("exact solver: tie-break did not converge")
