@@ -66,7 +66,8 @@ def check_exportable(net: TaskNetwork) -> None:
     raise UnnormalisedExportError(
         f"table set {net.table_set!r} is not normalised (node {name}, row {at or '-'} sums to "
         f"{total:.6g}, {len(bad)} such rows); BIF/XMLBIF readers would renormalise it silently, "
-        f"so it is not exported: use a normalised set such as 'expert' (or draw it as svg/png)")
+        f"so it is not exported: use a normalised table set such as 'expert' (--cpts expert) "
+        f"or draw it as svg/png")
 
 
 # --------------------------------------------------------------------------- layout
@@ -301,7 +302,7 @@ def network_command(mission_path: str | Path, task_id: str, robot_id: str, fmt: 
     try:
         data = render(net, fmt, summaries)
     except UnnormalisedExportError as e:
-        raise InputError(source, "cpts", f"{e}; pass --cpts expert") from None
+        raise InputError(source, "cpts", str(e)) from None
     try:
         write_atomic(out_path, data)
     except OSError as e:
