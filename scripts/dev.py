@@ -45,7 +45,7 @@ def main(argv: list[str]) -> int:
         ensure_env("test")
         return _run(BIN / "ruff", "check", ".") or _run(BIN / "mypy")
     if what == "bench":
-        ensure_env("test,bench")
+        ensure_env("test")
         return _run(BIN / "python", *rest)
     if what == "run":
         ensure_env("test")

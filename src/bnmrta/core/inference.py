@@ -84,8 +84,8 @@ def _gbar(p_good: FloatArray, g: FloatArray) -> FloatArray:
     states = condition_states(k)                                   # (2^k, k)
     p = np.where(states == 0, p_good[..., None, :], 1.0 - p_good[..., None, :])
     conf = p.prod(axis=-1)                                         # (..., 2^k)
-    gflat = g.reshape(2, 2**k, 2)                                  # (C, K..., G)
-    out: FloatArray = np.einsum("...q,cqg->...cg", conf, gflat)
+    gflat = g.reshape(2, 2**k, 2).transpose(1, 0, 2).reshape(2**k, 4)  # (K..., C*G)
+    out: FloatArray = (conf @ gflat).reshape(*conf.shape[:-1], 2, 2)
     return out
 
 
@@ -146,7 +146,9 @@ def _rates(ev: Evidence, tasks: Sequence[Task], tables: TableSet, d_idx: IntArra
         gbar = _gbar(ev.p_good[:, [col[s] for s in skills]], gs[u])  # (R, C, G)
         h = hs[u]
         a_yes[u] = (gbar[:, 0, :] @ h[0, :, :, 0].T).T
-        a_all[u] = np.einsum("rcg,cfg->cfr", gbar, h.sum(axis=-1))
+        hsum = h.sum(axis=-1)                                       # (C, F, G)
+        a_all[u, 0] = (gbar[:, 0, :] @ hsum[0].T).T
+        a_all[u, 1] = (gbar[:, 1, :] @ hsum[1].T).T
     n_e = tables.n_battery_bins
     d_const = bool(np.all(tables.d == tables.d[0, 0]))
     order = np.lexsort((group[:, 1], group[:, 0]))
