@@ -1,16 +1,20 @@
-"""The runtime interface agents are written against: messages, timers, a clock, a knowledge base.
+"""The runtime interface agents are written against: messages, timers, a clock.
 
-An agent never touches sockets, threads or the wall clock. It is handed a `Runtime` and uses only
-what this module declares, so the same agent runs unchanged on the simulated runtime (one process,
-simulated time, a lossy simulated network) and on the live one (one process per robot, the wall
-clock, eclipse-zenoh).
+An agent never touches sockets, threads or the wall clock. It is handed a `Runtime` (and its
+robot's knowledge base, `bnmrta.kb`) and uses only what this module declares, so the same agent
+runs unchanged on the simulated runtime (one process, simulated time, a lossy simulated network:
+`bnmrta.runtime.sim`) and on a live one (one process per robot, the wall clock, a real network).
+
+Addressing: an *endpoint* is ``"NODE/AGENT"`` (``"R3/planning"``); a *node* is one robot's
+computer. A message's `receiver` is None (every subscriber of the topic), a node (every endpoint
+of that node subscribed to the topic) or one endpoint.
 """
 
 from __future__ import annotations
 
-import itertools
+import json
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from typing import Any, Protocol, runtime_checkable
 
@@ -24,12 +28,14 @@ class Performative(StrEnum):
     REJECT = "reject-proposal"       # not awarded / withdrawn
     INFORM = "inform"                # facts: poses, map updates, task status, heartbeats
     FAILURE = "failure"              # an action failed (robot fault, blocked task)
-    REQUEST = "request"              # ask an agent to act (e.g. execute a task)
-    AGREE = "agree"
+    REQUEST = "request"              # ask an agent to act (start an MRTA process, execute a task)
+    AGREE = "agree"                  # acknowledgement of an award or a request
     REFUSE = "refuse"
 
 
-_ids = itertools.count(1)
+def node_of(endpoint: str) -> str:
+    """The node part of ``"NODE/AGENT"`` (the endpoint itself when it has no slash)."""
+    return endpoint.split("/", 1)[0]
 
 
 @dataclass(frozen=True)
@@ -37,7 +43,7 @@ class Message:
     """A FIPA-ACL-like message published on a topic.
 
     `receiver` None means every subscriber of the topic. `content` must be JSON-serialisable so
-    the live runtime can send it as is.
+    a live runtime can send it as is. The runtime stamps `msg_id` and `sent_at` on publish.
     """
 
     performative: Performative
@@ -47,8 +53,18 @@ class Message:
     receiver: str | None = None
     conversation_id: str = ""
     in_reply_to: str = ""
-    msg_id: str = field(default_factory=lambda: f"m{next(_ids)}")
+    msg_id: str = ""
     sent_at: float = 0.0
+
+    def to_json(self) -> str:
+        """The wire form (what a live runtime sends)."""
+        return json.dumps(asdict(self), separators=(",", ":"), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> Message:
+        d = json.loads(text)
+        d["performative"] = Performative(d["performative"])
+        return cls(**d)
 
 
 class TimerHandle(Protocol):
@@ -60,7 +76,7 @@ Handler = Callable[[Message], None]
 
 @runtime_checkable
 class Runtime(Protocol):
-    """What an agent may use. Implemented by `bnmrta.runtime.sim` and `bnmrta.runtime.live`."""
+    """What an agent may use. Implemented by `bnmrta.runtime.sim` (and a live runtime)."""
 
     def now(self) -> float:
         """Seconds since the mission started (simulated or wall clock)."""
@@ -71,7 +87,7 @@ class Runtime(Protocol):
         ...
 
     def subscribe(self, endpoint: str, topic: str, handler: Handler) -> None:
-        """Deliver messages on `topic` addressed to everyone or to `endpoint`."""
+        """Deliver messages on `topic` addressed to everyone, to `endpoint` or to its node."""
         ...
 
     def unsubscribe(self, endpoint: str) -> None:

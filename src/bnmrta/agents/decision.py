@@ -1,0 +1,446 @@
+"""The decision-making agency's planning and assistant agents (Sec. 7.2).
+
+`PlanningAgent` carries out the task the robot holds (drive, look, carry), `CoordinationAgent`
+synchronises the members of a multi-robot task, `SuccessRateAgent` computes the robot's bids
+from its own KB, `DrivingCPTAgent` keeps the driving skill's table current, and
+`ReallocationAgent` decides when the robot needs a new MRTA process. The auctioneer side
+(`task_allocation`, `auctioneer_selection`) is in `bnmrta.agents.mrta`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from bnmrta.agents.framework import AgencyKind, Agent
+from bnmrta.agents.information import ACK, BID, send_via_exchange
+from bnmrta.agents.knowledge import GridCache, own_rates, task_cost
+from bnmrta.core.domain import Point, Task
+from bnmrta.runtime.base import Message, Performative
+from bnmrta.world.grid import PlanningError
+
+COOP = "coop/arrived"
+
+
+def grids(agent: Agent) -> GridCache:
+    g = agent.ctx.shared.get("grids")
+    if not isinstance(g, GridCache):
+        g = GridCache(agent.settings.mission)
+        agent.ctx.shared["grids"] = g
+    return g
+
+
+def trigger(agent: Agent, reason: str, **data: Any) -> None:
+    """Ask for an MRTA process because of something this robot saw (it originates it)."""
+    agent.local("mrta/trigger", {"reason": reason, "originated": True, **data}, to="selection")
+
+
+class PlanningAgent(Agent):
+    """Executes the held task: path on the robot's own map, then the task's action."""
+
+    name = "planning"
+    agency = AgencyKind.DECISION
+    thesis_names = ("planning",)
+    crucial = True
+
+    def setup(self) -> None:
+        self.executing: str | None = None
+        self.phase = "idle"
+        self.goal = ""
+        self.path: list[Point] = []
+        self.replans = 0
+        self.found: bool | None = None
+        self.attempt: dict[str, Any] | None = None
+        self._n = 0
+        for topic, h in (("award", self._award), ("execute", self._execute),
+                         ("drive/done", self._drive_done), ("drive/reset", self._reset),
+                         ("plan/go", self._go), ("target/result", self._target),
+                         ("arm/done", self._arm_done), ("coop/complete", self._coop_complete),
+                         ("tasks/completed", self._completed_elsewhere),
+                         ("map/changed", self._map_changed)):
+            self.on_local(topic, h)
+        # a backup that takes over resumes the task the KB says this robot is executing
+        resume = self.kb.get_meta("executing")
+        if resume:
+            self.attempt = self.kb.get_meta("attempt")
+            self.after(0.0, lambda: self._begin(str(resume), resumed=True))
+
+    @property
+    def task(self) -> Task | None:
+        return self.settings.mission.task(self.executing) if self.executing else None
+
+    # ------------------------------------------------------------------ awards
+    def _award(self, msg: Message) -> None:
+        tid = msg.content.get("task")
+        if tid == self.executing:
+            return
+        if self.executing is not None:
+            self._abort("reassigned")
+
+    def _execute(self, msg: Message) -> None:
+        award = self.kb.get_meta("award") or {}
+        if award.get("process") != msg.content.get("process"):
+            return
+        tid = award.get("task")
+        if tid and tid != self.executing:
+            self._begin(str(tid))
+
+    def _begin(self, tid: str, resumed: bool = False) -> None:
+        rec = self.kb.robot_record(self.robot_id)
+        if rec.failed:
+            return
+        if self.kb.task_record(tid).status == "completed":
+            return
+        self.executing = tid
+        self.replans = 0
+        self.found = None
+        self.kb.set_meta("executing", tid)
+        if not resumed or self.attempt is None:
+            task = self.settings.mission.task(tid)
+            robot = rec.as_robot()
+            d = task_cost(self.settings.mission, grids(self).grid(self.kb), robot, task)
+            self.attempt = {"task": tid, "started": self.now(), "evidence": {
+                "a": robot.other_tasks, "b": robot.type.value, "c": True,
+                "d": d if math.isfinite(d) else None, "e": robot.battery,
+                "skills": {s: (s in robot.skills and not robot.skill_failed(s))
+                           for s in task.skills}}}
+            self.kb.set_meta("attempt", self.attempt)
+            self.emit("task_started", task=tid, cost=d if math.isfinite(d) else None)
+        self._request_go()
+
+    def _abort(self, why: str) -> None:
+        tid = self.executing
+        if tid is None:
+            return
+        if self.phase in ("to_target", "carry"):
+            self.local("drive/stop", {}, to="drive")
+        self.emit("task_abandoned", task=tid, reason=why)
+        self._clear()
+
+    def _clear(self) -> None:
+        self.executing = None
+        self.phase = "idle"
+        self.goal = ""
+        self.attempt = None
+        self.kb.set_meta("executing", None)
+        self.kb.set_meta("attempt", None)
+
+    def _finish_attempt(self, success: bool, why: str) -> None:
+        if self.attempt is not None and self.executing is not None:
+            self.kb.store_attempt(self.robot_id, self.executing, float(self.attempt["started"]),
+                                  self.now(), success, dict(self.attempt["evidence"]))
+            if not success:
+                self.emit("task_failed", task=self.executing, reason=why)
+
+    # ------------------------------------------------------------------ driving
+    def _request_go(self) -> None:
+        """Fresh pose from run_linkbot first, then plan (`plan/go`)."""
+        self._n += 1
+        self.goal = f"{self.executing}:{self._n}"
+        self.local("state", {"topic": "plan/go", "to": "planning",
+                             "payload": {"goal": self.goal}}, to="drive")
+
+    def _go(self, msg: Message) -> None:
+        task = self.task
+        if task is None or msg.content.get("goal") != self.goal:
+            return
+        rec = self.kb.robot_record(self.robot_id)
+        grid = grids(self).grid(self.kb)
+        try:
+            self.path = grid.path(rec.position, task.target)
+        except PlanningError as e:
+            self._fail(f"no path: {e}")
+            return
+        self.phase = "to_target"
+        self.local("drive", {"waypoints": [list(p) for p in self.path], "goal": self.goal,
+                             "reply": "planning"}, to="drive")
+
+    def _reset(self, msg: Message) -> None:
+        if self.executing is not None and self.phase in ("to_target",):
+            self._request_go()
+
+    def _map_changed(self, msg: Message) -> None:
+        if self.phase != "to_target" or not self.path:
+            return
+        grid = grids(self).grid(self.kb)
+        if any(not grid.is_free(p) for p in self.path):
+            self._request_go()
+
+    def _drive_done(self, msg: Message) -> None:
+        if msg.content.get("goal") != self.goal or self.phase != "to_target":
+            return
+        if msg.content.get("ok"):
+            self._arrived_at_target()
+            return
+        self.after(0.0, self._blocked)   # let the condition agent file a failure first
+
+    def _blocked(self) -> None:
+        if self.executing is None:
+            return
+        if self.kb.robot_record(self.robot_id).failed:
+            self._fail("robot failed", trigger_mrta=False)
+            return
+        self.replans += 1
+        if self.replans > self.settings.max_replans:
+            self._fail("blocked")
+            return
+        rec = self.kb.robot_record(self.robot_id)
+        if "sensor" not in rec.spec.skills:
+            # no range sensor: the bump tells where something is
+            ahead = next((p for p in self.path if math.dist(p, rec.position) > 0.5), None)
+            if ahead is not None:
+                box = [[ahead[0] - 0.5, ahead[1] - 0.5], [ahead[0] + 0.5, ahead[1] + 0.5]]
+                self.local("map/bump", {"boxes": [box]}, to="map_update")
+        self.after(0.0, self._request_go)
+
+    def _arrived_at_target(self) -> None:
+        task = self.task
+        assert task is not None
+        if task.id in self.settings.detection_tasks() and "camera" in task.skills:
+            self.phase = "detect"
+            self.local("camera/detect", {"task": task.id, "point": list(task.target)},
+                       to="camera")
+        elif task.deliver_to is not None:
+            self.phase = "carry"
+            self.local("arm/move", {"task": task.id, "src": list(task.target),
+                                    "dst": list(task.deliver_to)}, to="arm")
+        else:
+            self._work_done()
+
+    def _target(self, msg: Message) -> None:
+        if self.phase == "detect" and msg.content.get("task") == self.executing:
+            self.found = bool(msg.content.get("found"))
+            self._work_done()
+
+    def _arm_done(self, msg: Message) -> None:
+        if self.phase != "carry" or msg.content.get("task") != self.executing:
+            return
+        if msg.content.get("ok"):
+            self._work_done()
+        elif self.kb.robot_record(self.robot_id).failed:
+            self._fail("robot failed", trigger_mrta=False)
+        else:
+            self._fail("could not carry the target")
+
+    def _work_done(self) -> None:
+        task = self.task
+        assert task is not None
+        award = self.kb.get_meta("award") or {}
+        team = list(award.get("team") or [self.robot_id])
+        if task.is_multi and len(team) > 1:
+            self.phase = "wait_team"
+            self.local("coop/arrived", {"task": task.id, "team": team}, to="coordination")
+            return
+        self._complete(declare=True, team=team)
+
+    def _coop_complete(self, msg: Message) -> None:
+        if self.phase == "wait_team" and msg.content.get("task") == self.executing:
+            self._complete(declare=bool(msg.content.get("declare")),
+                           team=list(msg.content.get("team", [])))
+
+    def _complete(self, declare: bool, team: list[str]) -> None:
+        tid = self.executing
+        assert tid is not None
+        self._finish_attempt(True, "")
+        self.emit("robot_done", task=tid, found=self.found)
+        if declare:
+            self.local("task/done", {"task": tid, "found": self.found, "team": team},
+                       to="task_list")
+        self.kb.update_robot(self.robot_id, task=None, set_task=True)
+        self._clear()
+
+    def _completed_elsewhere(self, msg: Message) -> None:
+        if self.executing in msg.content.get("tasks", []):
+            if self.phase == "wait_team":
+                self._finish_attempt(True, "")
+                self.emit("robot_done", task=self.executing, found=None)
+                self._clear()
+            else:
+                self._abort("completed by another robot")
+
+    def _fail(self, why: str, trigger_mrta: bool = True) -> None:
+        tid = self.executing
+        if self.phase in ("to_target", "carry"):
+            self.local("drive/stop", {}, to="drive")
+        self._finish_attempt(False, why)
+        self.kb.update_robot(self.robot_id, task=None, set_task=True)
+        self._clear()
+        if trigger_mrta:
+            trigger(self, "task failure", task=tid)
+
+
+class CoordinationAgent(Agent):
+    """Coordinates a cooperative task: the team is done when every member has arrived."""
+
+    name = "coordination"
+    agency = AgencyKind.DECISION
+    thesis_names = ("coordination",)
+
+    def setup(self) -> None:
+        self.teams: dict[str, list[str]] = {}
+        self.arrived: dict[str, set[str]] = {}
+        self.waiting: str | None = None
+        self.done: set[str] = set()
+        self._resend: Any = None
+        self.on_local("coop/team", self._team)
+        self.on_local("coop/arrived", self._me_arrived)
+        self.on(COOP, self._peer_arrived, [Performative.INFORM])
+
+    def _team(self, msg: Message) -> None:
+        tid = msg.content.get("task")
+        if tid:
+            self.teams[str(tid)] = list(msg.content.get("team", []))
+            self._check(str(tid))
+
+    def _me_arrived(self, msg: Message) -> None:
+        tid = str(msg.content["task"])
+        self.teams.setdefault(tid, list(msg.content.get("team", [])))
+        self.arrived.setdefault(tid, set()).add(self.robot_id)
+        self.waiting = tid
+        self._broadcast()
+        self.cancel_resend()
+        self._resend = self.every(self.settings.coop_period, self._broadcast)
+        self._check(tid)
+
+    def cancel_resend(self) -> None:
+        if self._resend is not None:
+            self._resend.cancel()
+            self._resend = None
+
+    def _broadcast(self) -> None:
+        tid = self.waiting
+        if tid is None:
+            return
+        for r in self.teams.get(tid, []):
+            if r != self.robot_id and r not in self.arrived.get(tid, set()):
+                self.send(Performative.INFORM, COOP, {"task": tid, "robot": self.robot_id}, r)
+
+    def _peer_arrived(self, msg: Message) -> None:
+        tid = str(msg.content["task"])
+        rid = str(msg.content["robot"])
+        self.arrived.setdefault(tid, set()).add(rid)
+        if tid in self.done:   # answer a late member so it can finish too
+            self.send(Performative.INFORM, COOP, {"task": tid, "robot": self.robot_id}, rid)
+        self._check(tid)
+
+    def _check(self, tid: str) -> None:
+        if self.waiting != tid:
+            return
+        team = self.teams.get(tid, [])
+        if team and set(team) <= self.arrived.get(tid, set()):
+            declarer = min(team, key=self.settings.rank)
+            self.done.add(tid)
+            self.waiting = None
+            self.cancel_resend()
+            self.local("coop/complete", {"task": tid, "declare": declarer == self.robot_id,
+                                         "team": team}, to="planning")
+
+
+class SuccessRateAgent(Agent):
+    """Computes the robot's success rates from its own KB and submits them (the bidder)."""
+
+    name = "success_rate"
+    agency = AgencyKind.DECISION
+    thesis_names = ("success_rate_calculation",)
+    crucial = True
+
+    def setup(self) -> None:
+        self.on_local("bid/compute", self._compute)
+
+    def _compute(self, msg: Message) -> None:
+        cfp = msg.content["cfp"]
+        mission = self.settings.mission
+        tids = [str(t) for t in cfp["tasks"]]
+        tasks = [mission.task(t) for t in tids]
+        robot, rates, travel = own_rates(self.kb, self.robot_id, tasks, mission,
+                                         self.settings.tables, grids(self))
+        self.kb.store_rates(str(cfp["process"]), self.now(), self.robot_id, tids,
+                            [float(x) for x in rates])
+        self.kb.set_meta("bid_costs", {t: (float(c) if math.isfinite(c) else None)
+                                       for t, c in zip(tids, travel, strict=True)})
+        rec = self.kb.robot_record(self.robot_id)
+        statuses = {r.task.id: [r.status, r.found] for r in self.kb.task_records()
+                    if r.task.id in tids and r.status != "released"}
+        bid = {"robot": self.robot_id, "tasks": tids, "rates": [float(x) for x in rates],
+               "robot_state": robot.model_dump(mode="json"), "holding": rec.task,
+               "statuses": statuses}
+        send_via_exchange(self, Performative.PROPOSE, BID,
+                          {"process": cfp["process"], "bids": [bid]},
+                          str(msg.content["reply_to"]))
+        rnd = int(cfp["round"])
+        wait = (self.settings.bid_timeout + self.settings.settle
+                + self.settings.ack_timeout * (self.settings.award_retries + 2))
+        self.after(wait, lambda: self._award_check(rnd))
+
+    def _award_check(self, rnd: int) -> None:
+        key = self.kb.get_meta("award_key")
+        if (key is None or int(key[0]) < rnd) and int(self.kb.get_meta("round_seen", 0)) <= rnd:
+            trigger(self, "no award received", round=rnd)
+
+
+class DrivingCPTAgent(Agent):
+    """Keeps the robot's driving-skill table (P(K=Good|J)) current in the KB."""
+
+    name = "cpt_driving"
+    agency = AgencyKind.DECISION
+    thesis_names = ("CPT_driving_update",)
+
+    def setup(self) -> None:
+        self.on_local("condition/changed", self._changed)
+
+    def _changed(self, msg: Message) -> None:
+        failed = bool(msg.content.get("failed"))
+        k = self.settings.tables.k_failed if failed else self.settings.tables.k_for("driving")
+        cond = msg.content.get("conditions", {}).get("driving")
+        good = float(k[0, 0]) if failed or cond is None else float(cond)
+        self.kb.set_meta("cpt/driving", {"P(K=Good|J=Yes)": good, "failed": failed})
+        self.local("cpt/updated", dict(msg.content), to="reallocation")
+
+
+class ReallocationAgent(Agent):
+    """Decides when this robot needs a new MRTA process (re_task_allocation)."""
+
+    name = "reallocation"
+    agency = AgencyKind.DECISION
+    thesis_names = ("re_task_allocation",)
+
+    def setup(self) -> None:
+        self.on_local("cpt/updated", self._cpt)
+        self.on_local("map/changed", self._map)
+        self.every(self.settings.recheck_period, self._recheck)
+
+    def _held(self) -> Task | None:
+        tid = self.kb.robot_record(self.robot_id).task
+        return self.settings.mission.task(tid) if tid else None
+
+    def _cpt(self, msg: Message) -> None:
+        if msg.content.get("failed") and not msg.content.get("was_failed"):
+            self.emit("robot_failed_detected")
+            trigger(self, "robot failure")
+        else:
+            self._recheck(reason="skill condition change")
+
+    def _map(self, msg: Message) -> None:
+        task = self._held()
+        if task is None:
+            return
+        before = (self.kb.get_meta("bid_costs") or {}).get(task.id)
+        robot = self.kb.robot(self.robot_id)
+        now = task_cost(self.settings.mission, grids(self).grid(self.kb), robot, task)
+        if before is not None and (not math.isfinite(now) or now > float(before) + 1e-6):
+            trigger(self, "obstacle found (cost change)", task=task.id)
+
+    def _recheck(self, reason: str = "success rate below threshold") -> None:
+        task = self._held()
+        if task is None:
+            return
+        _, rates, _ = own_rates(self.kb, self.robot_id, [task], self.settings.mission,
+                                self.settings.tables, grids(self))
+        if float(rates[0]) <= self.settings.threshold:
+            trigger(self, reason if reason != "skill condition change"
+                    else "success rate below threshold", task=task.id,
+                    rate=float(rates[0]))
+
+
+__all__ = ["ACK", "CoordinationAgent", "DrivingCPTAgent", "PlanningAgent",
+           "ReallocationAgent", "SuccessRateAgent"]

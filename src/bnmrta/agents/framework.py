@@ -1,0 +1,369 @@
+"""The generic agent-based framework (Chapter 7): agents, agencies, backup agents, robot nodes.
+
+An `Agent` has a lifecycle (created -> running -> stopped, or dead when it crashes), message
+handlers on topics and timers, and touches the world only through its `RobotContext`: the
+`Runtime` (messages, timers, clock), the robot's knowledge base and, for execution agents, the
+robot's `Hardware`. Agents of one robot never call each other's methods; they talk over the
+robot's local bus (messages addressed to their own node) or through the knowledge base, so each
+could run as its own process.
+
+An `Agency` is a real grouping (execution, information, decision-making: Secs. 7.2-7.4) that
+owns how to make each of its agents, so its `BackupAgent` can take over a crucial agent that
+stopped sending heartbeats by starting a fresh one (Sec. 7.5: "backup agents ... take over
+essential jobs when crucial agents fail"). A fresh agent rebuilds its state from the knowledge
+base, which is why agents keep what matters there.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import TYPE_CHECKING, Any, ClassVar
+
+from bnmrta.kb import KnowledgeBase
+from bnmrta.runtime.base import Handler, Message, Performative, Runtime, TimerHandle
+from bnmrta.world.hardware import Hardware
+
+if TYPE_CHECKING:
+    from bnmrta.agents.settings import Settings
+
+
+class AgencyKind(StrEnum):
+    EXECUTION = "execution"
+    INFORMATION = "information"
+    DECISION = "decision-making"
+
+
+class AgentState(StrEnum):
+    CREATED = "created"
+    RUNNING = "running"
+    STOPPED = "stopped"
+    DEAD = "dead"
+
+
+EventSink = Callable[[str, dict[str, Any]], None]
+"""Where agents report what they did for the mission timeline: (kind, data)."""
+
+
+def _no_events(kind: str, data: dict[str, Any]) -> None:
+    del kind, data
+
+
+@dataclass
+class RobotContext:
+    """Everything one robot's agents share: identity, runtime, knowledge base, body, settings."""
+
+    robot_id: str
+    runtime: Runtime
+    kb: KnowledgeBase
+    settings: Settings
+    hardware: Hardware | None = None
+    emit: EventSink = _no_events
+    #: live objects the agents of this node may share read-only (a grid cache, the table set)
+    shared: dict[str, Any] = field(default_factory=dict)
+
+
+class Agent:
+    """Base class: lifecycle, handlers, timers, sending. Subclasses override `setup`."""
+
+    name: ClassVar[str] = "agent"
+    agency: ClassVar[AgencyKind] = AgencyKind.DECISION
+    #: the Sec. 7.6 agents this one implements (docs/agents.md)
+    thesis_names: ClassVar[tuple[str, ...]] = ()
+    #: crucial agents send heartbeats to their agency's backup agent, which takes over
+    crucial: ClassVar[bool] = False
+
+    def __init__(self, ctx: RobotContext) -> None:
+        self.ctx = ctx
+        self.state = AgentState.CREATED
+        self._timers: set[TimerHandle] = set()
+        self._routes: dict[str, list[tuple[frozenset[Performative] | None, Handler]]] = {}
+        self.incarnation = 0
+
+    # ------------------------------------------------------------------ conveniences
+    @property
+    def endpoint(self) -> str:
+        return f"{self.ctx.robot_id}/{self.name}"
+
+    @property
+    def robot_id(self) -> str:
+        return self.ctx.robot_id
+
+    @property
+    def kb(self) -> KnowledgeBase:
+        return self.ctx.kb
+
+    @property
+    def settings(self) -> Settings:
+        return self.ctx.settings
+
+    def now(self) -> float:
+        return self.ctx.runtime.now()
+
+    @property
+    def running(self) -> bool:
+        return self.state is AgentState.RUNNING
+
+    def emit(self, kind: str, **data: Any) -> None:
+        self.ctx.emit(kind, {"t": self.now(), "robot": self.robot_id, "agent": self.name, **data})
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self) -> None:
+        """Begin: register handlers and timers (`setup`), then heartbeats if crucial."""
+        if self.state is not AgentState.CREATED:
+            raise RuntimeError(f"{self.endpoint} cannot start from state {self.state}")
+        self.state = AgentState.RUNNING
+        self.setup()
+        if self.crucial:
+            period = self.settings.heartbeat_period
+            self.every(period, self._heartbeat, first=0.0)
+
+    def setup(self) -> None:
+        """Subscribe and set timers; called once by `start`."""
+
+    def teardown(self) -> None:
+        """Clean up on an orderly stop (not called when the agent dies)."""
+
+    def stop(self) -> None:
+        if self.state is AgentState.RUNNING:
+            self.teardown()
+            self._release()
+            self.state = AgentState.STOPPED
+
+    def kill(self) -> None:
+        """Crash: no more handlers or timers, no cleanup (what a backup agent must cope with)."""
+        if self.state is AgentState.RUNNING:
+            self._release()
+            self.state = AgentState.DEAD
+
+    def _release(self) -> None:
+        for t in list(self._timers):
+            t.cancel()
+        self._timers.clear()
+        self.ctx.runtime.unsubscribe(self.endpoint)
+        self._routes.clear()
+
+    def _heartbeat(self) -> None:
+        self.local(f"heartbeat/{self.agency.value}", {"agent": self.name})
+
+    # ------------------------------------------------------------------ messages
+    def on(self, topic: str, handler: Handler,
+           performatives: Iterable[Performative] | None = None) -> None:
+        """Call `handler` for messages on `topic` (optionally only these performatives)."""
+        perfs = frozenset(performatives) if performatives is not None else None
+        routes = self._routes.get(topic)
+        if routes is None:
+            routes = self._routes[topic] = []
+
+            def dispatch(msg: Message, routes: list[tuple[frozenset[Performative] | None,
+                                                          Handler]] = routes) -> None:
+                for ps, h in list(routes):
+                    if not self.running:
+                        return
+                    if ps is None or msg.performative in ps:
+                        h(msg)
+            self.ctx.runtime.subscribe(self.endpoint, topic, dispatch)
+        routes.append((perfs, handler))
+
+    def send(self, performative: Performative, topic: str, content: dict[str, Any] | None = None,
+             receiver: str | None = None, conversation_id: str = "",
+             in_reply_to: str = "") -> None:
+        """Publish a message from this agent (to the network, or to own node's agents)."""
+        if not self.running:
+            return
+        self.ctx.runtime.publish(Message(performative, self.endpoint, topic, content or {},
+                                         receiver, conversation_id, in_reply_to))
+
+    def local(self, topic: str, content: dict[str, Any] | None = None,
+              to: str | None = None, performative: Performative = Performative.INFORM) -> None:
+        """A message on the robot's local bus: to one agent (`to`) or every agent of the node
+        subscribed to `topic`. Local topics are prefixed ``local/`` by convention."""
+        receiver = f"{self.robot_id}/{to}" if to else self.robot_id
+        self.send(performative, f"local/{topic}", content, receiver)
+
+    def on_local(self, topic: str, handler: Handler) -> None:
+        self.on(f"local/{topic}", handler)
+
+    # ------------------------------------------------------------------ timers
+    def after(self, delay: float, callback: Callable[[], None]) -> TimerHandle:
+        """Run `callback` once after `delay`, only while this agent runs."""
+        holder: list[TimerHandle] = []
+
+        def fire() -> None:
+            if holder:
+                self._timers.discard(holder[0])
+            if self.running:
+                callback()
+        handle = self.ctx.runtime.call_later(delay, fire)
+        holder.append(handle)
+        self._timers.add(handle)
+        return handle
+
+    def every(self, period: float, callback: Callable[[], None],
+              first: float | None = None) -> _Periodic:
+        """Run `callback` every `period` seconds (the first time after `first`, default one
+        period); cancel the returned handle to stop."""
+        p = _Periodic(self, period, callback)
+        p.arm(period if first is None else first)
+        return p
+
+    def cancel(self, handle: TimerHandle | None) -> None:
+        if handle is not None:
+            handle.cancel()
+            self._timers.discard(handle)
+
+
+class _Periodic:
+    """A repeating timer owned by an agent."""
+
+    def __init__(self, agent: Agent, period: float, callback: Callable[[], None]) -> None:
+        self.agent = agent
+        self.period = period
+        self.callback = callback
+        self.handle: TimerHandle | None = None
+        self.cancelled = False
+
+    def arm(self, delay: float) -> None:
+        self.handle = self.agent.after(delay, self._fire)
+
+    def _fire(self) -> None:
+        if self.cancelled:
+            return
+        self.arm(self.period)
+        self.callback()
+
+    def cancel(self) -> None:
+        self.cancelled = True
+        self.agent.cancel(self.handle)
+
+
+AgentFactory = Callable[[RobotContext], Agent]
+
+
+class Agency:
+    """A named group of a robot's agents that knows how to (re)make each of them."""
+
+    def __init__(self, kind: AgencyKind, ctx: RobotContext) -> None:
+        self.kind = kind
+        self.ctx = ctx
+        self.agents: dict[str, Agent] = {}
+        self.factories: dict[str, AgentFactory] = {}
+        self.takeovers: list[tuple[float, str]] = []
+
+    def add(self, cls: type[Agent]) -> Agent:
+        if cls.agency is not self.kind:
+            raise ValueError(f"{cls.__name__} belongs to the {cls.agency} agency, not {self.kind}")
+        agent = cls(self.ctx)
+        self.agents[cls.name] = agent
+        self.factories[cls.name] = cls
+        return agent
+
+    def crucial(self) -> list[str]:
+        return [n for n, a in self.agents.items() if a.crucial]
+
+    def take_over(self, name: str) -> Agent:
+        """Replace a (dead or silent) agent with a fresh instance, and start it."""
+        old = self.agents[name]
+        old.kill()
+        new = self.factories[name](self.ctx)
+        new.incarnation = old.incarnation + 1
+        self.agents[name] = new
+        self.takeovers.append((self.ctx.runtime.now(), name))
+        new.start()
+        return new
+
+    def start(self) -> None:
+        for a in list(self.agents.values()):
+            if a.state is AgentState.CREATED:
+                a.start()
+
+    def stop(self) -> None:
+        for a in self.agents.values():
+            a.stop()
+
+    def kill(self) -> None:
+        for a in self.agents.values():
+            a.kill()
+
+
+class BackupAgent(Agent):
+    """One per agency: watches the crucial agents' heartbeats and takes over a silent one."""
+
+    name = "backup"
+    thesis_names = ("backup agent (Fig. 7.1)",)
+
+    def __init__(self, ctx: RobotContext, agency: Agency) -> None:
+        super().__init__(ctx)
+        self.watched = agency
+        self.last_beat: dict[str, float] = {}
+
+    @property
+    def endpoint(self) -> str:
+        return f"{self.ctx.robot_id}/backup-{self.watched.kind.value}"
+
+    def setup(self) -> None:
+        now = self.now()
+        for n in self.watched.crucial():
+            self.last_beat[n] = now
+        self.on_local(f"heartbeat/{self.watched.kind.value}", self._beat)
+        self.every(self.settings.heartbeat_period, self._check)
+
+    def _beat(self, msg: Message) -> None:
+        self.last_beat[str(msg.content["agent"])] = self.now()
+
+    def _check(self) -> None:
+        now = self.now()
+        for n in self.watched.crucial():
+            if now - self.last_beat.get(n, now) > self.settings.heartbeat_timeout:
+                agent = self.watched.agents[n]
+                self.emit("takeover", agency=self.watched.kind.value, of=n,
+                          state=agent.state.value, incarnation=agent.incarnation + 1)
+                self.watched.take_over(n)
+                self.last_beat[n] = now
+
+
+class RobotNode:
+    """One robot's computer: its context and three agencies, each with a backup agent."""
+
+    def __init__(self, ctx: RobotContext) -> None:
+        self.ctx = ctx
+        self.agencies: dict[AgencyKind, Agency] = {k: Agency(k, ctx) for k in AgencyKind}
+        self.backups: dict[AgencyKind, BackupAgent] = {}
+
+    @property
+    def robot_id(self) -> str:
+        return self.ctx.robot_id
+
+    def add(self, cls: type[Agent]) -> Agent:
+        return self.agencies[cls.agency].add(cls)
+
+    def agent(self, name: str) -> Agent:
+        for ag in self.agencies.values():
+            if name in ag.agents:
+                return ag.agents[name]
+        raise KeyError(f"{self.robot_id} has no agent {name!r}")
+
+    def agents(self) -> list[Agent]:
+        return [a for ag in self.agencies.values() for a in ag.agents.values()]
+
+    def start(self) -> None:
+        for kind, ag in self.agencies.items():
+            ag.start()
+            if ag.crucial() and kind not in self.backups:
+                b = BackupAgent(self.ctx, ag)
+                self.backups[kind] = b
+                b.start()
+
+    def stop(self) -> None:
+        for ag in self.agencies.values():
+            ag.stop()
+        for b in self.backups.values():
+            b.stop()
+
+    def crash(self) -> None:
+        """The computer dies: every agent, backups included, stops without cleanup."""
+        for ag in self.agencies.values():
+            ag.kill()
+        for b in self.backups.values():
+            b.kill()

@@ -1,0 +1,84 @@
+"""What a robot derives from its own knowledge base: its map as a grid, its costs, its rates.
+
+These are plain functions over one robot's KB, used by the agents that need them (success-rate
+calculation, re-allocation checks, planning). Robots that know the same map share one `Grid`
+object through `GridCache` (keyed by the map's content), which is only a cache: each still plans
+on exactly what its own KB holds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from bnmrta.core.domain import MapSpec, Mission, Point, Robot, Task
+from bnmrta.core.inference import success_rate_matrix
+from bnmrta.core.tables import FloatArray, TableSet
+from bnmrta.kb import KnowledgeBase
+from bnmrta.rates import mission_grid
+from bnmrta.world.grid import Grid, PlanningError
+
+
+class GridCache:
+    """Grids by known-map content; the base map is the mission's (known obstacles only)."""
+
+    def __init__(self, mission: Mission) -> None:
+        self.mission = mission
+        base = mission_grid(mission)
+        self.spec: MapSpec = base.spec
+        self._grids: dict[tuple[tuple[float, float, float, float], ...], Grid] = {(): base}
+
+    def grid(self, kb: KnowledgeBase) -> Grid:
+        key = kb.map_key()
+        g = self._grids.get(key)
+        if g is None:
+            g = Grid(self.spec)
+            g.add_obstacles(kb.obstacles())
+            self._grids[key] = g
+        return g
+
+
+def path_length(grid: Grid, start: Point, goal: Point) -> float:
+    """Shortest-path length from a continuous `start`: the best lattice corner around it plus
+    the straight bit to it (so a robot between grid points is costed where it really is)."""
+    try:
+        field_ = grid.distance_field(goal)
+    except PlanningError:
+        return math.inf
+    (x0, y0), (x1, y1) = grid.spec.bounds
+    res = grid.spec.resolution
+    fx = (min(max(start[0], x0), x1) - x0) / res
+    fy = (min(max(start[1], y0), y1) - y0) / res
+    best = math.inf
+    for i in {math.floor(fx + 1e-9), math.ceil(fx - 1e-9)}:
+        for j in {math.floor(fy + 1e-9), math.ceil(fy - 1e-9)}:
+            if 0 <= i < grid.nx and 0 <= j < grid.ny and not grid.blocked[i, j]:
+                d = float(field_[i, j]) + math.hypot(fx - i, fy - j) * res
+                best = min(best, d)
+    return best
+
+
+def task_cost(mission: Mission, grid: Grid, robot: Robot, task: Task) -> float:
+    """Cost D in seconds (path / speed + work time); the mission's `costs:` override it."""
+    fixed = mission.costs.get(robot.id, {})
+    if task.id in fixed:
+        return fixed[task.id]
+    d = path_length(grid, robot.position, task.target)
+    if task.deliver_to is not None and math.isfinite(d):
+        try:
+            d += grid.distance(task.target, task.deliver_to)
+        except PlanningError:
+            d = math.inf
+    return d / robot.speed + task.work_time
+
+
+def own_rates(kb: KnowledgeBase, robot_id: str, tasks: Sequence[Task], mission: Mission,
+              tables: TableSet, grids: GridCache) -> tuple[Robot, FloatArray, FloatArray]:
+    """The robot's success rate for each task, from what its KB knows now."""
+    robot = kb.robot(robot_id)
+    grid = grids.grid(kb)
+    travel = np.array([[task_cost(mission, grid, robot, t) for t in tasks]], dtype=np.float64)
+    rates = success_rate_matrix([robot], list(tasks), tables, travel)[0]
+    return robot, rates, travel[0]

@@ -1,0 +1,583 @@
+"""The MRTA process: auctioneer selection, announcement, submission, selection, award.
+
+One process (Sec. 6.6, Chapter 8):
+
+1. A trigger (task release or completion, robot failure, obstacle found, a held task's rate
+   below the threshold, an auctioneer elected) reaches the auctioneer: `SelectionAgent`
+   (auctioneer_selection) knows who that is, and starts an election when it is silent.
+2. Announcement: the auctioneer (`AuctioneerAgent`, task_allocation) sends a CFP with the open
+   tasks and its task list.
+3. Submission: every robot's success-rate agent computes its rates from its own KB and
+   proposes them. Bids that are not in by `bid_timeout` are missing: a missing robot keeps the
+   task it holds (it may only be out of touch) unless it has been silent past the liveness
+   timeout, when its task is offered again.
+4. Selection with the exact allocator (`bnmrta.allocation`), then award: the whole allocation
+   goes to every bidder and is retried until acknowledged; only then are the new holders told to
+   execute, so a task is never driven to by its old and new holder at once.
+
+Set-ups (Figs. 7.2-7.8): centralized, a fixed auctioneer on the controller; decentralized, the
+team leaders relay announcements, bids and awards for their teams (`TeamLeaderAgent`) and the
+auctioneer is the first leader alive; distributed, every robot may be the auctioneer, which is
+elected (bully algorithm on the robot order) and re-elected when it falls silent.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from collections.abc import Callable
+from typing import Any, cast
+
+import numpy as np
+
+from bnmrta.agents.framework import AgencyKind, Agent
+from bnmrta.agents.information import (
+    ACK,
+    AWARD,
+    BID,
+    CFP,
+    EXECUTE,
+    NEED,
+    fuse_statuses,
+    send_via_exchange,
+)
+from bnmrta.core.domain import Mission, Robot, Task
+from bnmrta.runtime.base import Message, Performative
+
+BEAT, ELECTION, ALIVE, ANNOUNCE, RELAY = ("coord/beat", "coord/election", "coord/alive",
+                                          "coord/announce", "mrta/relay")
+
+Solver = Callable[[Any], Any]
+
+
+def exact_solver() -> Solver:
+    """The exact allocator of `bnmrta.allocation` (brute force until it is available)."""
+    mod = importlib.import_module("bnmrta.allocation")
+    solvers = getattr(mod, "SOLVERS", None)
+    if isinstance(solvers, dict) and "exact" in solvers:
+        return cast(Solver, solvers["exact"])
+    brute = importlib.import_module("bnmrta.allocation.brute")
+    return cast(Solver, brute.solve)
+
+
+def allocate(mission: Mission, robots: list[Robot], tasks: list[Task],
+             rates: np.ndarray[Any, Any]) -> tuple[dict[str, list[str]], dict[str, Any]]:
+    """Rules I-VI on a rate table; returns the assignments and what the solver said."""
+    problem_mod = importlib.import_module("bnmrta.allocation.problem")
+    m = mission.model_copy(update={"robots": tuple(robots)})
+    problem = problem_mod.AllocationProblem.from_mission(m, tasks, rates,
+                                                         [r.id for r in robots])
+    t0 = time.perf_counter()
+    result = exact_solver()(problem)
+    info = {"solver": str(getattr(result, "solver", "exact")),
+            "optimal": bool(getattr(result, "optimal", True)),
+            "objective": float(getattr(result, "objective", 0.0)),
+            "seconds": time.perf_counter() - t0}
+    return {t: list(rs) for t, rs in result.assignments.items()}, info
+
+
+class SelectionAgent(Agent):
+    """Knows the auctioneer; elects one when it falls silent (auctioneer_selection)."""
+
+    name = "selection"
+    agency = AgencyKind.DECISION
+    thesis_names = ("auctioneer_selection",)
+    crucial = True
+
+    def setup(self) -> None:
+        cands = self.settings.candidates()
+        self.coordinator: str = str(self.kb.get_meta("coordinator") or (cands[0] if cands
+                                                                         else ""))
+        self.term = int(self.kb.get_meta("term", 0))
+        self.kb.set_meta("coordinator", self.coordinator)
+        self.last_beat = self.now()
+        self.electing = False
+        self.got_alive = False
+        self.pending: dict[str, Any] | None = None
+        self.on(BEAT, self._beat, [Performative.INFORM])
+        self.on(ANNOUNCE, self._announce, [Performative.INFORM])
+        self.on(ELECTION, self._election, [Performative.REQUEST])
+        self.on(ALIVE, lambda m: setattr(self, "got_alive", True), [Performative.AGREE])
+        self.on_local("mrta/trigger", self._trigger)
+        self.on_local("mrta/need", self._need)
+        self.on_local("mrta/cfp_seen", self._cfp_seen)
+        self.every(self.settings.coordinator_period, self._tick, first=0.0)
+
+    # ------------------------------------------------------------------ who coordinates
+    @property
+    def is_coordinator(self) -> bool:
+        return self.coordinator == self.robot_id
+
+    @property
+    def candidate(self) -> bool:
+        return self.robot_id in self.settings.candidates()
+
+    def _adopt(self, who: str, term: int) -> None:
+        if who != self.coordinator or term != self.term:
+            was = self.coordinator
+            self.coordinator, self.term = who, max(term, self.term)
+            self.kb.set_meta("coordinator", who)
+            self.kb.set_meta("term", self.term)
+            if was == self.robot_id and who != self.robot_id:
+                self.emit("auctioneer_stepped_down", to=who)
+        self.last_beat = self.now()
+        self.electing = False
+
+    def _better(self, who: str, term: int) -> bool:
+        r = self.settings.rank
+        return term > self.term or (term == self.term and r(who) <= r(self.coordinator))
+
+    def _tick(self) -> None:
+        if self.is_coordinator:
+            self.send(Performative.INFORM, BEAT, {"coordinator": self.robot_id,
+                                                  "term": self.term})
+            return
+        if self.settings.system.kind == "centralized":
+            return
+        if self.now() - self.last_beat > self.settings.coordinator_timeout:
+            self.start_election()
+
+    def _beat(self, msg: Message) -> None:
+        who, term = str(msg.content["coordinator"]), int(msg.content["term"])
+        if who == self.robot_id:
+            return
+        r = self.settings.rank
+        if self.candidate and r(self.robot_id) < r(who) and self.settings.system.kind != \
+                "centralized":
+            self.start_election()          # bully: a better candidate is alive
+            return
+        if self._better(who, term) or who == self.coordinator:
+            self._adopt(who, term)
+
+    def _announce(self, msg: Message) -> None:
+        who, term = str(msg.content["coordinator"]), int(msg.content["term"])
+        if who != self.robot_id and (self._better(who, term) or term >= self.term):
+            self._adopt(who, term)
+
+    def _election(self, msg: Message) -> None:
+        frm = str(msg.content["from"])
+        if self.candidate and self.settings.rank(self.robot_id) < self.settings.rank(frm):
+            self.send(Performative.AGREE, ALIVE, {"from": self.robot_id}, frm)
+            self.start_election()
+
+    def start_election(self) -> None:
+        """Bully election on the robot order: ask the better candidates, else take over."""
+        if self.electing:
+            return
+        self.electing = True
+        self.got_alive = False
+        r = self.settings.rank
+        higher = [c for c in self.settings.candidates() if r(c) < r(self.robot_id)]
+        self.emit("election_started", coordinator_was=self.coordinator)
+        for c in higher:
+            send_via_exchange(self, Performative.REQUEST, ELECTION,
+                              {"from": self.robot_id, "term": self.term}, c)
+        self.after(self.settings.election_timeout, self._election_result)
+
+    def _election_result(self) -> None:
+        if not self.electing:
+            return
+        if not self.got_alive and self.candidate:
+            self._become()
+            return
+        # someone better is alive: give it time to announce, then try again
+        self.last_beat = self.now()
+        self.electing = False
+
+    def _become(self) -> None:
+        self.term += 1
+        self._adopt(self.robot_id, self.term)
+        self.kb.set_meta("term", self.term)
+        self.emit("auctioneer_elected", term=self.term)
+        self.send(Performative.INFORM, ANNOUNCE, {"coordinator": self.robot_id,
+                                                  "term": self.term})
+        self.local("mrta/start", {"reasons": ["auctioneer elected"]}, to="task_allocation")
+
+    # ------------------------------------------------------------------ triggers
+    def _trigger(self, msg: Message) -> None:
+        c = dict(msg.content)
+        if self.is_coordinator:
+            self.local("mrta/start", {"reasons": [c["reason"]]}, to="task_allocation")
+            return
+        if not c.get("originated"):
+            return
+        self.pending = {"reason": c["reason"], "tries": 0, "since": self.now()}
+        self._send_need()
+
+    def _send_need(self) -> None:
+        p = self.pending
+        if p is None:
+            return
+        if self.is_coordinator:
+            self.local("mrta/start", {"reasons": [p["reason"]]}, to="task_allocation")
+            self.pending = None
+            return
+        p["tries"] += 1
+        send_via_exchange(self, Performative.REQUEST, NEED,
+                          {"reason": p["reason"], "origin": self.robot_id}, self.coordinator)
+        tries = p["tries"]
+        self.after(self.settings.need_timeout, lambda: self._need_timeout(tries))
+
+    def _need_timeout(self, tries: int) -> None:
+        p = self.pending
+        if p is None or p["tries"] != tries:
+            return
+        if tries >= self.settings.need_retries:
+            self.emit("need_abandoned", reason=p["reason"])
+            self.pending = None
+            return
+        if tries >= 2 and self.settings.system.kind != "centralized":
+            self.start_election()
+        self._send_need()
+
+    def _need(self, msg: Message) -> None:
+        if self.is_coordinator:
+            self.local("mrta/start", {"reasons": [str(msg.content.get("reason"))]},
+                       to="task_allocation")
+
+    def _cfp_seen(self, msg: Message) -> None:
+        self.pending = None
+        who = str(msg.content["auctioneer"])
+        if who != self.coordinator and self.settings.rank(who) < self.settings.rank(
+                self.coordinator) and who != self.robot_id:
+            self._adopt(who, self.term)
+
+
+class AuctioneerAgent(Agent):
+    """Collects success rates and allocates tasks with the exact allocator (task_allocation)."""
+
+    name = "task_allocation"
+    agency = AgencyKind.DECISION
+    thesis_names = ("task_allocation",)
+    crucial = True
+
+    def setup(self) -> None:
+        self.proc: dict[str, Any] | None = None
+        self.queue: list[str] = []
+        self._starting = False
+        self.on_local("mrta/start", self._start)
+        self.on(BID, self._bid, [Performative.PROPOSE])
+        self.on(ACK, self._ack, [Performative.AGREE])
+        self.reported_silent: set[str] = set()
+        self.every(self.settings.pose_period, self._liveness)
+        if self.incarnation > 0:
+            # a backup took over: whatever was open or arrived meanwhile is lost, so run anew
+            self.after(0.0, lambda: self._queue(["resumed after takeover"]))
+
+    def _liveness(self) -> None:
+        """As auctioneer, notice robots that hold a task but fell silent (robot failure)."""
+        if self.kb.get_meta("coordinator") != self.robot_id:
+            return
+        now = self.now()
+        silent = []
+        for rec in self.kb.robot_records():
+            if (rec.spec.id != self.robot_id and rec.task and rec.seen_at is not None
+                    and now - rec.seen_at > self.settings.liveness_timeout
+                    and rec.spec.id not in self.reported_silent):
+                silent.append(rec.spec.id)
+        if silent:
+            self.reported_silent.update(silent)
+            self.emit("robots_silent", robots=silent)
+            self._queue([f"robot silent: {', '.join(silent)}"])
+
+    @property
+    def decentralized(self) -> bool:
+        return self.settings.system.kind == "decentralized"
+
+    def _start(self, msg: Message) -> None:
+        self._queue([str(r) for r in msg.content.get("reasons", [])])
+
+    def _queue(self, reasons: list[str]) -> None:
+        for r in reasons:
+            if r not in self.queue:
+                self.queue.append(r)
+        if self.proc is None and not self._starting:
+            self._starting = True
+            self.after(self.settings.settle, self._begin)
+
+    # ------------------------------------------------------------------ announcement
+    def _begin(self) -> None:
+        self._starting = False
+        if self.proc is not None or not self.queue:
+            return
+        if self.kb.get_meta("coordinator") != self.robot_id:
+            self.queue.clear()
+            return
+        reasons, self.queue = self.queue, []
+        rnd = int(self.kb.get_meta("round_seen", 0)) + 1
+        self.kb.set_meta("round_seen", rnd)
+        pid = f"{rnd}:{self.robot_id}"
+        offered = [r.task.id for r in self.kb.task_records("released")]
+        if not offered:
+            return
+        statuses = {r.task.id: [r.status, r.found]
+                    for r in self.kb.task_records(("released", "completed"))}
+        everyone = self.kb.robot_ids()
+        self.proc = {"pid": pid, "round": rnd, "reasons": reasons, "offered": offered,
+                     "bids": {}, "replied": set(), "acks": set(), "exec_acks": set(),
+                     "tries": 0, "phase": "bidding", "t": self.now(),
+                     "expected": set(self._leaders() if self.decentralized else everyone)}
+        self.kb.set_meta("open_process", {"pid": pid, "reasons": reasons})
+        cfp = {"process": pid, "round": rnd, "auctioneer": self.robot_id, "tasks": offered,
+               "statuses": statuses, "reply_to": self.endpoint}
+        self.emit("announcement", process=pid, round=rnd, tasks=offered, reasons=reasons)
+        if self.decentralized:
+            for leader in sorted(self.proc["expected"]):
+                self.send(Performative.REQUEST, RELAY, {"kind": "cfp", "payload": cfp,
+                                                        "reply_to": self.endpoint}, leader)
+        else:
+            self.send(Performative.CFP, CFP, cfp)
+        self.proc["deadline"] = self.after(self.settings.bid_timeout, self._select)
+
+    def _leaders(self) -> list[str]:
+        return sorted(set(self.settings.system.leaders.values()), key=self.settings.rank)
+
+    def _bid(self, msg: Message) -> None:
+        p = self.proc
+        if p is None or msg.content.get("process") != p["pid"] or p["phase"] != "bidding":
+            return
+        bids = msg.content.get("bids", [])
+        for bid in bids:
+            p["bids"][str(bid["robot"])] = bid
+        who = msg.content.get("leader") or (bids[0]["robot"] if bids else None)
+        if who is not None:
+            p["replied"].add(str(who))
+        if p["expected"] <= p["replied"]:
+            self.cancel(p.get("deadline"))
+            self._select()
+
+    # ------------------------------------------------------------------ selection
+    def _select(self) -> None:
+        p = self.proc
+        if p is None or p["phase"] != "bidding":
+            return
+        p["phase"] = "award"
+        if self.kb.get_meta("coordinator") != self.robot_id:
+            self.emit("process_aborted", process=p["pid"], reason="no longer auctioneer")
+            self._close()
+            return
+        mission = self.settings.mission
+        merged: dict[str, Any] = {}
+        for bid in p["bids"].values():
+            merged.update(bid.get("statuses", {}))
+        fuse_statuses(self, merged)
+        offered = [t for t in p["offered"] if self.kb.task_record(t).status == "released"]
+        order = self.kb.robot_ids()
+        bidders = [r for r in order if r in p["bids"]]
+        missing = [r for r in order if r not in p["bids"]]
+        kept: dict[str, list[str]] = {}
+        now = self.now()
+        for rid in missing:
+            rec = self.kb.robot_record(rid)
+            silent = rec.seen_at is not None and now - rec.seen_at > self.settings.liveness_timeout
+            if rec.task and rec.task in offered and not silent and not rec.failed:
+                holders = [h for h in self.kb.task_record(rec.task).holders or (rid,)]
+                kept[rec.task] = holders
+        offered = [t for t in offered if t not in kept]
+        busy = {r for rs in kept.values() for r in rs}
+        bidders = [r for r in bidders if r not in busy]
+        robots = [Robot.model_validate(p["bids"][r]["robot_state"]) for r in bidders]
+        tasks = [mission.task(t) for t in offered]
+        rates = np.zeros((len(bidders), len(tasks)))
+        for i, rid in enumerate(bidders):
+            row = dict(zip(p["bids"][rid]["tasks"], p["bids"][rid]["rates"], strict=True))
+            for j, t in enumerate(offered):
+                rates[i, j] = float(row.get(t, 0.0))
+        if tasks and robots:
+            assignments, info = allocate(mission, robots, tasks, rates)
+        else:
+            assignments, info = {}, {"solver": "none", "optimal": True, "objective": 0.0,
+                                     "seconds": 0.0}
+        assignments.update(kept)
+        p["assignments"] = assignments
+        p["bidders"] = bidders + sorted(busy & set(p["bids"]))
+        self.kb.store_allocation(p["pid"], now, "; ".join(p["reasons"]), assignments)
+        for rid in order:
+            held = next((t for t, rs in assignments.items() if rid in rs), None)
+            if rid in p["bids"] or held is not None:
+                self.kb.update_robot(rid, task=held, set_task=True)
+        for t, rs in assignments.items():
+            self.kb.set_task_holders(t, rs)
+        self.emit("allocation", process=p["pid"], round=p["round"], reasons=p["reasons"],
+                  tasks=offered, robots=bidders, rates=rates.tolist(),
+                  assignments=assignments, missing=missing, kept=kept,
+                  announced_at=p["t"], **info)
+        award = {"process": p["pid"], "round": p["round"], "auctioneer": self.robot_id,
+                 "assignments": assignments, "reply_to": self.endpoint}
+        p["award"] = award
+        self._send_phase("award")
+
+    # ------------------------------------------------------------------ award and execute
+    def _targets(self, phase: str) -> set[str]:
+        p = self.proc
+        assert p is not None
+        if self.decentralized:
+            return set(self._leaders())
+        if phase == "award":
+            return set(p["bids"])
+        return {r for rs in p["assignments"].values() for r in rs} & set(p["bids"])
+
+    def _send_phase(self, phase: str, only: set[str] | None = None) -> None:
+        p = self.proc
+        assert p is not None
+        p["phase"] = phase
+        acks = p["acks"] if phase == "award" else p["exec_acks"]
+        targets = self._targets(phase) - acks
+        if only is not None:
+            targets &= only
+        if not targets:
+            self._phase_done(phase)
+            return
+        content = p["award"] if phase == "award" else {"process": p["pid"],
+                                                       "reply_to": self.endpoint}
+        if self.decentralized:
+            for leader in sorted(targets, key=self.settings.rank):
+                self.send(Performative.REQUEST, RELAY, {"kind": phase, "payload": content,
+                                                        "reply_to": self.endpoint}, leader)
+        elif phase == "award" and p["tries"] == 0:
+            self.send(Performative.ACCEPT, AWARD, content)
+        else:
+            perf = Performative.ACCEPT if phase == "award" else Performative.REQUEST
+            for r in sorted(targets, key=self.settings.rank):
+                self.send(perf, AWARD if phase == "award" else EXECUTE, content, r)
+        p["tries"] += 1
+        p["retry"] = self.after(self.settings.ack_timeout, lambda: self._retry(phase))
+
+    def _retry(self, phase: str) -> None:
+        p = self.proc
+        if p is None or p["phase"] != phase:
+            return
+        if p["tries"] > self.settings.award_retries:
+            acks = p["acks"] if phase == "award" else p["exec_acks"]
+            self.emit("unacknowledged", process=p["pid"], phase=phase,
+                      robots=sorted(self._targets(phase) - acks))
+            self._phase_done(phase)
+            return
+        self._send_phase(phase)
+
+    def _ack(self, msg: Message) -> None:
+        p = self.proc
+        c = msg.content
+        if p is None or c.get("process") != p["pid"]:
+            return
+        phase = "execute" if c.get("execute") else "award"
+        acks = p["acks"] if phase == "award" else p["exec_acks"]
+        who = c.get("leader") or c.get("robot")
+        acks.add(str(who))
+        if phase == p["phase"] and self._targets(phase) <= acks:
+            self.cancel(p.get("retry"))
+            self._phase_done(phase)
+
+    def _phase_done(self, phase: str) -> None:
+        p = self.proc
+        if p is None or p["phase"] != phase:
+            return
+        if phase == "award":
+            p["tries"] = 0
+            p["phase"] = "execute"
+            self._send_phase("execute")
+            return
+        self._close()
+
+    def _close(self) -> None:
+        p = self.proc
+        self.proc = None
+        self.kb.set_meta("open_process", None)
+        if p is not None:
+            self.emit("process_closed", process=p["pid"])
+        if self.queue:
+            self._queue([])
+
+
+class TeamLeaderAgent(Agent):
+    """A decentralized team leader's relay: announcements, bids, awards for its team."""
+
+    name = "team_leader"
+    agency = AgencyKind.DECISION
+    thesis_names = ("coordination (team leader, Figs. 7.4-7.5)",)
+
+    def setup(self) -> None:
+        self.jobs: dict[str, dict[str, Any]] = {}
+        self.on(RELAY, self._relay, [Performative.REQUEST])
+        self.on(BID, self._bid, [Performative.PROPOSE])
+        self.on(ACK, self._ack, [Performative.AGREE])
+
+    def members(self) -> list[str]:
+        team = self.settings.team_of(self.robot_id)
+        return list(self.settings.system.teams.get(team, ())) if team else [self.robot_id]
+
+    def _relay(self, msg: Message) -> None:
+        c = msg.content
+        kind = str(c["kind"])
+        payload = dict(c["payload"])
+        pid = str(payload["process"])
+        key = f"{pid}/{kind}"
+        if key in self.jobs:
+            job = self.jobs[key]
+            if job.get("done"):
+                self._reply(job)   # the auctioneer missed our answer: answer again
+            return
+        payload["reply_to"] = self.endpoint
+        job = {"kind": kind, "pid": pid, "payload": payload, "to": str(c["reply_to"]),
+               "got": {}, "tries": 0, "done": False}
+        self.jobs[key] = job
+        if kind == "cfp":
+            for r in self.members():
+                self.send(Performative.CFP, CFP, payload | {"relayed_by": self.robot_id}, r)
+            job["timer"] = self.after(self.settings.bid_timeout * 0.6, lambda: self._reply(job))
+        else:
+            self._push(job)
+
+    def _push(self, job: dict[str, Any]) -> None:
+        kind = job["kind"]
+        targets = self._targets(job) - set(job["got"])
+        if not targets or job["tries"] > self.settings.award_retries // 2:
+            self._reply(job)
+            return
+        perf = Performative.ACCEPT if kind == "award" else Performative.REQUEST
+        topic = AWARD if kind == "award" else EXECUTE
+        for r in sorted(targets, key=self.settings.rank):
+            self.send(perf, topic, job["payload"], r)
+        job["tries"] += 1
+        job["timer"] = self.after(self.settings.ack_timeout * 0.5, lambda: self._push(job))
+
+    def _targets(self, job: dict[str, Any]) -> set[str]:
+        members = set(self.members())
+        if job["kind"] == "award":
+            return members
+        assigned = {r for rs in job["payload"].get("assignments", {}).values() for r in rs}
+        award = self.jobs.get(f"{job['pid']}/award")
+        if award is not None:
+            assigned = {r for rs in award["payload"]["assignments"].values() for r in rs}
+        return members & assigned
+
+    def _bid(self, msg: Message) -> None:
+        job = self.jobs.get(f"{msg.content.get('process')}/cfp")
+        if job is None or job["done"]:
+            return
+        for bid in msg.content.get("bids", []):
+            job["got"][str(bid["robot"])] = bid
+        if set(self.members()) <= set(job["got"]):
+            self.cancel(job.get("timer"))
+            self._reply(job)
+
+    def _ack(self, msg: Message) -> None:
+        c = msg.content
+        kind = "execute" if c.get("execute") else "award"
+        job = self.jobs.get(f"{c.get('process')}/{kind}")
+        if job is None or job["done"] or c.get("leader"):
+            return
+        job["got"][str(c["robot"])] = True
+        if self._targets(job) <= set(job["got"]):
+            self.cancel(job.get("timer"))
+            self._reply(job)
+
+    def _reply(self, job: dict[str, Any]) -> None:
+        job["done"] = True
+        if job["kind"] == "cfp":
+            self.send(Performative.PROPOSE, BID, {"process": job["pid"], "leader": self.robot_id,
+                                                  "bids": list(job["got"].values())}, job["to"])
+        else:
+            self.send(Performative.AGREE, ACK, {"process": job["pid"], "leader": self.robot_id,
+                                                "robots": sorted(job["got"]),
+                                                "execute": job["kind"] == "execute"}, job["to"])

@@ -1,0 +1,94 @@
+"""Mission-wide settings every agent reads: the rules, the set-up, and the protocol's timings."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from bnmrta.core.domain import Mission, SystemSpec
+from bnmrta.core.tables import TableSet
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Static for a mission: shared by all robots (each still decides from its own KB).
+
+    Timings are in mission seconds. `bid_timeout` is how long an auctioneer waits for bids
+    (missing ones are treated as absent); `ack_timeout` and `award_retries` bound how hard it
+    tries to deliver an award; heartbeats let backup agents and elections notice silence.
+    """
+
+    mission: Mission
+    tables: TableSet
+    bid_timeout: float = 1.0
+    heartbeat_period: float = 1.0
+    heartbeat_timeout: float = 3.5
+    coordinator_period: float = 1.0
+    coordinator_timeout: float = 3.5
+    election_timeout: float = 0.5
+    pose_period: float = 2.0
+    liveness_timeout: float = 7.0
+    condition_period: float = 0.5
+    sensor_period: float = 0.5
+    recheck_period: float = 5.0
+    ack_timeout: float = 0.2
+    award_retries: int = 10
+    need_timeout: float = 3.0
+    need_retries: int = 5
+    settle: float = 0.05
+    coop_period: float = 1.0
+    max_replans: int = 5
+    order: tuple[str, ...] = field(default=())
+
+    @classmethod
+    def from_mission(cls, mission: Mission, tables: TableSet, **overrides: float) -> Settings:
+        w = mission.world
+        base: dict[str, float] = {"bid_timeout": w.bid_timeout,
+                                  "condition_period": max(w.tick, 0.25),
+                                  "sensor_period": max(w.tick, 0.25)}
+        base.update(overrides)
+        return cls(mission=mission, tables=tables,
+                   order=tuple(r.id for r in mission.robots), **base)  # type: ignore[arg-type]
+
+    @property
+    def system(self) -> SystemSpec:
+        return self.mission.system
+
+    @property
+    def threshold(self) -> float:
+        return self.mission.threshold
+
+    def rank(self, robot_id: str) -> int:
+        """Election priority: the robot's place in the mission's robot list (0 is first)."""
+        try:
+            return self.order.index(robot_id)
+        except ValueError:
+            return len(self.order)
+
+    def team_of(self, robot_id: str) -> str | None:
+        for team, members in self.system.teams.items():
+            if robot_id in members:
+                return team
+        return None
+
+    def leader_of(self, robot_id: str) -> str | None:
+        team = self.team_of(robot_id)
+        return self.system.leaders.get(team) if team is not None else None
+
+    def candidates(self) -> tuple[str, ...]:
+        """Robots that may run the auction, best first (Figs. 7.2-7.8)."""
+        sysk = self.system
+        if sysk.kind == "centralized":
+            return (sysk.controller,) if sysk.controller else ()
+        if sysk.kind == "decentralized":
+            return tuple(sorted(sysk.leaders.values(), key=self.rank))
+        return self.order
+
+    def detection_tasks(self) -> frozenset[str]:
+        """Tasks whose work is looking for a target: those another task's release waits on
+        with ``found:``. Other camera tasks (Chapter 8's, Task 7's gathering) only drive."""
+        out = set()
+        for t in self.mission.tasks:
+            for c in t.release:
+                if c.startswith("found:"):
+                    out.add(c.partition(":")[2])
+        return frozenset(out)

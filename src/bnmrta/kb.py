@@ -1,0 +1,332 @@
+"""A robot's knowledge base (Sec. 7.1): one SQLite file in WAL mode per robot.
+
+Agents of one robot share what they know through it rather than through each other: the map
+(known and sensed obstacles), the task list, the robot list (with poses, batteries, conditions
+and held tasks), the success rates it computed or collected, the allocations it took part in,
+raw observations, and the mission records (every attempt at a task: the evidence at its start and
+its outcome), which become training records for `bnmrta train`. WAL lets a reader (a report, a
+live agent in another process) read while the robot writes.
+
+Values that are structured (a robot's or task's spec, a rate row) are stored as JSON text, so the
+file is readable with any SQLite client.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import tempfile
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from bnmrta.core.domain import Box, Point, Robot, Task
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS robots (
+    id TEXT PRIMARY KEY, spec TEXT NOT NULL, x REAL, y REAL, battery REAL,
+    failed INTEGER NOT NULL DEFAULT 0, conditions TEXT NOT NULL DEFAULT '{}',
+    task TEXT, seen_at REAL, ord INTEGER NOT NULL);
+CREATE TABLE IF NOT EXISTS tasks (
+    id TEXT PRIMARY KEY, spec TEXT NOT NULL, status TEXT NOT NULL,
+    released_at REAL, completed_at REAL, found INTEGER, holders TEXT NOT NULL DEFAULT '[]',
+    ord INTEGER NOT NULL);
+CREATE TABLE IF NOT EXISTS map_obstacles (
+    xmin REAL, ymin REAL, xmax REAL, ymax REAL, source TEXT, found_at REAL,
+    PRIMARY KEY (xmin, ymin, xmax, ymax));
+CREATE TABLE IF NOT EXISTS poses (t REAL, robot TEXT, x REAL, y REAL);
+CREATE TABLE IF NOT EXISTS success_rates (
+    process TEXT, t REAL, robot TEXT, tasks TEXT NOT NULL, rates TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS allocations (
+    process TEXT PRIMARY KEY, t REAL, trigger TEXT, assignments TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS observations (t REAL, kind TEXT, task TEXT, data TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS attempts (
+    robot TEXT, task TEXT, started REAL, ended REAL, outcome INTEGER, evidence TEXT NOT NULL);
+"""
+
+#: Task statuses in the order fusion prefers them: a later one wins over an earlier one.
+TASK_STATUSES = ("pending", "released", "completed")
+
+
+@dataclass(frozen=True)
+class TaskRecord:
+    """One row of the task list."""
+
+    task: Task
+    status: str
+    released_at: float | None
+    completed_at: float | None
+    found: bool | None
+    holders: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class RobotRecord:
+    """One row of the robot list: the static spec and what is known of the robot now."""
+
+    spec: Robot
+    position: Point
+    battery: float
+    failed: bool
+    conditions: dict[str, float]
+    task: str | None
+    seen_at: float | None
+
+    def as_robot(self) -> Robot:
+        """The robot as the task networks see it now (pose, battery, conditions, failure)."""
+        cond = {**self.spec.skill_condition, **self.conditions}
+        return self.spec.model_copy(update={
+            "position": self.position, "battery": self.battery, "failed": self.failed,
+            "skill_condition": cond})
+
+
+class KnowledgeBase:
+    """One robot's SQLite knowledge base. `path` None puts the file in a fresh temp dir."""
+
+    def __init__(self, path: str | Path | None = None, robot_id: str = "") -> None:
+        self._tmp: tempfile.TemporaryDirectory[str] | None = None
+        if path is None:
+            self._tmp = tempfile.TemporaryDirectory(prefix="bnmrta-kb-")
+            path = Path(self._tmp.name) / f"{robot_id or 'kb'}.sqlite"
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.robot_id = robot_id
+        self.db = sqlite3.connect(str(self.path), isolation_level=None,
+                                  check_same_thread=False)
+        self.db.execute("PRAGMA journal_mode=WAL")
+        self.db.execute("PRAGMA synchronous=NORMAL")
+        self.db.executescript(SCHEMA)
+        self._map_version = 0
+        self._obstacles: list[Box] | None = None
+        if robot_id:
+            self.set_meta("robot_id", robot_id)
+
+    # ------------------------------------------------------------------ lifecycle
+    def close(self) -> None:
+        self.db.close()
+        if self._tmp is not None:
+            self._tmp.cleanup()
+            self._tmp = None
+
+    def __enter__(self) -> KnowledgeBase:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def journal_mode(self) -> str:
+        return str(self.db.execute("PRAGMA journal_mode").fetchone()[0])
+
+    # ------------------------------------------------------------------ meta
+    def set_meta(self, key: str, value: Any) -> None:
+        self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, json.dumps(value)))
+
+    def get_meta(self, key: str, default: Any = None) -> Any:
+        row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return default if row is None else json.loads(row[0])
+
+    # ------------------------------------------------------------------ robot list
+    def put_robot(self, robot: Robot) -> None:
+        n = self.db.execute("SELECT COUNT(*) FROM robots").fetchone()[0]
+        self.db.execute(
+            "INSERT OR REPLACE INTO robots (id, spec, x, y, battery, failed, conditions, task, "
+            "seen_at, ord) VALUES (?, ?, ?, ?, ?, ?, '{}', NULL, NULL, "
+            "COALESCE((SELECT ord FROM robots WHERE id = ?), ?))",
+            (robot.id, robot.model_dump_json(), robot.position[0], robot.position[1],
+             robot.battery, int(robot.failed), robot.id, n))
+
+    def update_robot(self, rid: str, *, position: Point | None = None,
+                     battery: float | None = None, failed: bool | None = None,
+                     conditions: dict[str, float] | None = None,
+                     task: str | None = None, seen_at: float | None = None,
+                     set_task: bool = False) -> None:
+        """Change what is known of a robot; `task` is written only with `set_task=True`."""
+        sets: list[str] = []
+        args: list[Any] = []
+        if position is not None:
+            sets += ["x = ?", "y = ?"]
+            args += [float(position[0]), float(position[1])]
+        if battery is not None:
+            sets.append("battery = ?")
+            args.append(float(battery))
+        if failed is not None:
+            sets.append("failed = ?")
+            args.append(int(failed))
+        if conditions is not None:
+            sets.append("conditions = ?")
+            args.append(json.dumps(conditions, sort_keys=True))
+        if set_task:
+            sets.append("task = ?")
+            args.append(task)
+        if seen_at is not None:
+            sets.append("seen_at = ?")
+            args.append(float(seen_at))
+        if sets:
+            self.db.execute(f"UPDATE robots SET {', '.join(sets)} WHERE id = ?", (*args, rid))
+
+    def robot_record(self, rid: str) -> RobotRecord:
+        row = self.db.execute(
+            "SELECT spec, x, y, battery, failed, conditions, task, seen_at FROM robots "
+            "WHERE id = ?", (rid,)).fetchone()
+        if row is None:
+            raise KeyError(rid)
+        return _robot_record(row)
+
+    def robot(self, rid: str) -> Robot:
+        return self.robot_record(rid).as_robot()
+
+    def robot_records(self) -> list[RobotRecord]:
+        rows = self.db.execute(
+            "SELECT spec, x, y, battery, failed, conditions, task, seen_at FROM robots "
+            "ORDER BY ord").fetchall()
+        return [_robot_record(r) for r in rows]
+
+    def robot_ids(self) -> list[str]:
+        return [r[0] for r in self.db.execute("SELECT id FROM robots ORDER BY ord")]
+
+    # ------------------------------------------------------------------ task list
+    def put_task(self, task: Task, status: str = "pending") -> None:
+        n = self.db.execute("SELECT COUNT(*) FROM tasks").fetchone()[0]
+        self.db.execute(
+            "INSERT OR IGNORE INTO tasks (id, spec, status, holders, ord) "
+            "VALUES (?, ?, ?, '[]', ?)",
+            (task.id, task.model_dump_json(), status, n))
+
+    def task_records(self, status: str | Sequence[str] | None = None) -> list[TaskRecord]:
+        q = ("SELECT spec, status, released_at, completed_at, found, holders FROM tasks")
+        args: tuple[Any, ...] = ()
+        if status is not None:
+            sts = (status,) if isinstance(status, str) else tuple(status)
+            q += f" WHERE status IN ({', '.join('?' * len(sts))})"
+            args = sts
+        return [_task_record(r) for r in self.db.execute(q + " ORDER BY ord", args)]
+
+    def task_record(self, tid: str) -> TaskRecord:
+        row = self.db.execute(
+            "SELECT spec, status, released_at, completed_at, found, holders FROM tasks "
+            "WHERE id = ?", (tid,)).fetchone()
+        if row is None:
+            raise KeyError(tid)
+        return _task_record(row)
+
+    def set_task_status(self, tid: str, status: str, t: float) -> bool:
+        """Move a task forward (pending -> released -> completed); never back. True if moved."""
+        rec = self.task_record(tid)
+        if TASK_STATUSES.index(status) <= TASK_STATUSES.index(rec.status):
+            return False
+        col = {"released": "released_at", "completed": "completed_at"}[status]
+        extra = ", released_at = COALESCE(released_at, ?)" if status == "completed" else ""
+        args: tuple[Any, ...] = (status, t, t, tid) if extra else (status, t, tid)
+        self.db.execute(f"UPDATE tasks SET status = ?, {col} = ?{extra} WHERE id = ?", args)
+        return True
+
+    def set_task_found(self, tid: str, found: bool) -> bool:
+        """Record whether the task's target was found; True when this is news."""
+        rec = self.task_record(tid)
+        if rec.found is not None:
+            return False
+        self.db.execute("UPDATE tasks SET found = ? WHERE id = ?", (int(found), tid))
+        return True
+
+    def set_task_holders(self, tid: str, holders: Iterable[str]) -> None:
+        self.db.execute("UPDATE tasks SET holders = ? WHERE id = ?",
+                        (json.dumps(list(holders)), tid))
+
+    # ------------------------------------------------------------------ map
+    def add_obstacles(self, boxes: Iterable[Box], source: str, t: float) -> list[Box]:
+        """Add obstacles to the map; returns the ones that were not known before."""
+        new: list[Box] = []
+        for b in boxes:
+            cur = self.db.execute(
+                "INSERT OR IGNORE INTO map_obstacles VALUES (?, ?, ?, ?, ?, ?)",
+                (b.min[0], b.min[1], b.max[0], b.max[1], source, t))
+            if cur.rowcount:
+                new.append(Box(min=b.min, max=b.max, known=True))
+        if new:
+            self._map_version += 1
+            self._obstacles = None
+        return new
+
+    def obstacles(self) -> list[Box]:
+        if self._obstacles is None:
+            rows = self.db.execute(
+                "SELECT xmin, ymin, xmax, ymax FROM map_obstacles ORDER BY found_at, rowid")
+            self._obstacles = [Box(min=(r[0], r[1]), max=(r[2], r[3])) for r in rows]
+        return list(self._obstacles)
+
+    def map_key(self) -> tuple[tuple[float, float, float, float], ...]:
+        """A hashable summary of the known map (robots that know the same map share a grid)."""
+        return tuple(sorted((b.min[0], b.min[1], b.max[0], b.max[1]) for b in self.obstacles()))
+
+    # ------------------------------------------------------------------ logs
+    def log_pose(self, t: float, rid: str, p: Point) -> None:
+        self.db.execute("INSERT INTO poses VALUES (?, ?, ?, ?)", (t, rid, p[0], p[1]))
+
+    def store_rates(self, process: str, t: float, robot: str, tasks: Sequence[str],
+                    rates: Sequence[float]) -> None:
+        self.db.execute("INSERT INTO success_rates VALUES (?, ?, ?, ?, ?)",
+                        (process, t, robot, json.dumps(list(tasks)),
+                         json.dumps([float(x) for x in rates])))
+
+    def rates(self, process: str) -> dict[str, dict[str, float]]:
+        out: dict[str, dict[str, float]] = {}
+        for robot, tasks, rates in self.db.execute(
+                "SELECT robot, tasks, rates FROM success_rates WHERE process = ?", (process,)):
+            out[robot] = dict(zip(json.loads(tasks), json.loads(rates), strict=True))
+        return out
+
+    def store_allocation(self, process: str, t: float, trigger: str,
+                         assignments: dict[str, list[str]]) -> None:
+        self.db.execute("INSERT OR REPLACE INTO allocations VALUES (?, ?, ?, ?)",
+                        (process, t, trigger, json.dumps(assignments, sort_keys=True)))
+
+    def allocations(self) -> list[tuple[str, float, str, dict[str, list[str]]]]:
+        return [(p, t, trig, json.loads(a)) for p, t, trig, a in self.db.execute(
+            "SELECT process, t, trigger, assignments FROM allocations ORDER BY t, rowid")]
+
+    def store_observation(self, t: float, kind: str, task: str | None,
+                          data: dict[str, Any]) -> None:
+        self.db.execute("INSERT INTO observations VALUES (?, ?, ?, ?)",
+                        (t, kind, task, json.dumps(data, sort_keys=True)))
+
+    def observations(self, kind: str | None = None) -> list[tuple[float, str, str | None,
+                                                                  dict[str, Any]]]:
+        q = "SELECT t, kind, task, data FROM observations"
+        args: tuple[str, ...] = ()
+        if kind is not None:
+            q += " WHERE kind = ?"
+            args = (kind,)
+        return [(t, k, task, json.loads(d)) for t, k, task, d in self.db.execute(q, args)]
+
+    def store_attempt(self, robot: str, task: str, started: float, ended: float,
+                      success: bool, evidence: dict[str, Any]) -> None:
+        """A mission record: what was known when the robot set off, and whether it succeeded."""
+        self.db.execute("INSERT INTO attempts VALUES (?, ?, ?, ?, ?, ?)",
+                        (robot, task, started, ended, int(success),
+                         json.dumps(evidence, sort_keys=True)))
+
+    def attempts(self) -> list[dict[str, Any]]:
+        out = []
+        for robot, task, started, ended, outcome, ev in self.db.execute(
+                "SELECT robot, task, started, ended, outcome, evidence FROM attempts "
+                "ORDER BY started, rowid"):
+            out.append({"robot": robot, "task": task, "started": started, "ended": ended,
+                        "success": bool(outcome), "evidence": json.loads(ev)})
+        return out
+
+
+def _robot_record(row: tuple[Any, ...]) -> RobotRecord:
+    spec, x, y, battery, failed, conditions, task, seen_at = row
+    return RobotRecord(spec=Robot.model_validate_json(spec), position=(float(x), float(y)),
+                       battery=float(battery), failed=bool(failed),
+                       conditions=json.loads(conditions), task=task, seen_at=seen_at)
+
+
+def _task_record(row: tuple[Any, ...]) -> TaskRecord:
+    spec, status, released_at, completed_at, found, holders = row
+    return TaskRecord(task=Task.model_validate_json(spec), status=status,
+                      released_at=released_at, completed_at=completed_at,
+                      found=None if found is None else bool(found),
+                      holders=tuple(json.loads(holders)))

@@ -1,0 +1,187 @@
+"""A discrete-event simulated runtime: one heap of timed events, a simulated clock, a lossy network.
+
+Nothing sleeps: `run` pops the next event and jumps the clock to it, so a mission runs as fast as
+the processor allows. Every random choice (loss, jitter, duplication) comes from one seeded
+`random.Random`, and events at equal times run in the order they were scheduled, so a run is a
+pure function of its seed.
+
+The network applies only between nodes: agents of the same robot talk over its local bus, which
+neither loses nor delays (it still goes through the heap, so a handler never runs inside
+`publish`). Between nodes a copy is lost with probability `drop`; delivered copies take
+`delay + U(0, jitter)` seconds; with probability `duplicate` a second copy follows.
+"""
+
+from __future__ import annotations
+
+import heapq
+import random
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+from bnmrta.core.domain import NetworkSpec
+from bnmrta.runtime.base import Handler, Message, node_of
+
+
+class SimTimer:
+    """A scheduled callback; `cancel` makes the heap skip it."""
+
+    __slots__ = ("cancelled", "when")
+
+    def __init__(self, when: float) -> None:
+        self.when = when
+        self.cancelled = False
+
+    def cancel(self) -> None:
+        self.cancelled = True
+
+
+@dataclass
+class NetworkStats:
+    """What the simulated network did, for reports and tests."""
+
+    sent: int = 0
+    delivered: int = 0
+    dropped: int = 0
+    duplicated: int = 0
+    local: int = 0
+
+
+class SimRuntime:
+    """The `Runtime` of a simulated mission (see the module docstring)."""
+
+    def __init__(self, network: NetworkSpec | None = None, seed: int = 0) -> None:
+        self.network = network or NetworkSpec()
+        self.rng = random.Random(seed)
+        self._now = 0.0
+        self._seq = 0
+        self._heap: list[tuple[float, int, SimTimer, Callable[[], None]]] = []
+        # topic -> node -> endpoint -> handler (insertion-ordered, so delivery order is fixed)
+        self._subs: dict[str, dict[str, dict[str, Handler]]] = {}
+        self._by_endpoint: dict[str, set[str]] = {}
+        self._msg_seq = 0
+        self._down: set[str] = set()
+        self.stats = NetworkStats()
+        self.events_run = 0
+
+    # ------------------------------------------------------------------ Runtime protocol
+    def now(self) -> float:
+        return self._now
+
+    def call_later(self, delay: float, callback: Callable[[], None]) -> SimTimer:
+        when = self._now + max(0.0, float(delay))
+        timer = SimTimer(when)
+        self._seq += 1
+        heapq.heappush(self._heap, (when, self._seq, timer, callback))
+        return timer
+
+    def subscribe(self, endpoint: str, topic: str, handler: Handler) -> None:
+        self._subs.setdefault(topic, {}).setdefault(node_of(endpoint), {})[endpoint] = handler
+        self._by_endpoint.setdefault(endpoint, set()).add(topic)
+
+    def unsubscribe(self, endpoint: str) -> None:
+        node = node_of(endpoint)
+        for topic in self._by_endpoint.pop(endpoint, set()):
+            by_node = self._subs.get(topic, {})
+            eps = by_node.get(node)
+            if eps is not None:
+                eps.pop(endpoint, None)
+                if not eps:
+                    del by_node[node]
+
+    def publish(self, msg: Message) -> None:
+        self._msg_seq += 1
+        msg = replace(msg, msg_id=f"m{self._msg_seq}", sent_at=self._now)
+        src = node_of(msg.sender)
+        if src in self._down:
+            return
+        by_node = self._subs.get(msg.topic)
+        if not by_node:
+            return
+        if msg.receiver is None:
+            targets = list(by_node)
+        else:
+            targets = [node_of(msg.receiver)] if node_of(msg.receiver) in by_node else []
+        for node in targets:
+            if node == src:
+                self.stats.local += 1
+                self._schedule_delivery(0.0, node, msg)
+                continue
+            self.stats.sent += 1
+            net = self.network
+            if net.drop > 0.0 and self.rng.random() < net.drop:
+                self.stats.dropped += 1
+                continue
+            self._schedule_delivery(self._latency(), node, msg)
+            if net.duplicate > 0.0 and self.rng.random() < net.duplicate:
+                self.stats.duplicated += 1
+                self._schedule_delivery(self._latency(), node, msg)
+
+    # ------------------------------------------------------------------ simulation control
+    def _latency(self) -> float:
+        net = self.network
+        return net.delay + (self.rng.uniform(0.0, net.jitter) if net.jitter > 0.0 else 0.0)
+
+    def _schedule_delivery(self, delay: float, node: str, msg: Message) -> None:
+        def deliver() -> None:
+            if node in self._down:
+                return
+            eps = self._subs.get(msg.topic, {}).get(node)
+            if not eps:
+                return
+            self.stats.delivered += 1
+            for endpoint, handler in list(eps.items()):
+                # (the endpoint may have unsubscribed during an earlier handler)
+                if (msg.receiver is None or msg.receiver in (endpoint, node)) and \
+                        eps.get(endpoint) is handler:
+                    handler(msg)
+        self.call_later(delay, deliver)
+
+    def set_node_down(self, node: str, down: bool = True) -> None:
+        """Cut a node off the network (its computer died): nothing in or out."""
+        if down:
+            self._down.add(node)
+        else:
+            self._down.discard(node)
+
+    def pending(self) -> int:
+        return sum(1 for e in self._heap if not e[2].cancelled)
+
+    def step(self) -> bool:
+        """Run the next event; False when none is left."""
+        while self._heap:
+            when, _, timer, cb = heapq.heappop(self._heap)
+            if timer.cancelled:
+                continue
+            self._now = when
+            self.events_run += 1
+            cb()
+            return True
+        return False
+
+    def run(self, until: float | None = None, stop: Callable[[], bool] | None = None,
+            max_events: int | None = None) -> float:
+        """Run events until none is left, the clock would pass `until`, `stop()` is true, or
+        `max_events` ran. Returns the clock."""
+        n = 0
+        heap = self._heap
+        while heap:
+            if stop is not None and stop():
+                break
+            if max_events is not None and n >= max_events:
+                break
+            when, _, timer, cb = heap[0]
+            if timer.cancelled:
+                heapq.heappop(heap)
+                continue
+            if until is not None and when > until:
+                self._now = until
+                break
+            heapq.heappop(heap)
+            self._now = when
+            self.events_run += 1
+            n += 1
+            cb()
+        else:
+            if until is not None and self._now < until:
+                self._now = until
+        return self._now

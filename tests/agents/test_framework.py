@@ -1,0 +1,135 @@
+"""Agents, agencies and backup agents: lifecycle, handlers, timers, takeover."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from bnmrta.agents.framework import Agency, AgencyKind, Agent, AgentState, RobotContext, RobotNode
+from bnmrta.agents.settings import Settings
+from bnmrta.kb import KnowledgeBase
+from bnmrta.rates import mission_tables
+from bnmrta.runtime.base import Message, Performative
+from bnmrta.runtime.sim import SimRuntime
+
+from .conftest import mission
+
+
+class Echo(Agent):
+    name = "echo"
+    agency = AgencyKind.INFORMATION
+    crucial = True
+
+    def setup(self) -> None:
+        self.got: list[Any] = []
+        self.ticks = 0
+        self.on("ping", lambda m: self.got.append(m.content["n"]), [Performative.REQUEST])
+        self.on_local("hello", lambda m: self.got.append(("local", m.sender)))
+        self.every(1.0, self._tick)
+
+    def _tick(self) -> None:
+        self.ticks += 1
+
+
+@pytest.fixture
+def ctx() -> Any:
+    m = mission("ch8_distributed")
+    rt = SimRuntime()
+    events: list[tuple[str, dict[str, Any]]] = []
+    kb = KnowledgeBase(robot_id="R1")
+    c = RobotContext("R1", rt, kb, Settings.from_mission(m, mission_tables(m)),
+                     emit=lambda k, d: events.append((k, d)))
+    c.shared["events"] = events
+    yield c
+    kb.close()
+
+
+def _ping(rt: SimRuntime, n: int, perf: Performative = Performative.REQUEST) -> None:
+    rt.publish(Message(perf, "R2/x", "ping", {"n": n}))
+
+
+def test_lifecycle_handlers_and_timers_only_while_running(ctx: RobotContext) -> None:
+    rt = ctx.runtime
+    assert isinstance(rt, SimRuntime)
+    a = Echo(ctx)
+    assert a.state is AgentState.CREATED
+    _ping(rt, 0)
+    rt.run(until=0.5)
+    a.start()
+    with pytest.raises(RuntimeError):
+        a.start()
+    _ping(rt, 1)
+    _ping(rt, 2, Performative.INFORM)      # filtered by performative
+    rt.run(until=3.5)
+    assert a.got == [1] and a.ticks == 3
+    a.stop()
+    assert a.state is AgentState.STOPPED
+    _ping(rt, 3)
+    rt.run(until=10.0)
+    assert a.got == [1] and a.ticks == 3
+
+
+def test_local_bus_stays_on_the_node(ctx: RobotContext) -> None:
+    rt = ctx.runtime
+    assert isinstance(rt, SimRuntime)
+    a = Echo(ctx)
+    a.start()
+    other = RobotContext("R2", rt, ctx.kb, ctx.settings)
+    b = Echo(other)
+    b.start()
+    sender = Echo(ctx)
+    sender.name = "sender"   # type: ignore[misc]
+    sender.start()
+    sender.local("hello")
+    rt.run(until=0.1)
+    assert a.got == [("local", "R1/sender")] and b.got == []
+
+
+def test_killed_agent_is_silent_and_its_backup_takes_over(ctx: RobotContext) -> None:
+    rt = ctx.runtime
+    assert isinstance(rt, SimRuntime)
+    node = RobotNode(ctx)
+    first = node.add(Echo)
+    node.start()
+    assert AgencyKind.INFORMATION in node.backups
+    rt.run(until=2.0)
+    first.kill()
+    assert first.state is AgentState.DEAD
+    rt.run(until=2.0 + ctx.settings.heartbeat_timeout + 2 * ctx.settings.heartbeat_period)
+    fresh = node.agent("echo")
+    assert fresh is not first and fresh.state is AgentState.RUNNING and fresh.incarnation == 1
+    events = ctx.shared["events"]
+    ((_, data),) = [e for e in events if e[0] == "takeover"]
+    assert data["of"] == "echo" and data["state"] == "dead"
+    assert 2.0 + ctx.settings.heartbeat_timeout <= data["t"] <= 2.0 + \
+        ctx.settings.heartbeat_timeout + ctx.settings.heartbeat_period + 1e-9
+    _ping(rt, 7)
+    rt.run(until=rt.now() + 0.1)
+    assert isinstance(fresh, Echo) and isinstance(first, Echo)
+    assert fresh.got == [7] and first.got == []
+
+
+def test_a_healthy_agent_is_never_taken_over(ctx: RobotContext) -> None:
+    rt = ctx.runtime
+    assert isinstance(rt, SimRuntime)
+    node = RobotNode(ctx)
+    node.add(Echo)
+    node.start()
+    rt.run(until=30.0)
+    assert not [e for e in ctx.shared["events"] if e[0] == "takeover"]
+
+
+def test_agencies_refuse_agents_of_another_agency(ctx: RobotContext) -> None:
+    ag = Agency(AgencyKind.EXECUTION, ctx)
+    with pytest.raises(ValueError, match="information"):
+        ag.add(Echo)
+
+
+def test_crash_stops_every_agent_without_cleanup(ctx: RobotContext) -> None:
+    node = RobotNode(ctx)
+    node.add(Echo)
+    node.start()
+    node.crash()
+    assert all(a.state is AgentState.DEAD for a in node.agents())
+    assert all(b.state is AgentState.DEAD for b in node.backups.values())

@@ -1,0 +1,78 @@
+"""The per-robot knowledge base: WAL, robot and task lists, map, logs, mission records."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from bnmrta.core.domain import Box, Robot, Task
+from bnmrta.kb import KnowledgeBase
+
+
+def _robot() -> Robot:
+    return Robot(id="R1", skills=("driving", "camera"), battery=3.3, position=(0.0, -10.0))
+
+
+def test_file_is_sqlite_in_wal_mode_and_readable_by_another_connection(tmp_path: Path) -> None:
+    import sqlite3
+
+    kb = KnowledgeBase(tmp_path / "R1.sqlite", "R1")
+    assert kb.journal_mode() == "wal"
+    kb.put_robot(_robot())
+    other = sqlite3.connect(tmp_path / "R1.sqlite")
+    assert other.execute("SELECT id FROM robots").fetchall() == [("R1",)]
+    other.close()
+    kb.close()
+
+
+def test_temp_dir_kb_cleans_up() -> None:
+    kb = KnowledgeBase(robot_id="R2")
+    path = kb.path
+    assert path.exists()
+    kb.close()
+    assert not path.exists()
+
+
+def test_robot_list_keeps_state_apart_from_spec(tmp_path: Path) -> None:
+    with KnowledgeBase(tmp_path / "kb.sqlite", "R1") as kb:
+        kb.put_robot(_robot())
+        kb.update_robot("R1", position=(3.0, 4.0), battery=3.1, failed=True,
+                        conditions={"camera": 0.4}, task="T1", set_task=True, seen_at=2.0)
+        rec = kb.robot_record("R1")
+        assert rec.position == (3.0, 4.0) and rec.task == "T1" and rec.seen_at == 2.0
+        r = rec.as_robot()
+        assert r.failed and r.battery == 3.1 and r.skill_condition == {"camera": 0.4}
+        assert rec.spec.position == (0.0, -10.0)
+        kb.update_robot("R1", position=(5.0, 5.0))
+        assert kb.robot_record("R1").task == "T1"      # task is kept unless set_task
+
+
+def test_task_status_only_moves_forward(tmp_path: Path) -> None:
+    with KnowledgeBase(tmp_path / "kb.sqlite") as kb:
+        kb.put_task(Task(id="T1", skills=("driving",), target=(1.0, 1.0)))
+        assert kb.set_task_status("T1", "released", 1.0)
+        assert kb.set_task_status("T1", "completed", 5.0)
+        assert not kb.set_task_status("T1", "released", 6.0)
+        rec = kb.task_record("T1")
+        assert (rec.status, rec.released_at, rec.completed_at) == ("completed", 1.0, 5.0)
+        assert kb.set_task_found("T1", True) and not kb.set_task_found("T1", False)
+        assert kb.task_record("T1").found is True
+
+
+def test_map_adds_only_new_obstacles_and_changes_its_key(tmp_path: Path) -> None:
+    with KnowledgeBase(tmp_path / "kb.sqlite") as kb:
+        box = Box(min=(0.0, 0.0), max=(2.0, 1.0))
+        assert kb.map_key() == ()
+        assert kb.add_obstacles([box], "R1", 1.0) == [box]
+        assert kb.add_obstacles([box], "R2", 2.0) == []
+        assert kb.map_key() == ((0.0, 0.0, 2.0, 1.0),)
+
+
+def test_rates_allocations_and_attempts_round_trip(tmp_path: Path) -> None:
+    with KnowledgeBase(tmp_path / "kb.sqlite") as kb:
+        kb.store_rates("1:R1", 0.1, "R3", ["T1", "T3"], [0.662591, 0.028283])
+        assert kb.rates("1:R1") == {"R3": {"T1": 0.662591, "T3": 0.028283}}
+        kb.store_allocation("1:R1", 0.1, "task release", {"T1": ["R3"]})
+        assert kb.allocations() == [("1:R1", 0.1, "task release", {"T1": ["R3"]})]
+        kb.store_attempt("R3", "T1", 0.1, 7.2, True, {"a": 0, "d": 7.07, "e": 3.2})
+        (a,) = kb.attempts()
+        assert a["success"] and a["evidence"]["d"] == 7.07

@@ -1,0 +1,105 @@
+"""The simulated runtime: event order, timers, the lossy network, determinism."""
+
+from __future__ import annotations
+
+from bnmrta.core.domain import NetworkSpec
+from bnmrta.runtime.base import Message, Performative
+from bnmrta.runtime.sim import SimRuntime
+
+
+def _msg(sender: str, topic: str = "t", receiver: str | None = None, **content: object) -> Message:
+    return Message(Performative.INFORM, sender, topic, dict(content), receiver)
+
+
+def test_timers_run_in_time_order_and_ties_in_schedule_order() -> None:
+    rt = SimRuntime()
+    out: list[tuple[float, str]] = []
+    rt.call_later(2.0, lambda: out.append((rt.now(), "b")))
+    rt.call_later(1.0, lambda: out.append((rt.now(), "a")))
+    rt.call_later(2.0, lambda: out.append((rt.now(), "c")))
+    cancelled = rt.call_later(1.5, lambda: out.append((rt.now(), "x")))
+    cancelled.cancel()
+    assert rt.run() == 2.0
+    assert out == [(1.0, "a"), (2.0, "b"), (2.0, "c")]
+
+
+def test_run_until_stops_the_clock_there() -> None:
+    rt = SimRuntime()
+    hits: list[float] = []
+    rt.call_later(5.0, lambda: hits.append(rt.now()))
+    assert rt.run(until=3.0) == 3.0
+    assert hits == []
+    rt.run()
+    assert hits == [5.0]
+
+
+def test_delivery_by_receiver_endpoint_node_or_everyone() -> None:
+    rt = SimRuntime(NetworkSpec(delay=0.01))
+    got: dict[str, list[str]] = {"A/x": [], "A/y": [], "B/x": []}
+    for ep in got:
+        rt.subscribe(ep, "t", lambda m, ep=ep: got[ep].append(str(m.content["n"])))
+    rt.publish(_msg("C/z", n=1))
+    rt.publish(_msg("C/z", receiver="A", n=2))
+    rt.publish(_msg("C/z", receiver="A/y", n=3))
+    rt.run()
+    assert got == {"A/x": ["1", "2"], "A/y": ["1", "2", "3"], "B/x": ["1"]}
+    rt.unsubscribe("A/x")
+    rt.publish(_msg("C/z", n=4))
+    rt.run()
+    assert got["A/x"] == ["1", "2"] and got["B/x"] == ["1", "4"]
+
+
+def test_network_delay_applies_between_nodes_only() -> None:
+    rt = SimRuntime(NetworkSpec(delay=0.25))
+    at: list[tuple[str, float]] = []
+    rt.subscribe("A/a", "t", lambda m: at.append(("A", rt.now())))
+    rt.subscribe("B/b", "t", lambda m: at.append(("B", rt.now())))
+    rt.publish(_msg("A/other"))
+    rt.run()
+    assert at == [("A", 0.0), ("B", 0.25)]
+
+
+def test_loss_and_duplication_rates_match_the_spec() -> None:
+    rt = SimRuntime(NetworkSpec(delay=0.01, jitter=0.02, drop=0.3, duplicate=0.2), seed=7)
+    got: list[float] = []
+    rt.subscribe("B/b", "t", lambda m: got.append(rt.now() - m.sent_at))
+    for _ in range(4000):
+        rt.publish(_msg("A/a"))
+    rt.run()
+    st = rt.stats
+    assert st.sent == 4000
+    assert abs(st.dropped / 4000 - 0.3) < 0.03
+    assert abs(st.duplicated / (4000 - st.dropped) - 0.2) < 0.03
+    assert len(got) == 4000 - st.dropped + st.duplicated
+    assert min(got) >= 0.01 - 1e-12 and max(got) <= 0.03 + 1e-12
+
+
+def test_same_seed_same_run_other_seed_other_run() -> None:
+    def trace(seed: int) -> list[tuple[float, str]]:
+        rt = SimRuntime(NetworkSpec(delay=0.01, jitter=0.05, drop=0.2, duplicate=0.1), seed=seed)
+        out: list[tuple[float, str]] = []
+        rt.subscribe("B/b", "t", lambda m: out.append((rt.now(), m.msg_id)))
+        for i in range(200):
+            rt.call_later(i * 0.01, lambda: rt.publish(_msg("A/a")))
+        rt.run()
+        return out
+    assert trace(3) == trace(3)
+    assert trace(3) != trace(4)
+
+
+def test_a_node_that_is_down_neither_sends_nor_receives() -> None:
+    rt = SimRuntime()
+    got: list[str] = []
+    rt.subscribe("B/b", "t", lambda m: got.append(m.sender))
+    rt.set_node_down("A")
+    rt.publish(_msg("A/a"))
+    rt.set_node_down("B")
+    rt.publish(_msg("C/c"))
+    rt.run()
+    assert got == []
+
+
+def test_messages_round_trip_through_json() -> None:
+    m = Message(Performative.CFP, "R1/task_allocation", "mrta/cfp", {"tasks": ["T1"]}, None,
+                "P1", "", "m9", 1.5)
+    assert Message.from_json(m.to_json()) == m
