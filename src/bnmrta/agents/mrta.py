@@ -360,7 +360,9 @@ class AuctioneerAgent(Agent):
         merged: dict[str, Any] = {}
         for bid in p["bids"].values():
             merged.update(bid.get("statuses", {}))
-        fuse_statuses(self, merged)
+        if fuse_statuses(self, merged):
+            # completions the auctioneer had missed: its task list may release tasks now
+            self.local("tasks/fuse", {"statuses": merged}, to="task_list")
         offered = [t for t in p["offered"] if self.kb.task_record(t).status == "released"]
         order = self.kb.robot_ids()
         bidders = [r for r in order if r in p["bids"]]
