@@ -1,0 +1,264 @@
+"""Live runtime benchmark: MRTA round latency with N robot processes on loopback.
+
+    python bench/live.py                       # 6, 20, 50 robot processes, peer mesh
+    python bench/live.py --sizes 6 --rounds 50
+    python bench/live.py --topology router     # clients through one zenoh router instead
+
+A round is the auction's message pattern: the auctioneer (this process) publishes a CFP, every
+robot process answers a PROPOSE addressed to it, it publishes the ACCEPT, and every robot acks.
+Reported: the round latency, from the CFP until the last robot has received the award (each
+robot stamps `time.time()` on receipt; the processes share one machine, so one clock), and the
+time until every bid is in. The same bidder loop then runs on the simulated runtime
+(`bnmrta.runtime.sim`, its default network: 5 ms per hop) with the same team, for comparison:
+simulated latency (what the simulation assumes) and the wall time a simulated round costs.
+
+Phase 1: a minimal bidder, not the real agents (their live round comes with `bnmrta launch`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from bnmrta.runtime.base import Message, Performative, Runtime
+from bnmrta.runtime.live import LiveRuntime, TransportConfig
+from bnmrta.runtime.wire import KEY_ENV, generate_team_key, load_team_key
+
+MISSION = "bench"
+AUC = "auc"
+
+
+class Bidder:
+    """Answers every CFP with a bid and acks every award, stamping when it got it."""
+
+    def __init__(self, rt: Runtime, node: str, clock: Callable[[], float]) -> None:
+        self.rt, self.me, self.clock = rt, f"{node}/mrta", clock
+        self.bid = (sum(map(ord, node)) % 97) / 100
+        rt.subscribe(self.me, "cfp", self.on_cfp)
+        rt.subscribe(self.me, "award", self.on_award)
+
+    def on_cfp(self, msg: Message) -> None:
+        self.rt.publish(Message(Performative.PROPOSE, self.me, "bid",
+                                {"round": msg.content["round"], "bid": self.bid},
+                                receiver=msg.sender))
+
+    def on_award(self, msg: Message) -> None:
+        got = self.clock()
+        self.rt.publish(Message(Performative.INFORM, self.me, "ack",
+                                {"round": msg.content["round"], "got": got},
+                                receiver=msg.sender))
+
+
+@dataclass
+class Round:
+    start: float
+    bids: dict[str, float] = field(default_factory=dict)
+    acks: dict[str, float] = field(default_factory=dict)
+    bids_in: float | None = None
+    complete: bool = False
+
+
+class Auctioneer:
+    """Runs `rounds` rounds one after the other; a round that stalls times out after 5 s."""
+
+    def __init__(self, rt: Runtime, n: int, rounds: int, clock: Callable[[], float],
+                 gap: float = 0.02, timeout: float = 5.0) -> None:
+        self.rt, self.n, self.rounds, self.clock = rt, n, rounds, clock
+        self.gap, self.timeout = gap, timeout
+        self.me = f"{AUC}/mrta"
+        self.done = threading.Event()
+        self.results: list[Round] = []
+        self._timer: Any = None
+        rt.subscribe(self.me, "bid", self.on_bid)
+        rt.subscribe(self.me, "ack", self.on_ack)
+
+    def begin(self) -> None:
+        self._next()
+
+    def _next(self) -> None:
+        if len(self.results) >= self.rounds:
+            self.done.set()
+            return
+        r = len(self.results)
+        self.results.append(Round(start=self.clock()))
+        self.rt.publish(Message(Performative.CFP, self.me, "cfp", {"round": r, "task": "T"}))
+        self._timer = self.rt.call_later(self.timeout, lambda: self._finish(r))
+
+    def _finish(self, r: int) -> None:
+        if r == len(self.results) - 1:
+            if self._timer is not None:
+                self._timer.cancel()
+            self.rt.call_later(self.gap, self._next)
+
+    def on_bid(self, msg: Message) -> None:
+        r = msg.content["round"]
+        cur = self.results[r]
+        cur.bids[msg.sender] = msg.content["bid"]
+        if len(cur.bids) == self.n and cur.bids_in is None:
+            cur.bids_in = self.clock() - cur.start
+            winner = max(sorted(cur.bids), key=lambda s: cur.bids[s])
+            self.rt.publish(Message(Performative.ACCEPT, self.me, "award",
+                                    {"round": r, "winner": winner}))
+
+    def on_ack(self, msg: Message) -> None:
+        r = msg.content["round"]
+        cur = self.results[r]
+        cur.acks[msg.sender] = msg.content["got"]
+        if len(cur.acks) == self.n and not cur.complete:
+            cur.complete = True
+            self._finish(r)
+
+    def latencies(self, warmup: int) -> tuple[list[float], list[float], int]:
+        """(round latencies, bids-in times) in ms of the complete rounds after warm-up."""
+        lat, bids, lost = [], [], 0
+        for res in self.results[warmup:]:
+            if not res.complete or res.bids_in is None:
+                lost += 1
+                continue
+            lat.append((max(res.acks.values()) - res.start) * 1000)
+            bids.append(res.bids_in * 1000)
+        return lat, bids, lost
+
+
+# --- child process ----------------------------------------------------------------------------
+
+
+def run_bidder(node: str, connect: str, mode: str, lifetime: float) -> None:
+    rt = LiveRuntime(MISSION, node, load_team_key(), epoch=0.0, transport=TransportConfig(
+        connect=[connect], mode="client" if mode == "router" else "peer"))
+    Bidder(rt, node, time.time)
+    rt.start()
+    signal.signal(signal.SIGTERM, lambda *_: rt.stop())
+    rt.wait(lifetime)
+    rt.close(timeout=2.0)
+    os._exit(0)
+
+
+# --- driver -----------------------------------------------------------------------------------
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def pct(xs: list[float], q: float) -> float:
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, round(q * (len(xs) - 1)))] if xs else float("nan")
+
+
+def live_rounds(n: int, rounds: int, warmup: int, topology: str) -> dict[str, Any]:
+    """Start n bidder processes and the auctioneer here; run the rounds; kill everything."""
+    port = free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    key = generate_team_key()
+    env = dict(os.environ, **{KEY_ENV: key})
+    router = None
+    if topology == "router":
+        import zenoh
+
+        cfg = TransportConfig(listen=[ep], mode="peer").to_zenoh()
+        cfg.insert_json5("mode", '"router"')
+        router = zenoh.open(cfg)
+        auc_transport = TransportConfig(connect=[ep], mode="client")
+    else:
+        auc_transport = TransportConfig(listen=[ep])
+    rt = LiveRuntime(MISSION, AUC, key.encode(), epoch=0.0, transport=auc_transport)
+    auc = Auctioneer(rt, n, rounds + warmup, time.time)
+    procs: list[subprocess.Popen[bytes]] = []
+    t0 = time.monotonic()
+    try:
+        rt.start()
+        for i in range(n):
+            procs.append(subprocess.Popen(
+                [sys.executable, __file__, "--bidder", f"R{i + 1}", "--connect", ep,
+                 "--topology", topology], env=env, stdin=subprocess.DEVNULL,
+                start_new_session=True))
+        deadline = time.monotonic() + 60 + 2 * n
+        while len(rt.alive_nodes()) < n + 1:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"only {len(rt.alive_nodes()) - 1} of {n} robots joined")
+            time.sleep(0.05)
+        joined = time.monotonic() - t0
+        time.sleep(1.0 + n / 20)  # subscriptions and the gossip mesh settle
+        rt.call_soon(auc.begin)
+        if not auc.done.wait(30 + (rounds + warmup) * 2.0):
+            raise TimeoutError("rounds did not finish")
+        lat, bids, lost = rt.run_sync(lambda: auc.latencies(warmup))
+        peers = rt.peers()
+    finally:
+        for p in procs:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGKILL)
+        for p in procs:
+            p.wait(timeout=10)
+        rt.close()
+        if router is not None:
+            router.close()  # type: ignore[no-untyped-call]
+    return {"n": n, "joined_s": joined, "lat": lat, "bids": bids, "lost": lost, "peers": peers}
+
+
+def sim_rounds(n: int, rounds: int, warmup: int) -> dict[str, Any]:
+    """The same team and loop on the simulated runtime."""
+    from bnmrta.runtime.sim import SimRuntime
+
+    rt = SimRuntime()
+    for i in range(n):
+        Bidder(rt, f"R{i + 1}", rt.now)
+    auc = Auctioneer(rt, n, rounds + warmup, rt.now)
+    rt.call_later(0.0, auc.begin)
+    w0 = time.perf_counter()
+    rt.run(stop=auc.done.is_set, until=1e6)
+    wall = (time.perf_counter() - w0) / (rounds + warmup) * 1000
+    lat, bids, lost = auc.latencies(warmup)
+    return {"n": n, "lat": lat, "bids": bids, "lost": lost, "wall_ms_per_round": wall}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--sizes", default="6,20,50")
+    p.add_argument("--rounds", type=int, default=40)
+    p.add_argument("--warmup", type=int, default=5)
+    p.add_argument("--topology", choices=["mesh", "router"], default="mesh")
+    p.add_argument("--json", help="also write the raw numbers here")
+    p.add_argument("--bidder", help=argparse.SUPPRESS)
+    p.add_argument("--connect", help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.bidder:
+        run_bidder(args.bidder, args.connect, args.topology, lifetime=600.0)
+        return
+    out = []
+    print(f"topology {args.topology}, {args.rounds} rounds after {args.warmup} warm-up rounds")
+    print("| robots | live round median | p90 | max | bids in (median) | lost | joined in "
+          "| sim round (simulated) | sim wall per round |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for n in [int(x) for x in args.sizes.split(",")]:
+        live = live_rounds(n, args.rounds, args.warmup, args.topology)
+        sim = sim_rounds(n, args.rounds, args.warmup)
+        out.append({"live": live, "sim": sim})
+        lat = live["lat"]
+        print(f"| {n} | {statistics.median(lat):.1f} ms | {pct(lat, 0.9):.1f} ms "
+              f"| {max(lat):.1f} ms | {statistics.median(live['bids']):.1f} ms "
+              f"| {live['lost']} | {live['joined_s']:.1f} s "
+              f"| {statistics.median(sim['lat']):.1f} ms | {sim['wall_ms_per_round']:.2f} ms |",
+              flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(out, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
