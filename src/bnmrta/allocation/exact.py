@@ -67,6 +67,8 @@ MAX_WEIGHTED_OBJECTIVE = 2**31
 MAX_VALUE_UNITS = 2**50
 #: Certification rounds before giving up (each either proves or strictly improves).
 MAX_ROUNDS = 50
+#: Candidates per task in the first, sparse exchange graph of `certify_teams`.
+SPARSE_CANDIDATES = 16
 
 
 class _Deadline:
@@ -145,6 +147,38 @@ class TeamCertificate:
     unique: bool = True
 
 
+def _potentials(problem: AllocationProblem, teams: Teams, count_tasks: list[int],
+                cands: dict[int, NDArray[np.int64]], wts: dict[int, NDArray[np.int64]],
+                keep: dict[int, NDArray[np.bool_]], pool: NDArray[np.int64],
+                node: NDArray[np.int64]) -> NDArray[np.int64]:
+    """u = minus the shortest distances from a source joined to every robot by length 0."""
+    n = len(pool)
+    src: list[NDArray[np.int64]] = []
+    dst: list[NDArray[np.int64]] = []
+    lens: list[NDArray[np.int64]] = []
+    for t in count_tasks:
+        cand, w_c = cands[t][keep[t]], wts[t][keep[t]]
+        for a in teams[t]:
+            other = cand != a
+            src.append(np.full(int(other.sum()), node[a], dtype=np.int64))
+            dst.append(node[cand[other]])
+            lens.append(problem.weight(a, t) - w_c[other])
+    s = np.concatenate([*src, np.full(n, n, dtype=np.int64)])
+    d = np.concatenate([*dst, np.arange(n, dtype=np.int64)])
+    ln = np.concatenate([*lens, np.zeros(n, dtype=np.int64)])
+    order = np.lexsort((d, s))
+    s, d, ln = s[order], d[order], ln[order]
+    indptr = np.searchsorted(s, np.arange(n + 2)).astype(np.int64)
+    graph = sparse.csr_matrix((ln.astype(np.float64), d, indptr), shape=(n + 1, n + 1))
+    try:
+        dist = bellman_ford(graph, directed=True, indices=n)
+    except NegativeCycleError:
+        raise RuntimeError("internal error: teams are not optimal for their task set") from None
+    u = np.zeros(problem.n_robots, dtype=np.int64)
+    u[pool] = np.rint(-dist[:n]).astype(np.int64)
+    return u
+
+
 def certify_teams(problem: AllocationProblem, teams: Teams) -> TeamCertificate:
     """Prove in integers that no other teams for the same tasks have a larger Eq. 6.8.
 
@@ -171,45 +205,48 @@ def certify_teams(problem: AllocationProblem, teams: Teams) -> TeamCertificate:
     holds = np.zeros(n_r, dtype=np.bool_)
     cands: dict[int, NDArray[np.int64]] = {}
     wts: dict[int, NDArray[np.int64]] = {}
-    src: list[NDArray[np.int64]] = []
-    dst: list[NDArray[np.int64]] = []
-    lens: list[NDArray[np.int64]] = []
     for t in count_tasks:
         cand = pool[problem.eligible[pool, t]]
-        w_c = problem.q[cand, t].astype(np.int64) * (problem.lcm // problem.team_size[t])
-        cands[t], wts[t] = cand, w_c
-        for a in teams[t]:
-            holds[a] = True
-            keep = cand != a
-            src.append(np.full(int(keep.sum()), node[a], dtype=np.int64))
-            dst.append(node[cand[keep]])
-            lens.append(problem.weight(a, t) - w_c[keep])
-    s = np.concatenate([*src, np.full(n, n, dtype=np.int64)])
-    d = np.concatenate([*dst, np.arange(n, dtype=np.int64)])
-    ln = np.concatenate([*lens, np.zeros(n, dtype=np.int64)])
-    order = np.lexsort((d, s))
-    s, d, ln = s[order], d[order], ln[order]
-    indptr = np.searchsorted(s, np.arange(n + 2)).astype(np.int64)
-    graph = sparse.csr_matrix((ln.astype(np.float64), d, indptr), shape=(n + 1, n + 1))
-    try:
-        dist = bellman_ford(graph, directed=True, indices=n)
-    except NegativeCycleError:
-        raise RuntimeError("internal error: teams are not optimal for their task set") from None
+        cands[t] = cand
+        wts[t] = problem.q[cand, t].astype(np.int64) * (problem.lcm // problem.team_size[t])
+        holds[list(teams[t])] = True
+    # Shortest paths on a sparse exchange graph first (each task's best few candidates), then
+    # the exact check on every pair; violated pairs join the graph and the paths are redone.
+    # Any potentials that pass the check are a certificate, however they were found.
+    keep: dict[int, NDArray[np.bool_]] = {}
+    for t in count_tasks:
+        k = keep[t] = np.zeros(len(cands[t]), dtype=np.bool_)
+        if len(k) > SPARSE_CANDIDATES:
+            k[np.argpartition(-wts[t], SPARSE_CANDIDATES)[:SPARSE_CANDIDATES]] = True
+        else:
+            k[:] = True
+        k |= np.isin(cands[t], teams[t])  # co-holders' 2-cycles make v_t consistent
     u = np.zeros(n_r, dtype=np.int64)
-    u[pool] = np.rint(-dist[:n]).astype(np.int64)
-    # The certificate, checked exactly in integers: dual feasibility and complementary slackness.
-    if (u[pool] < 0).any() or (u[pool[~holds[pool]]] != 0).any():
-        raise RuntimeError("internal error: team certificate failed (robot potentials)")
+    v: dict[int, int] = {}
+    for _ in range(MAX_ROUNDS):
+        u = _potentials(problem, teams, count_tasks, cands, wts, keep, pool, node)
+        if (u[pool] < 0).any() or (u[pool[~holds[pool]]] != 0).any():
+            raise RuntimeError("internal error: team certificate failed (robot potentials)")
+        violated = False
+        for t in count_tasks:
+            vals = {problem.weight(a, t) - int(u[a]) for a in teams[t]}
+            if len(vals) != 1:
+                raise RuntimeError("internal error: team certificate failed (task potential)")
+            v[t] = vals.pop()
+            bad = u[cands[t]] + v[t] - wts[t] < 0
+            if bad.any():
+                if keep[t][bad].all():
+                    raise RuntimeError("internal error: team certificate failed (duals)")
+                keep[t] |= bad
+                violated = True
+        if not violated:
+            break
+    else:
+        raise RuntimeError("internal error: team certificate did not converge")
     ts: list[NDArray[np.int64]] = []
     td: list[NDArray[np.int64]] = []
     for t in count_tasks:
-        vals = {problem.weight(a, t) - int(u[a]) for a in teams[t]}
-        if len(vals) != 1:
-            raise RuntimeError("internal error: team certificate failed (task potential)")
-        v_t = vals.pop()
-        slack = u[cands[t]] + v_t - wts[t]
-        if (slack < 0).any():
-            raise RuntimeError("internal error: team certificate failed (dual feasibility)")
+        slack = u[cands[t]] + v[t] - wts[t]
         tight = cands[t][(slack == 0) & ~np.isin(cands[t], teams[t])]
         for a in teams[t]:
             ts.append(np.full(len(tight), node[a], dtype=np.int64))
@@ -316,7 +353,9 @@ class _Model:
         integrality = np.ones(self.n)
         if not binary_x:
             integrality[: self.nx] = 0
-        options: dict[str, object] = {"mip_rel_gap": 0.0, "presolve": True}
+        # HiGHS's presolve costs more than it saves on these assignment-shaped models (measured:
+        # 2-10x slower infeasibility proofs at 100 x 100).
+        options: dict[str, object] = {"mip_rel_gap": 0.0, "presolve": False}
         rem = deadline.remaining()
         if rem is not None:
             options["time_limit"] = rem
