@@ -323,3 +323,11 @@ def check_invariants(mission: Mission, processes: Sequence[MrtaProcess],
         if len(times) > 1:
             out.append(f"task {t} completed {len(times)} times")
     return out
+
+
+def run_command(scenario_path: str | Path, report_dir: str | Path | None = None,
+                seed: int | None = None) -> int:
+    """`bnmrta run`: see `bnmrta.report.cli.run_command`."""
+    from bnmrta.report.cli import run_command as _run
+
+    return _run(scenario_path, report_dir, seed)

@@ -23,10 +23,8 @@ elected (bully algorithm on the robot order) and re-elected when it falls silent
 
 from __future__ import annotations
 
-import importlib
 import time
-from collections.abc import Callable
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
@@ -41,38 +39,22 @@ from bnmrta.agents.information import (
     fuse_statuses,
     send_via_exchange,
 )
+from bnmrta.allocation import SOLVERS, AllocationProblem
 from bnmrta.core.domain import Mission, Robot, Task
 from bnmrta.runtime.base import Message, Performative
 
 BEAT, ELECTION, ALIVE, ANNOUNCE, RELAY = ("coord/beat", "coord/election", "coord/alive",
                                           "coord/announce", "mrta/relay")
 
-Solver = Callable[[Any], Any]
-
-
-def exact_solver() -> Solver:
-    """The exact allocator of `bnmrta.allocation` (brute force until it is available)."""
-    mod = importlib.import_module("bnmrta.allocation")
-    solvers = getattr(mod, "SOLVERS", None)
-    if isinstance(solvers, dict) and "exact" in solvers:
-        return cast(Solver, solvers["exact"])
-    brute = importlib.import_module("bnmrta.allocation.brute")
-    return cast(Solver, brute.solve)
-
-
 def allocate(mission: Mission, robots: list[Robot], tasks: list[Task],
              rates: np.ndarray[Any, Any]) -> tuple[dict[str, list[str]], dict[str, Any]]:
-    """Rules I-VI on a rate table; returns the assignments and what the solver said."""
-    problem_mod = importlib.import_module("bnmrta.allocation.problem")
+    """Rules I-VI on a rate table with the exact allocator; the assignments and its report."""
     m = mission.model_copy(update={"robots": tuple(robots)})
-    problem = problem_mod.AllocationProblem.from_mission(m, tasks, rates,
-                                                         [r.id for r in robots])
+    problem = AllocationProblem.from_mission(m, tasks, rates, [r.id for r in robots])
     t0 = time.perf_counter()
-    result = exact_solver()(problem)
-    info = {"solver": str(getattr(result, "solver", "exact")),
-            "optimal": bool(getattr(result, "optimal", True)),
-            "objective": float(getattr(result, "objective", 0.0)),
-            "seconds": time.perf_counter() - t0}
+    result = SOLVERS["exact"](problem)
+    info = {"solver": result.solver, "optimal": result.optimal,
+            "objective": result.objective, "seconds": time.perf_counter() - t0}
     return {t: list(rs) for t, rs in result.assignments.items()}, info
 
 
