@@ -31,7 +31,7 @@ def test_run_writes_the_report_and_the_training_records(tmp_path: Path) -> None:
     events = json.loads((rep / "timeline.json").read_text())
     assert [e["task"] for e in events if e["kind"] == "task_completed"] == [
         "T1", "T2", "T4", "T3", "T5", "T6"]
-    rows = list(csv.DictReader(open(rep / "timeline.csv")))
+    rows = list(csv.DictReader(io.StringIO((rep / "timeline.csv").read_text())))
     assert len(rows) == len(events) and rows[0]["kind"]
     procs = json.loads((rep / "processes.json").read_text())
     assert procs[0]["assignments"] == {"T1": ["R3"], "T3": ["R6"]}
