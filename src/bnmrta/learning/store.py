@@ -1,0 +1,184 @@
+"""The knowledge base's record store: one SQLite file, table ``records``.
+
+Every mission bnmrta runs appends its records here (the mission runner of a later issue), and
+`bnmrta train` reads them back. The file is in WAL mode so readers never block the writer, and
+each `append_records` call is one transaction: a batch is stored whole or not at all.
+
+Schema (version 1, kept in ``PRAGMA user_version``)::
+
+    records(id INTEGER PRIMARY KEY, task TEXT NOT NULL, a INTEGER, b TEXT, c INTEGER, d REAL,
+            e REAL, h INTEGER, skills TEXT NOT NULL, source TEXT, recorded_at TEXT NOT NULL)
+
+``c`` and ``h`` are 1 (Yes) / 0 (No) / NULL (unknown); ``skills`` is a JSON object mapping each
+skill to 1, 0 or null; ``source`` names where the records came from (a mission, a file).
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from bnmrta.errors import InputError
+from bnmrta.learning.records import (
+    Record,
+    is_appendix_a_layout,
+    read_appendix_a,
+    read_records_csv,
+)
+
+SCHEMA_VERSION = 1
+SQLITE_MAGIC = b"SQLite format 3\x00"
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS records (
+    id          INTEGER PRIMARY KEY AUTOINCREMENT,
+    task        TEXT    NOT NULL,
+    a           INTEGER CHECK (a IS NULL OR a >= 0),
+    b           TEXT    CHECK (b IS NULL OR b IN ('ST', 'MT')),
+    c           INTEGER CHECK (c IS NULL OR c IN (0, 1)),
+    d           REAL    CHECK (d IS NULL OR d >= 0),
+    e           REAL    CHECK (e IS NULL OR e > 0),
+    h           INTEGER CHECK (h IS NULL OR h IN (0, 1)),
+    skills      TEXT    NOT NULL DEFAULT '{}',
+    source      TEXT,
+    recorded_at TEXT    NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
+);
+CREATE INDEX IF NOT EXISTS records_task ON records(task);
+"""
+
+
+def is_knowledge_base(path: str | Path) -> bool:
+    """Whether the file is an SQLite database (checked by its header, not its name)."""
+    try:
+        with open(path, "rb") as f:
+            return f.read(len(SQLITE_MAGIC)) == SQLITE_MAGIC
+    except OSError:
+        return False
+
+
+@contextmanager
+def _connect(path: Path, *, create: bool) -> Iterator[sqlite3.Connection]:
+    if not create and not path.exists():
+        raise InputError(str(path), None, "no such file")
+    if not create and not is_knowledge_base(path):
+        raise InputError(str(path), None, "not an SQLite knowledge base")
+    try:
+        conn = sqlite3.connect(path, timeout=30.0, isolation_level=None)
+    except sqlite3.Error as e:
+        raise InputError(str(path), None, f"cannot open the knowledge base: {e}") from None
+    try:
+        yield conn
+    except sqlite3.DatabaseError as e:
+        raise InputError(str(path), None, f"knowledge base error: {e}") from None
+    finally:
+        conn.close()
+
+
+def _ensure_schema(conn: sqlite3.Connection) -> None:
+    conn.execute("PRAGMA journal_mode=WAL")
+    version = conn.execute("PRAGMA user_version").fetchone()[0]
+    if version > SCHEMA_VERSION:
+        raise sqlite3.DatabaseError(f"records schema version {version} is newer than this "
+                                    f"bnmrta's ({SCHEMA_VERSION})")
+    conn.executescript(_SCHEMA)
+    if version < SCHEMA_VERSION:
+        conn.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
+
+
+def _flag(v: bool | None) -> int | None:
+    return None if v is None else int(v)
+
+
+def _row(r: Record, source: str | None) -> tuple[Any, ...]:
+    skills = json.dumps({s: _flag(v) for s, v in r.skills.items()}, separators=(",", ":"))
+    return (r.task, r.a, r.b, _flag(r.c), r.d, r.e, _flag(r.h), skills, source)
+
+
+def append_records(db_path: str | Path, records: Iterable[Record],
+                   source: str | None = None) -> int:
+    """Append records in one transaction (all or none); creates the file. Returns the count."""
+    p = Path(db_path)
+    rows = [_row(r, source) for r in records]
+    p.parent.mkdir(parents=True, exist_ok=True)
+    with _connect(p, create=True) as conn:
+        _ensure_schema(conn)
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            conn.executemany("INSERT INTO records (task, a, b, c, d, e, h, skills, source) "
+                             "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", rows)
+        except BaseException:
+            conn.execute("ROLLBACK")
+            raise
+        conn.execute("COMMIT")
+    return len(rows)
+
+
+def _bool(v: Any, what: str) -> bool | None:
+    if v is None:
+        return None
+    if v in (0, 1):
+        return bool(v)
+    raise ValueError(f"{what} must be 0, 1 or NULL, not {v!r}")
+
+
+def read_records(db_path: str | Path, task: str | None = None) -> list[Record]:
+    """All records (of one task, when given), in the order they were appended."""
+    p = Path(db_path)
+    with _connect(p, create=False) as conn:
+        has = conn.execute("SELECT name FROM sqlite_master WHERE type='table' AND "
+                           "name='records'").fetchone()
+        if has is None:
+            raise InputError(str(p), None, "the knowledge base has no records table")
+        sql = "SELECT id, task, a, b, c, d, e, h, skills FROM records"
+        args: tuple[Any, ...] = ()
+        if task is not None:
+            sql += " WHERE task = ?"
+            args = (task,)
+        rows = conn.execute(sql + " ORDER BY id", args).fetchall()
+    out: list[Record] = []
+    for rid, t, a, b, c, d, e, h, skills in rows:
+        try:
+            sk = json.loads(skills)
+            if not isinstance(sk, dict):
+                raise ValueError("skills must be a JSON object")
+            out.append(Record(task=t, a=a, b=b, c=_bool(c, "c"),
+                              d=None if d is None else float(d),
+                              e=None if e is None else float(e), h=_bool(h, "h"),
+                              skills={str(s): _bool(v, f"skill {s!r}") for s, v in sk.items()}))
+        except (ValueError, TypeError) as err:
+            raise InputError(str(p), f"records row id {rid}", str(err)) from None
+    return out
+
+
+def count_records(db_path: str | Path) -> int:
+    """How many records the knowledge base holds."""
+    p = Path(db_path)
+    with _connect(p, create=False) as conn:
+        return int(conn.execute("SELECT COUNT(*) FROM records").fetchone()[0])
+
+
+def import_records_csv(db_path: str | Path, csv_path: str | Path) -> int:
+    """Import a records file: the file is validated whole first, so a bad file imports nothing."""
+    records = load_records(csv_path)
+    return append_records(db_path, records, source=Path(csv_path).name)
+
+
+def load_records(path: str | Path) -> list[Record]:
+    """Records from a knowledge base, a records CSV, or a CSV in the Appendix A layout.
+
+    The name ``appendix-A`` (when no such file exists) is the shipped Appendix A.
+    """
+    p = Path(path)
+    if not p.exists():
+        if str(path) == "appendix-A":
+            return read_appendix_a()
+        raise InputError(str(p), None, "no such file")
+    if is_knowledge_base(p):
+        return read_records(p)
+    if is_appendix_a_layout(p):
+        return read_appendix_a(p)
+    return read_records_csv(p)

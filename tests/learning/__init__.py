@@ -1,0 +1,1 @@
+"""Learning the tables from records: formats, store, augmentation, EM and its reproduction."""
