@@ -83,9 +83,11 @@ class RobotRecord:
 
 
 class KnowledgeBase:
-    """One robot's SQLite knowledge base. `path` None puts the file in a fresh temp dir."""
+    """One robot's SQLite knowledge base. `path` None puts the file in a fresh temp dir;
+    `durable=False` (simulation) skips syncing the WAL to disk."""
 
-    def __init__(self, path: str | Path | None = None, robot_id: str = "") -> None:
+    def __init__(self, path: str | Path | None = None, robot_id: str = "", *,
+                 durable: bool = True) -> None:
         self._tmp: tempfile.TemporaryDirectory[str] | None = None
         if path is None:
             self._tmp = tempfile.TemporaryDirectory(prefix="bnmrta-kb-")
@@ -96,10 +98,14 @@ class KnowledgeBase:
         self.db = sqlite3.connect(str(self.path), isolation_level=None,
                                   check_same_thread=False)
         self.db.execute("PRAGMA journal_mode=WAL")
-        self.db.execute("PRAGMA synchronous=NORMAL")
+        # a simulated robot's KB need not survive a power cut; a real robot's should
+        self.db.execute(f"PRAGMA synchronous={'NORMAL' if durable else 'OFF'}")
         self.db.executescript(SCHEMA)
         self._map_version = 0
         self._obstacles: list[Box] | None = None
+        # specs never change once stored: parse each JSON text once
+        self._task_specs: dict[str, Task] = {}
+        self._robot_specs: dict[str, Robot] = {}
         if robot_id:
             self.set_meta("robot_id", robot_id)
 
@@ -172,7 +178,7 @@ class KnowledgeBase:
             "WHERE id = ?", (rid,)).fetchone()
         if row is None:
             raise KeyError(rid)
-        return _robot_record(row)
+        return self._robot_record(row)
 
     def robot(self, rid: str) -> Robot:
         return self.robot_record(rid).as_robot()
@@ -181,7 +187,7 @@ class KnowledgeBase:
         rows = self.db.execute(
             "SELECT spec, x, y, battery, failed, conditions, task, seen_at FROM robots "
             "ORDER BY ord").fetchall()
-        return [_robot_record(r) for r in rows]
+        return [self._robot_record(r) for r in rows]
 
     def robot_ids(self) -> list[str]:
         return [r[0] for r in self.db.execute("SELECT id FROM robots ORDER BY ord")]
@@ -201,7 +207,7 @@ class KnowledgeBase:
             sts = (status,) if isinstance(status, str) else tuple(status)
             q += f" WHERE status IN ({', '.join('?' * len(sts))})"
             args = sts
-        return [_task_record(r) for r in self.db.execute(q + " ORDER BY ord", args)]
+        return [self._task_record(r) for r in self.db.execute(q + " ORDER BY ord", args)]
 
     def task_record(self, tid: str) -> TaskRecord:
         row = self.db.execute(
@@ -209,7 +215,30 @@ class KnowledgeBase:
             "WHERE id = ?", (tid,)).fetchone()
         if row is None:
             raise KeyError(tid)
-        return _task_record(row)
+        return self._task_record(row)
+
+    def task_states(self) -> dict[str, tuple[str, bool | None]]:
+        """Every task's (status, found) in one query (for fusing task lists)."""
+        return {tid: (st, None if f is None else bool(f)) for tid, st, f in self.db.execute(
+            "SELECT id, status, found FROM tasks ORDER BY ord")}
+
+    def _task_record(self, row: tuple[Any, ...]) -> TaskRecord:
+        spec, status, released_at, completed_at, found, holders = row
+        task = self._task_specs.get(spec)
+        if task is None:
+            task = self._task_specs[spec] = Task.model_validate_json(spec)
+        return TaskRecord(task=task, status=status, released_at=released_at,
+                          completed_at=completed_at, found=None if found is None else bool(found),
+                          holders=tuple(json.loads(holders)))
+
+    def _robot_record(self, row: tuple[Any, ...]) -> RobotRecord:
+        spec, x, y, battery, failed, conditions, task, seen_at = row
+        robot = self._robot_specs.get(spec)
+        if robot is None:
+            robot = self._robot_specs[spec] = Robot.model_validate_json(spec)
+        return RobotRecord(spec=robot, position=(float(x), float(y)), battery=float(battery),
+                           failed=bool(failed), conditions=json.loads(conditions), task=task,
+                           seen_at=seen_at)
 
     def set_task_status(self, tid: str, status: str, t: float) -> bool:
         """Move a task forward (pending -> released -> completed); never back. True if moved."""
@@ -316,17 +345,3 @@ class KnowledgeBase:
                         "success": bool(outcome), "evidence": json.loads(ev)})
         return out
 
-
-def _robot_record(row: tuple[Any, ...]) -> RobotRecord:
-    spec, x, y, battery, failed, conditions, task, seen_at = row
-    return RobotRecord(spec=Robot.model_validate_json(spec), position=(float(x), float(y)),
-                       battery=float(battery), failed=bool(failed),
-                       conditions=json.loads(conditions), task=task, seen_at=seen_at)
-
-
-def _task_record(row: tuple[Any, ...]) -> TaskRecord:
-    spec, status, released_at, completed_at, found, holders = row
-    return TaskRecord(task=Task.model_validate_json(spec), status=status,
-                      released_at=released_at, completed_at=completed_at,
-                      found=None if found is None else bool(found),
-                      holders=tuple(json.loads(holders)))

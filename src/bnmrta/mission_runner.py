@@ -215,7 +215,9 @@ def run_mission(mission: Mission, seed: int | None = None, *,
     monitor = _Monitor(mission, runtime, on_event)
     tmp: tempfile.TemporaryDirectory[str] | None = None
     if kb_dir is None:
-        tmp = tempfile.TemporaryDirectory(prefix="bnmrta-mission-")
+        shm = Path("/dev/shm")   # a simulated fleet's KBs may as well live in memory
+        tmp = tempfile.TemporaryDirectory(prefix="bnmrta-mission-",
+                                          dir=str(shm) if shm.is_dir() else None)
         base = Path(tmp.name)
     else:
         base = Path(kb_dir)
@@ -228,7 +230,7 @@ def run_mission(mission: Mission, seed: int | None = None, *,
             path = base / f"{r.id}.sqlite"
             if path.exists():
                 path.unlink()
-            kb = KnowledgeBase(path, r.id)
+            kb = KnowledgeBase(path, r.id, durable=False)
             seed_kb(kb, mission, r.id)
             kbs[r.id] = kb
             ctx = RobotContext(r.id, runtime, kb, cfg, world.hardware(r.id), monitor.emit, shared)

@@ -359,8 +359,8 @@ class SuccessRateAgent(Agent):
         self.kb.set_meta("bid_costs", {t: (float(c) if math.isfinite(c) else None)
                                        for t, c in zip(tids, travel, strict=True)})
         rec = self.kb.robot_record(self.robot_id)
-        statuses = {r.task.id: [r.status, r.found] for r in self.kb.task_records()
-                    if r.task.id in tids and r.status != "released"}
+        states = self.kb.task_states()
+        statuses = {t: [states[t][0], states[t][1]] for t in tids if states[t][0] != "released"}
         bid = {"robot": self.robot_id, "tasks": tids, "rates": [float(x) for x in rates],
                "robot_state": robot.model_dump(mode="json"), "holding": rec.task,
                "statuses": statuses}

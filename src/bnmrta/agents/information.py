@@ -247,10 +247,12 @@ class TaskListAgent(Agent):
         return out
 
     def _fuse(self, msg: Message) -> None:
+        before = self.kb.task_states()
         completed = fuse_statuses(self, msg.content.get("statuses", {}))
         if completed:
             self.local("tasks/completed", {"tasks": completed})
-        self.evaluate()
+        if msg.content.get("evaluate") or self.kb.task_states() != before:
+            self.evaluate()
 
     def _done(self, msg: Message) -> None:
         tid = str(msg.content["task"])
@@ -269,19 +271,23 @@ class TaskListAgent(Agent):
 
     def evaluate(self) -> None:
         """Release every pending task whose conditions all hold now."""
-        recs = {r.task.id: r for r in self.kb.task_records()}
+        states = self.kb.task_states()
         released = []
-        for rec in recs.values():
-            if rec.status == "pending" and release_ready(rec.task.release, recs, self.now()):
-                self.kb.set_task_status(rec.task.id, "released", self.now())
-                released.append(rec.task.id)
-                recs[rec.task.id] = self.kb.task_record(rec.task.id)
+        mission = self.settings.mission
+        for tid, (status, _) in states.items():
+            if status == "pending" and release_ready(mission.task(tid).release, states,
+                                                     self.now()):
+                self.kb.set_task_status(tid, "released", self.now())
+                states[tid] = ("released", states[tid][1])
+                released.append(tid)
         if released:
             self.local("mrta/trigger", {"reason": "task release", "tasks": released,
                                         "originated": False}, to="selection")
 
 
-def release_ready(conds: tuple[str, ...], recs: dict[str, Any], now: float) -> bool:
+def release_ready(conds: tuple[str, ...], states: dict[str, tuple[str, bool | None]],
+                  now: float) -> bool:
+    """Do all of a task's release conditions hold, given every task's (status, found)?"""
     for c in conds:
         if c == "start":
             continue
@@ -291,12 +297,12 @@ def release_ready(conds: tuple[str, ...], recs: dict[str, Any], now: float) -> b
                 return False
             continue
         kind, _, tid = c.partition(":")
-        rec = recs[tid]
-        if kind == "found" and not (rec.status == "completed" and rec.found):
+        status, found = states[tid]
+        if kind == "found" and not (status == "completed" and found):
             return False
-        if kind == "completed" and rec.status != "completed":
+        if kind == "completed" and status != "completed":
             return False
-        if kind == "released" and rec.status == "pending":
+        if kind == "released" and status == "pending":
             return False
     return True
 
@@ -305,14 +311,14 @@ def fuse_statuses(agent: Agent, statuses: dict[str, Any]) -> list[str]:
     """Merge a received task list into the KB (statuses only move forward); returns the tasks
     that became completed."""
     completed = []
+    known = agent.kb.task_states()
     for tid, (status, found) in statuses.items():
-        try:
-            rec = agent.kb.task_record(tid)
-        except KeyError:
+        if tid not in known:
             continue
-        if found is not None and rec.found is None:
+        cur_status, cur_found = known[tid]
+        if found is not None and cur_found is None:
             agent.kb.set_task_found(tid, bool(found))
-        if TASK_STATUSES.index(status) > TASK_STATUSES.index(rec.status):
+        if TASK_STATUSES.index(status) > TASK_STATUSES.index(cur_status):
             agent.kb.set_task_status(tid, status, agent.now())
             if status == "completed":
                 completed.append(tid)

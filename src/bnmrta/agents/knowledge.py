@@ -8,8 +8,10 @@ on exactly what its own KB holds.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -29,6 +31,8 @@ class GridCache:
         base = mission_grid(mission)
         self.spec: MapSpec = base.spec
         self._grids: dict[tuple[tuple[float, float, float, float], ...], Grid] = {(): base}
+        self._stacks: dict[tuple[int, tuple[Point, ...]], np.ndarray[Any, Any]] = {}
+        self._legs: dict[tuple[int, Point, Point], float] = {}
 
     def grid(self, kb: KnowledgeBase) -> Grid:
         key = kb.map_key()
@@ -38,6 +42,31 @@ class GridCache:
             g.add_obstacles(kb.obstacles())
             self._grids[key] = g
         return g
+
+    def fields(self, grid: Grid, goals: tuple[Point, ...]) -> np.ndarray[Any, Any]:
+        """The distance fields of several goals stacked (goals x nx x ny); inf where a goal is
+        inside an obstacle. Robots bidding on the same tasks share one stack."""
+        key = (id(grid), goals)
+        st = self._stacks.get(key)
+        if st is None:
+            if len(self._stacks) > 8:
+                self._stacks.clear()
+            st = np.full((len(goals), grid.nx, grid.ny), math.inf)
+            for k, goal in enumerate(goals):
+                with contextlib.suppress(PlanningError):   # a goal inside an obstacle
+                    st[k] = grid.distance_field(goal)
+            self._stacks[key] = st
+        return st
+
+    def leg(self, grid: Grid, a: Point, b: Point) -> float:
+        """Path length between two fixed points (a delivery leg), cached."""
+        key = (id(grid), a, b)
+        if key not in self._legs:
+            try:
+                self._legs[key] = grid.distance(a, b)
+            except PlanningError:
+                self._legs[key] = math.inf
+        return self._legs[key]
 
 
 def path_length(grid: Grid, start: Point, goal: Point) -> float:
@@ -74,11 +103,40 @@ def task_cost(mission: Mission, grid: Grid, robot: Robot, task: Task) -> float:
     return d / robot.speed + task.work_time
 
 
+def task_costs(mission: Mission, grids: GridCache, grid: Grid, robot: Robot,
+               tasks: Sequence[Task]) -> FloatArray:
+    """`task_cost` for many tasks at once (the same numbers, vectorised over the tasks)."""
+    if not tasks:
+        return np.zeros(0)
+    stack = grids.fields(grid, tuple((float(t.target[0]), float(t.target[1])) for t in tasks))
+    (x0, y0), (x1, y1) = grid.spec.bounds
+    res = grid.spec.resolution
+    fx = (min(max(robot.position[0], x0), x1) - x0) / res
+    fy = (min(max(robot.position[1], y0), y1) - y0) / res
+    best = np.full(len(tasks), math.inf)
+    for i in {math.floor(fx + 1e-9), math.ceil(fx - 1e-9)}:
+        for j in {math.floor(fy + 1e-9), math.ceil(fy - 1e-9)}:
+            if 0 <= i < grid.nx and 0 <= j < grid.ny and not grid.blocked[i, j]:
+                best = np.minimum(best, stack[:, i, j] + math.hypot(fx - i, fy - j) * res)
+    out = np.empty(len(tasks))
+    fixed = mission.costs.get(robot.id, {})
+    for k, t in enumerate(tasks):
+        if t.id in fixed:
+            out[k] = fixed[t.id]
+            continue
+        d = float(best[k])
+        if t.deliver_to is not None and math.isfinite(d):
+            d += grids.leg(grid, (float(t.target[0]), float(t.target[1])),
+                           (float(t.deliver_to[0]), float(t.deliver_to[1])))
+        out[k] = d / robot.speed + t.work_time
+    return out
+
+
 def own_rates(kb: KnowledgeBase, robot_id: str, tasks: Sequence[Task], mission: Mission,
               tables: TableSet, grids: GridCache) -> tuple[Robot, FloatArray, FloatArray]:
     """The robot's success rate for each task, from what its KB knows now."""
     robot = kb.robot(robot_id)
     grid = grids.grid(kb)
-    travel = np.array([[task_cost(mission, grid, robot, t) for t in tasks]], dtype=np.float64)
+    travel = task_costs(mission, grids, grid, robot, tasks)[None, :]
     rates = success_rate_matrix([robot], list(tasks), tables, travel)[0]
     return robot, rates, travel[0]

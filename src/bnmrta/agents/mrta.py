@@ -237,6 +237,7 @@ class AuctioneerAgent(Agent):
         self.proc: dict[str, Any] | None = None
         self.queue: list[str] = []
         self._starting = False
+        self._last_start = -1e9
         self.on_local("mrta/start", self._start)
         self.on(BID, self._bid, [Performative.PROPOSE])
         self.on(ACK, self._ack, [Performative.AGREE])
@@ -275,7 +276,9 @@ class AuctioneerAgent(Agent):
                 self.queue.append(r)
         if self.proc is None and not self._starting:
             self._starting = True
-            self.after(self.settings.settle, self._begin)
+            wait = max(self.settings.settle,
+                       self._last_start + self.settings.min_interval - self.now())
+            self.after(wait, self._begin)
 
     # ------------------------------------------------------------------ announcement
     def _begin(self) -> None:
@@ -286,6 +289,7 @@ class AuctioneerAgent(Agent):
             self.queue.clear()
             return
         reasons, self.queue = self.queue, []
+        self._last_start = self.now()
         rnd = int(self.kb.get_meta("round_seen", 0)) + 1
         self.kb.set_meta("round_seen", rnd)
         pid = f"{rnd}:{self.robot_id}"
@@ -344,7 +348,7 @@ class AuctioneerAgent(Agent):
             merged.update(bid.get("statuses", {}))
         if fuse_statuses(self, merged):
             # completions the auctioneer had missed: its task list may release tasks now
-            self.local("tasks/fuse", {"statuses": merged}, to="task_list")
+            self.local("tasks/fuse", {"statuses": merged, "evaluate": True}, to="task_list")
         offered = [t for t in p["offered"] if self.kb.task_record(t).status == "released"]
         order = self.kb.robot_ids()
         bidders = [r for r in order if r in p["bids"]]

@@ -35,6 +35,9 @@ class Settings:
     need_timeout: float = 3.0
     need_retries: int = 5
     settle: float = 0.05
+    #: at least this long between the starts of two MRTA processes (triggers meanwhile are
+    #: merged); 0 runs one process per trigger, as the thesis does
+    min_interval: float = 0.0
     coop_period: float = 1.0
     max_replans: int = 5
     order: tuple[str, ...] = field(default=())
