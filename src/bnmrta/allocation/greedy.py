@@ -29,7 +29,7 @@ def solve(problem: AllocationProblem, *, seed: int | None = None,
             if problem.priority[t] == level:
                 team = best_team(problem, t, free)
                 if team is not None:
-                    heap.append((-team_units(problem, t, team) / len(team), t, team))
+                    heap.append((-float(team_units(problem, t, team)), t, team))
         heapq.heapify(heap)
         while heap:
             _, t, team = heapq.heappop(heap)
@@ -39,7 +39,7 @@ def solve(problem: AllocationProblem, *, seed: int | None = None,
                 continue
             fresh = best_team(problem, t, free)
             if fresh is not None:
-                heapq.heappush(heap, (-team_units(problem, t, fresh) / len(fresh), t, fresh))
+                heapq.heappush(heap, (-float(team_units(problem, t, fresh)), t, fresh))
     return make_allocation(problem, teams, solver="greedy", optimal=False,
                            status="heuristic: best free team first, by priority",
                            seconds=clock.elapsed())

@@ -72,7 +72,7 @@ class AllocationProblem:
         if bad.any():
             r, t = (int(i) for i in np.argwhere(bad)[0])
             raise ValueError(f"rate of robot {self.robots[r]} for task {self.tasks[t]} is "
-                             f"{rates[r, t]!r}; success rates must be numbers in [0, 1]")
+                             f"{float(rates[r, t])!r}; success rates must be numbers in [0, 1]")
         rates.setflags(write=False)
         object.__setattr__(self, "rates", rates)
         for name, seq in (("team_size", self.team_size), ("fixed_team", self.fixed_team),
