@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from hypothesis import strategies as st
 
-from bnmrta.allocation import AllocationProblem
+from bnmrta.allocation import SOLVERS, Allocation, AllocationProblem, ga
 from bnmrta.allocation.problem import TeamSpec
 
 THESIS_RATES = Path(__file__).resolve().parent.parent / "fixtures" / "thesis_rates"
@@ -87,3 +87,10 @@ def random_problems(draw: st.DrawFn, *, max_robots: int = 8, max_tasks: int = 6,
     priorities = draw(st.lists(st.integers(0, 2), min_size=n_t, max_size=n_t))
     threshold = draw(st.sampled_from([0.0, 0.05, 0.3]))
     return AllocationProblem.build(robots, tasks, rates, teams, priorities, threshold=threshold)
+
+
+def run_solver(name: str, problem: AllocationProblem, seed: int = 1) -> Allocation:
+    """A solver from the registry; the GA with a short budget to keep the suite light."""
+    if name == "ga":
+        return ga.solve(problem, seed=seed, generations=12)
+    return SOLVERS[name](problem, seed=seed)

@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 
 from bnmrta.allocation import SOLVERS, AllocationProblem, cbba, exact, ga
 
-from .conftest import random_problems
+from .conftest import random_problems, run_solver
 
 BASELINES = ["ga", "greedy", "auction"]
 
@@ -21,11 +21,11 @@ def test_baselines_respect_rules_i_to_iii(problem: AllocationProblem) -> None:
     best = exact.solve(problem)
     names = BASELINES + (["cbba"] if problem.is_single_robot else [])
     for name in names:
-        got = SOLVERS[name](problem, seed=1)
+        got = run_solver(name, problem)
         problem.check(got.teams)
         assert got.key <= best.key
         assert not got.optimal
-        assert SOLVERS[name](problem, seed=1).teams == got.teams
+        assert run_solver(name, problem).teams == got.teams
 
 
 def test_cbba_rejects_mr_tasks() -> None:

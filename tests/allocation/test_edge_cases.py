@@ -7,7 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from bnmrta.allocation import SOLVERS, AllocationProblem, brute, exact
+from bnmrta.allocation import AllocationProblem, brute, exact
+
+from .conftest import run_solver
 
 SOLVER_NAMES = ["exact", "ga", "greedy", "auction"]
 
@@ -15,7 +17,7 @@ SOLVER_NAMES = ["exact", "ga", "greedy", "auction"]
 @pytest.mark.parametrize("solver", SOLVER_NAMES)
 def test_no_robot_above_the_threshold(solver: str) -> None:
     p = AllocationProblem.build(["R1", "R2"], ["T1", "T2"], np.full((2, 2), 0.05))
-    got = SOLVERS[solver](p, seed=0)
+    got = run_solver(solver, p, seed=0)
     assert got.assignments == {}
     assert got.unallocated_tasks == ("T1", "T2")
     assert got.unassigned_robots == ("R1", "R2")
@@ -36,7 +38,7 @@ def test_mr_task_that_cannot_be_staffed() -> None:
                                 [[0.9, 0.5], [0.01, 0.6], [0.02, 0.7]], teams=[2, 1])
     assert p.staffable == (False, True)
     for name in SOLVER_NAMES:
-        got = SOLVERS[name](p, seed=0)
+        got = run_solver(name, p, seed=0)
         assert "T1" in got.unallocated_tasks
     assert exact.solve(p).assignments == {"T2": ("R3",)}
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import pytest
 
-from bnmrta.allocation import SOLVERS, brute, exact
+from bnmrta.allocation import brute, exact
 
-from .conftest import thesis_problem
+from .conftest import run_solver, thesis_problem
 
 EXPECTED: dict[str, dict[str, tuple[str, ...]]] = {
     # Sec. 8.3, centralized
@@ -92,6 +92,6 @@ def test_table_9_3_task_7_needs_all_camera_robots() -> None:
 @pytest.mark.parametrize("table", ["8_6", "8_13", "8_14", "9_5", "9_8"])
 def test_baselines_obey_the_hard_rules_on_the_printed_tables(table: str, solver: str) -> None:
     problem = thesis_problem(table)
-    got = SOLVERS[solver](problem, seed=3)
+    got = run_solver(solver, problem, seed=3)
     problem.check(got.teams)  # Rules I-III
     assert got.key <= exact.solve(problem).key
