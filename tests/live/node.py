@@ -85,13 +85,14 @@ def run_member(args: argparse.Namespace) -> None:
         rt.close(timeout=3.0)
 
 
-def _team_messages() -> list[Message]:
+def _team_messages(args: argparse.Namespace) -> list[Message]:
+    cfp, bid, award = args.topics.split(",")
     return [
-        Message(Performative.CFP, "rogue/mrta", "cfp", {"task": "T-evil"}),
-        Message(Performative.PROPOSE, "rogue/mrta", "bid", {"task": "T1", "bid": 1.0},
-                receiver="obs/mrta"),
-        Message(Performative.ACCEPT, "rogue/mrta", "award",
-                {"task": "T1", "winner": "A/mrta"}),
+        Message(Performative.CFP, "rogue/mrta", cfp, {"task": "T-evil", "tasks": ["T1"]}),
+        Message(Performative.PROPOSE, "rogue/mrta", bid, {"task": "T1", "bid": 1.0},
+                receiver=args.victim),
+        Message(Performative.ACCEPT, "rogue/mrta", award,
+                {"task": "T1", "winner": "A/mrta", "assignments": {"T1": ["R9"]}}),
     ]
 
 
@@ -102,17 +103,20 @@ def run_rogue(args: argparse.Namespace) -> None:
     raw = raw_session(args)
     prefix = f"bnmrta/{args.mission}"
     token = raw.liveliness().declare_token(f"{prefix}/alive/R9/0123456789abcdef/{'0' * 32}")
-    emit(ev="ready", node="rogue")
     deadline = time.monotonic() + args.lifetime
+    while wrong.peers() == 0 and time.monotonic() < deadline:  # someone to inject into
+        time.sleep(0.05)
+    time.sleep(0.3)
+    emit(ev="ready", node="rogue")
     for _ in range(args.count):
         if time.monotonic() > deadline:
             break
-        for msg in _team_messages():
+        for msg in _team_messages(args):
             wrong.publish(msg)
             key = (f"{prefix}/all/{msg.topic}" if msg.receiver is None
                    else f"{prefix}/to/{msg.receiver.split('/')[0]}/{msg.topic}")
             raw.put(key, encode_message(msg))
-        time.sleep(0.1)
+        time.sleep(args.interval)
     emit(ev="done")
     time.sleep(min(1.0, args.lifetime))
     token.undeclare()  # type: ignore[no-untyped-call]
@@ -160,6 +164,9 @@ def main() -> None:
     p.add_argument("--bid", type=float, default=0.5)
     p.add_argument("--count", type=int, default=5)
     p.add_argument("--lifetime", type=float, default=60.0)
+    p.add_argument("--topics", default="cfp,bid,award")
+    p.add_argument("--victim", default="obs/mrta")
+    p.add_argument("--interval", type=float, default=0.1)
     args = p.parse_args()
     logging.basicConfig(level=logging.INFO, stream=sys.stderr,
                         format=f"%(name)s %(levelname)s [{args.node}] %(message)s")

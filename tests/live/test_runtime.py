@@ -83,7 +83,7 @@ def test_addressing_by_endpoint_and_node(pair: tuple[LiveRuntime, LiveRuntime]) 
     assert sorted(got) == [("A/mrta", 0), ("A/mrta", 3), ("B/mrta", 0), ("B/mrta", 1),
                            ("B/plan", 0), ("B/plan", 1), ("B/plan", 2)]
     # Messages to node B travel only to B's key expression: A never declared it.
-    assert not any("/to/B/" in k for k in a._zsubs)
+    assert set(a._zsubs) == {"bnmrta/rt/all/**", "bnmrta/rt/to/A/**"}
 
 
 def test_unsubscribe_stops_delivery(pair: tuple[LiveRuntime, LiveRuntime]) -> None:
@@ -94,7 +94,7 @@ def test_unsubscribe_stops_delivery(pair: tuple[LiveRuntime, LiveRuntime]) -> No
     a.publish(Message(Performative.INFORM, "A/x", "t", {"n": 1}))
     assert until(lambda: got == [1])
     b.unsubscribe("B/x")
-    assert b._zsubs == {}
+    assert b._subs == {}
     a.publish(Message(Performative.INFORM, "A/x", "t", {"n": 2}))
     time.sleep(0.3)
     assert got == [1]
@@ -184,6 +184,22 @@ def test_epoch_is_adopted_from_the_running_team() -> None:
     finally:
         for rt in (lone, b, a):
             rt.close()
+
+
+def test_speed_and_set_clock() -> None:
+    rt = LiveRuntime("sp", "A", KEY, epoch=time.time(), speed=10.0).start()
+    try:
+        fired = threading.Event()
+        t_wall = time.monotonic()
+        rt.call_later(2.0, fired.set)  # 2 mission seconds = 0.2 s of wall time
+        assert fired.wait(3)
+        assert 0.15 < time.monotonic() - t_wall < 1.5
+        rt.set_clock(time.time() + 1.0)  # mission time 0 is one wall second away
+        assert -10.5 < rt.now() < -9.0
+        with pytest.raises(ValueError, match="speed"):
+            rt.set_clock(time.time(), speed=0.0)
+    finally:
+        rt.close()
 
 
 def test_names_must_be_key_expression_chunks() -> None:

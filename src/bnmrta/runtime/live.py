@@ -132,6 +132,12 @@ class _Timer:
         self.cancelled = True
 
 
+def _check_speed(speed: float) -> float:
+    if not (speed > 0 and speed < 1e6):
+        raise ValueError(f"speed {speed!r}: mission seconds per wall second, > 0")
+    return float(speed)
+
+
 def _call_with_timeout(fn: Callable[[], T], timeout: float, what: str) -> T:
     """Run a blocking zenoh call on a helper thread, so a hang becomes a TimeoutError."""
     box: list[T] = []
@@ -158,7 +164,8 @@ class LiveRuntime:
 
     `node` names the process (a robot id, `world`, ...); `key` is the team key. `epoch` is the
     mission start as a Unix time; without it the runtime asks the running team and, if nobody
-    answers within `epoch_timeout`, starts the mission clock itself.
+    answers within `epoch_timeout`, starts the mission clock itself. `speed` > 1 runs mission
+    time faster than the wall clock (tests, demos); every process of a team must use the same.
     """
 
     def __init__(
@@ -172,6 +179,7 @@ class LiveRuntime:
         epoch_timeout: float = 1.0,
         max_age: float = 30.0,
         open_timeout: float = 10.0,
+        speed: float = 1.0,
     ) -> None:
         self.mission = _check_name("mission name", mission)
         self.node = _check_name("node id", node)
@@ -183,8 +191,9 @@ class LiveRuntime:
         self._epoch_timeout = epoch_timeout
         self._open_timeout = open_timeout
         self.epoch = 0.0
+        self.speed = _check_speed(speed)
         self._mono0 = time.monotonic()
-        self._offset = 0.0  # now() = monotonic() - _mono0 + _offset
+        self._offset = 0.0  # now() = (monotonic() - _mono0) * speed + _offset
 
         # The event loop.
         self._cond = threading.Condition()
@@ -195,12 +204,15 @@ class LiveRuntime:
         self._stopping = False
         self._stopped = threading.Event()
         self.handler_errors = 0
+        self.published = 0  # frames sent to the team
+        self.received = 0  # frames from the team that passed verification
 
         # Subscriptions (touched on the loop thread, and by callers before start).
         self._lock = threading.RLock()
         self._subs: dict[str, dict[str, Handler]] = {}  # topic -> endpoint -> handler
         self._msg_seq = itertools.count(1)  # next() is atomic: publish from any thread
         self._zsubs: dict[str, Any] = {}
+        self._nodes: set[str] = set()  # nodes whose addressed messages this process receives
         self._pubs: dict[str, Any] = {}
 
         # Presence: node -> boots alive; endpoints whose initial replay has not run yet.
@@ -220,6 +232,17 @@ class LiveRuntime:
         """The random id of this run of the process (a restart gets a new one)."""
         return self._signer.boot
 
+    def set_clock(self, epoch: float, speed: float | None = None) -> None:
+        """Put mission time 0 at the Unix time `epoch` (and run `speed` mission seconds per
+        wall second). Timers keep their mission times: they fire by the new clock."""
+        with self._cond:
+            if speed is not None:
+                self.speed = _check_speed(speed)
+            self.epoch = float(epoch)
+            self._mono0 = time.monotonic()
+            self._offset = (time.time() - self.epoch) * self.speed
+            self._cond.notify_all()
+
     def start(self) -> LiveRuntime:
         """Open the zenoh session, agree on the epoch, announce liveliness, start the loop."""
         if self._session is not None:
@@ -229,21 +252,21 @@ class LiveRuntime:
             lambda: zenoh.open(cfg), self._open_timeout, "opening the zenoh session"
         )
         s = self._session
-        self.epoch = self._epoch_arg if self._epoch_arg is not None else self._agree_epoch()
-        self._mono0 = time.monotonic()
-        self._offset = time.time() - self.epoch
+        self.set_clock(self._epoch_arg if self._epoch_arg is not None else self._agree_epoch())
         self._queryable = s.declare_queryable(f"{self.prefix}/epoch/{self.node}", self._on_query)
         self._thread = threading.Thread(target=self._run, name=f"bnmrta-loop-{self.node}")
         self._thread.daemon = True
         self._thread.start()
+        # Subscribers before the token: whoever sees us alive can already reach us.
+        with self._lock:
+            self._nodes.add(self.node)
+            self._sync_zsubs()
         self._alive_sub = s.liveliness().declare_subscriber(
             f"{self.prefix}/alive/**", self._on_token_sample, history=True
         )
         token_key = f"{self.prefix}/alive/{self.node}/{self.boot}"
         tag = self._signer.tag(f"{self.mission}/{self.node}/{self.boot}")
         self._token = s.liveliness().declare_token(f"{token_key}/{tag}")
-        with self._lock:
-            self._sync_zsubs()
         log.info("%s: joined mission %s (epoch %.3f, run %s)", self.node, self.mission,
                  self.epoch, self.boot)
         return self
@@ -302,8 +325,8 @@ class LiveRuntime:
     # --- the Runtime protocol ----------------------------------------------------------------
 
     def now(self) -> float:
-        """Seconds since the mission epoch, on this process's monotonic clock."""
-        return time.monotonic() - self._mono0 + self._offset
+        """Mission seconds since the epoch, on this process's monotonic clock."""
+        return (time.monotonic() - self._mono0) * self.speed + self._offset
 
     def publish(self, msg: Message) -> None:
         """Stamp, sign and send `msg`; local subscribers get it through the loop too.
@@ -335,6 +358,7 @@ class LiveRuntime:
                     )
         try:
             pub.put(frame)
+            self.published += 1
         except zenoh.ZError as e:
             log.warning("%s: could not publish on %s: %s", self.node, key, e)
 
@@ -358,7 +382,7 @@ class LiveRuntime:
                 self._sync_zsubs()
 
     def unsubscribe(self, endpoint: str) -> None:
-        """Stop every delivery to `endpoint`; key expressions nobody here wants are undeclared."""
+        """Stop every delivery to `endpoint`."""
         with self._lock:
             self._presence_pending.discard(endpoint)
             for topic in list(self._subs):
@@ -366,10 +390,9 @@ class LiveRuntime:
                 eps.pop(endpoint, None)
                 if not eps:
                     del self._subs[topic]
-            self._sync_zsubs()
 
     def call_later(self, delay: float, callback: Callable[[], None]) -> TimerHandle:
-        """Run `callback` on the loop after `delay` seconds (from any thread)."""
+        """Run `callback` on the loop after `delay` mission seconds (from any thread)."""
         timer = _Timer(self.now() + max(0.0, delay), callback)
         with self._cond:
             heapq.heappush(self._timers, (timer.due, next(self._tseq), timer))
@@ -442,7 +465,7 @@ class LiveRuntime:
                             break
                         if self._timers:
                             due, _, timer = self._timers[0]
-                            wait = due - self.now()
+                            wait = (due - self.now()) / self.speed
                             if wait <= 0:
                                 heapq.heappop(self._timers)
                                 if timer.cancelled:
@@ -463,36 +486,30 @@ class LiveRuntime:
             self._stopped.set()
 
     def _sync_zsubs(self) -> None:
-        """Declare the zenoh subscribers the local subscriptions need, undeclare the rest.
-        Called with `_lock` held."""
+        """Declare one zenoh subscriber for every broadcast and one per node hosted here.
+
+        Wildcards, declared once at start rather than per topic: an agent's later subscription
+        needs no network round trip, so nothing sent right after it can be missed. Called with
+        `_lock` held.
+        """
         if self._session is None:
             return
-        want: dict[str, str] = {}
-        for topic, eps in self._subs.items():
-            if topic == LIVELINESS_TOPIC or not eps:
-                continue
-            want[self._key(topic, None)] = topic
-            for ep in eps:
-                want[self._key(topic, node_of(ep))] = topic
-        for key in [k for k in self._zsubs if k not in want]:
-            with contextlib.suppress(Exception):
-                self._zsubs.pop(key).undeclare()
-        for key, topic in want.items():
+        for ep in {ep for eps in self._subs.values() for ep in eps}:
+            self._nodes.add(node_of(ep))
+        want = [f"{self.prefix}/all/**", *(f"{self.prefix}/to/{n}/**" for n in self._nodes)]
+        for key in want:
             if key not in self._zsubs:
                 self._zsubs[key] = self._session.declare_subscriber(
-                    key, self._sample_handler(topic, key), allowed_origin=zenoh.Locality.REMOTE
+                    key, self._on_sample, allowed_origin=zenoh.Locality.REMOTE
                 )
 
-    def _sample_handler(self, topic: str, key: str) -> Callable[[zenoh.Sample], None]:
+    def _on_sample(self, sample: zenoh.Sample) -> None:
         """The zenoh callback (on a zenoh thread): hand the frame to the loop, nothing more."""
+        key = str(sample.key_expr)
+        frame = sample.payload.to_bytes()
+        self._post(lambda: self._on_frame(key, frame))
 
-        def on_sample(sample: zenoh.Sample) -> None:
-            frame = sample.payload.to_bytes()
-            self._post(lambda: self._on_frame(topic, key, frame))
-
-        return on_sample
-
-    def _on_frame(self, topic: str, key: str, frame: bytes) -> None:
+    def _on_frame(self, key: str, frame: bytes) -> None:
         env = self.verifier.verify(frame, where=key)
         if env is None:
             return
@@ -506,9 +523,10 @@ class LiveRuntime:
             expected = self._key(msg.topic, msg.receiver)
         except ValueError:
             expected = ""
-        if msg.topic != topic or expected != key:
+        if expected != key:
             self.verifier.note_rejected(Rejected(env.node, "misrouted", repr(msg.topic)), key)
             return
+        self.received += 1
         self._dispatch(msg)
 
     def _dispatch(self, msg: Message) -> None:
