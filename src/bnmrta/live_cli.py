@@ -46,12 +46,13 @@ from typing import Any, cast
 
 import numpy as np
 
-from bnmrta.core.domain import Mission
+from bnmrta.core.domain import Mission, Robot
 from bnmrta.errors import InputError
 from bnmrta.runtime.base import Message, Performative, TimerHandle, node_of
 from bnmrta.runtime.live import LiveRuntime, TransportConfig
 from bnmrta.runtime.wire import KEY_ENV, LIVELINESS_TOPIC, WireError, generate_team_key
 from bnmrta.runtime.wire import load_team_key as _load_key
+from bnmrta.world.hardware import Hardware
 
 log = logging.getLogger("bnmrta.live")
 
@@ -114,6 +115,10 @@ def _transport(listen: Sequence[str] | None, connect: Sequence[str] | None,
                            zenoh_config=zenoh_config, mode=m)
 
 
+HardwareFactory = Callable[[LiveRuntime, Robot], Hardware]
+"""Makes a robot's `Hardware` (default: `RemoteHardware`, served by the world process)."""
+
+
 class MissionClock:
     """The runtime's clock held at 0 until the mission starts (its epoch in the future).
 
@@ -138,7 +143,8 @@ class RobotProcess:
     """One robot's agents on a live runtime, started when the world says so."""
 
     def __init__(self, mission: Mission, robot_id: str, rt: LiveRuntime, kb_path: Path,
-                 world_timeout: float = 15.0, fresh: bool = False) -> None:
+                 world_timeout: float = 15.0, fresh: bool = False,
+                 hardware: HardwareFactory | None = None) -> None:
         from bnmrta.agents.framework import RobotContext
         from bnmrta.agents.knowledge import GridCache
         from bnmrta.agents.settings import Settings
@@ -166,7 +172,11 @@ class RobotProcess:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*thesis-as-run.*")
             settings = Settings.from_mission(mission, mission_tables(mission))
-        self.hw = RemoteHardware(rt, mission.robot(robot_id), WORLD)
+        self.settings = settings
+        self.team = {r.id for r in mission.robots} - {robot_id}
+        robot = mission.robot(robot_id)
+        self.hw = (hardware(rt, robot) if hardware is not None
+                   else RemoteHardware(rt, robot, WORLD))
         ctx = RobotContext(robot_id, rt, self.kb, settings, self.hw, self._emit,
                            {"grids": GridCache(mission)})
         self.node = build_node(ctx)
@@ -194,6 +204,8 @@ class RobotProcess:
             self._sees.add(node)
         else:
             self._sees.discard(node)
+        if not alive and node in self.team and self.started.is_set() and not self.ending:
+            self._mark_silent(node)
         if node == WORLD:
             if not alive and self.started.is_set() and not self.ending:
                 log.warning("%s: the world's process is gone; waiting %g s for it",
@@ -208,6 +220,14 @@ class RobotProcess:
             self.rt.publish(Message(Performative.INFORM, self.me, READY,
                                     {"sees": sorted(self._sees), "rejoined": self.rejoined},
                                     receiver=CONTROL))
+
+    def _mark_silent(self, rid: str) -> None:
+        """Zenoh liveliness says `rid`'s process is gone: record it as silent for longer than
+        the liveness timeout, so the auctioneer re-offers its task at its next check instead
+        of waiting out the timeout. A robot that comes back is seen again with its next pose."""
+        t = self.rt.now() - self.settings.liveness_timeout - 0.01
+        self.kb.update_robot(rid, seen_at=t)
+        log.info("%s: %s's process is gone (liveliness); recorded as silent", self.robot_id, rid)
 
     def _on_start(self, msg: Message) -> None:
         if self.started.is_set() or node_of(msg.sender) != WORLD:
@@ -256,7 +276,7 @@ def robot_command(mission_path: str | Path, robot_id: str, *,
                   kb: str | Path | None = None, key_file: str | Path | None = None,
                   zenoh_config: str | Path | None = None, speed: float = 1.0,
                   start_timeout: float = 120.0, timeout: float | None = None,
-                  fresh: bool = False) -> int:
+                  fresh: bool = False, hardware: HardwareFactory | None = None) -> int:
     """`bnmrta robot`: 0 when the mission ended, 1 on a timeout or a lost world, InputError
     on bad input. `timeout` (wall seconds) bounds the whole run; by default the mission's
     time limit at `speed`, plus two minutes."""
@@ -267,7 +287,7 @@ def robot_command(mission_path: str | Path, robot_id: str, *,
     kb_path = Path(kb) if kb is not None else Path("kb") / f"{robot_id}.sqlite"
     rt = LiveRuntime(mission_key(mission), robot_id, key, speed=speed,
                      transport=_transport(listen, connect, zenoh_config))
-    proc = RobotProcess(mission, robot_id, rt, kb_path, fresh=fresh)
+    proc = RobotProcess(mission, robot_id, rt, kb_path, fresh=fresh, hardware=hardware)
     limit = timeout if timeout is not None else mission.world.time_limit / speed + 120.0
     signal.signal(signal.SIGTERM, lambda *_: proc.terminate())
     try:

@@ -73,7 +73,7 @@ def finish(team: Team, report: Path, timeout: float = 75.0) -> dict[str, Any]:
     import json
 
     code = team.world.wait(timeout=timeout)
-    summary = json.loads((report / "live.json").read_text())
+    summary: dict[str, Any] = json.loads((report / "live.json").read_text())
     summary["exit_code"] = code
     return summary
 
@@ -143,6 +143,15 @@ def test_kill9_robot_mid_task_is_reallocated_and_a_restart_rejoins(
     assert any(step.get("T1") == [taker] for step in summary["allocation_sequence"])
     assert all(len(times) == 1 for times in summary["completed"].values())
     assert "rejoining from the knowledge base" in (report / "logs" / "R3.log").read_text()
+    # Liveliness told the auctioneer at once: T1 was re-offered well before the agents' own
+    # silence timeout (7 mission seconds without a pose) would have.
+    import json
+
+    crash = summary["crashed"]["R3"][0]
+    again = next(p for p in json.loads((report / "processes.json").read_text())
+                 if p["t"] > crash and "T1" in p["assignments"])
+    assert again["assignments"]["T1"] == [taker]
+    assert again["t"] - crash < 7.0 - 1.0, (crash, again["t"])
 
 
 def test_kill9_auctioneer_mid_auction_mission_completes(
