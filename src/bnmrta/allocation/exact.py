@@ -54,6 +54,7 @@ from scipy.sparse.csgraph import (
     connected_components,
 )
 
+from bnmrta.allocation import greedy
 from bnmrta.allocation.problem import AllocationProblem
 from bnmrta.allocation.result import Allocation, exact_value, make_allocation, rank_key
 
@@ -86,13 +87,19 @@ class _Deadline:
 
 
 class _TimeUp(Exception):
-    """A stage hit the time limit; carries the best allocation known and what is unproven."""
+    """A stage hit the time limit: the best allocation known and what is proven about it.
 
-    def __init__(self, teams: Teams, status: str, gap: float | None) -> None:
+    `bound` is an upper bound on Eq. 6.8 (integer units) valid among allocations with the rule
+    counts `counts` (Rule VI, IV, V as in `rank_key`), when those are proven maxima.
+    """
+
+    def __init__(self, teams: Teams, status: str, bound: float | None = None,
+                 counts: tuple[tuple[int, ...], int, int] | None = None) -> None:
         super().__init__(status)
         self.teams = teams
         self.status = status
-        self.gap = gap
+        self.bound = bound
+        self.counts = counts
 
 
 # --------------------------------------------------------------------------- exact teams
@@ -144,6 +151,7 @@ class TeamCertificate:
     """Exact robot potentials proving `teams` optimal for their task set, and uniqueness."""
 
     potentials: dict[int, int] = field(default_factory=dict)
+    task_potentials: dict[int, int] = field(default_factory=dict)
     unique: bool = True
 
 
@@ -253,8 +261,9 @@ def certify_teams(problem: AllocationProblem, teams: Teams) -> TeamCertificate:
             td.append(node[tight])
     e_s = np.concatenate(ts) if ts else np.zeros(0, dtype=np.int64)
     e_d = np.concatenate(td) if td else np.zeros(0, dtype=np.int64)
+    pots = {int(r): int(u[r]) for r in pool}
     if len(e_s) == 0:
-        return TeamCertificate(potentials={int(r): int(u[r]) for r in pool}, unique=True)
+        return TeamCertificate(potentials=pots, task_potentials=v, unique=True)
     tight_graph = sparse.csr_matrix((np.ones(len(e_s)), (e_s, e_d)), shape=(n + 1, n + 1))
     n_comp, _ = connected_components(tight_graph, directed=True, connection="strong")
     unique = n_comp == n + 1
@@ -269,7 +278,7 @@ def certify_teams(problem: AllocationProblem, teams: Teams) -> TeamCertificate:
             idle = np.zeros(n + 1, dtype=np.bool_)
             idle[node[pool[~holds[pool]]]] = True
             unique = not idle[reach].any()
-    return TeamCertificate(potentials={int(r): int(u[r]) for r in pool}, unique=unique)
+    return TeamCertificate(potentials=pots, task_potentials=v, unique=unique)
 
 
 # --------------------------------------------------------------------------- the MILP model
@@ -346,13 +355,15 @@ class _Model:
         return out
 
     def solve(self, objective: NDArray[np.float64], extra: Sequence[LinearConstraint],
-              deadline: _Deadline, *, binary_x: bool = False,
+              deadline: _Deadline, *, binary_x: bool = False, relax: bool = False,
               lb: NDArray[np.float64] | None = None,
               ub: NDArray[np.float64] | None = None) -> _Solved:
-        """Maximise `objective`; HiGHS with a zero relative gap."""
+        """Maximise `objective`; HiGHS with a zero relative gap (`relax`: the LP only)."""
         integrality = np.ones(self.n)
         if not binary_x:
             integrality[: self.nx] = 0
+        if relax:
+            integrality[:] = 0
         # HiGHS's presolve costs more than it saves on these assignment-shaped models (measured:
         # 2-10x slower infeasibility proofs at 100 x 100).
         options: dict[str, object] = {"mip_rel_gap": 0.0, "presolve": False}
@@ -363,7 +374,11 @@ class _Model:
                    bounds=Bounds(np.zeros(self.n) if lb is None else lb,
                                  self.ub if ub is None else ub), options=options)
         y = None
-        if res.x is not None:
+        if res.x is not None and relax:
+            ys = res.x[self.nx:]
+            if np.all(np.minimum(ys, 1.0 - ys) < 1e-9):
+                y = [t for t in range(self.p.n_tasks) if ys[t] > 0.5]
+        elif res.x is not None:
             y = [t for t in range(self.p.n_tasks) if res.x[self.nx + t] > 0.5]
         bound = getattr(res, "mip_dual_bound", None)
         return _Solved(status=int(res.status), tasks_on=y, x=res.x,
@@ -431,8 +446,18 @@ def _best_counts(model: _Model, deadline: _Deadline) -> tuple[list[int], int, _S
     if weights is not None:
         obj = sum((w * row for w, row in zip(weights, model.level_rows, strict=True)),
                   start=np.zeros(model.n)) + model.robots_row
+        # The LP relaxation bounds the weighted counts from above; when its y is integral it
+        # is attained (for a 0/1 y the x part is integral, see the module docstring).
+        lp = model.solve(obj, [], deadline, relax=True)
+        if lp.optimal and lp.tasks_on is not None and lp.value is not None:
+            teams = assign_teams(p, lp.tasks_on)
+            if teams is not None:
+                best, robots = _counts_of(p, teams)
+                if sum(w * c for w, c in zip(weights, best, strict=True)) + robots \
+                        >= lp.value - 0.5:
+                    return best, robots, lp
         res = model.solve(obj, [], deadline)
-        _require(res, "Rule VI/V counts")
+        _require(res, "Rule VI/V counts", p)
         assert res.x is not None
         best = [round(float(row @ res.x)) for row in model.level_rows]
         return best, round(float(model.robots_row @ res.x)), res
@@ -440,21 +465,24 @@ def _best_counts(model: _Model, deadline: _Deadline) -> tuple[list[int], int, _S
     extra: list[LinearConstraint] = []
     for j, row in enumerate(model.level_rows):
         res = model.solve(row, extra, deadline)
-        _require(res, f"Rule VI level {p.levels[j]}")
+        _require(res, f"Rule VI level {p.levels[j]}", p)
         assert res.x is not None
         counts.append(round(float(row @ res.x)))
         extra.append(LinearConstraint(row.reshape(1, -1), counts[-1] - 0.5, np.inf))
     res = model.solve(model.robots_row, extra, deadline)
-    _require(res, "Rule V robots")
+    _require(res, "Rule V robots", p)
     assert res.x is not None
     return counts, round(float(model.robots_row @ res.x)), res
 
 
-def _require(res: _Solved, stage: str) -> None:
+def _require(res: _Solved, stage: str, problem: AllocationProblem | None = None) -> None:
     if res.optimal:
         return
     if res.status == 1:
-        raise _TimeUp({}, f"time limit in the {stage} stage; best allocation not proven", None)
+        teams: Teams = {}
+        if problem is not None and res.tasks_on is not None:
+            teams = assign_teams(problem, res.tasks_on) or {}
+        raise _TimeUp(teams, f"time limit in the {stage} stage; not proven optimal")
     raise RuntimeError(f"HiGHS failed in the {stage} stage (status {res.status})")
 
 
@@ -465,6 +493,97 @@ def _counts_of(problem: AllocationProblem, teams: Teams) -> tuple[list[int], int
 
 def _units_to_rate(problem: AllocationProblem, units: float) -> float:
     return units / (problem.scale * problem.lcm)
+
+
+def _tie_break_teams(problem: AllocationProblem, teams: Teams, cert: TeamCertificate,
+                     deadline: _Deadline) -> Teams:
+    """The tie-break among optimal teams for a fixed task set, on the certificate's tight graph.
+
+    By complementary slackness with the certified potentials, the optimal teams for this task
+    set are exactly the b-matchings that use only tight pairs, fill every task and assign every
+    robot of positive potential; all of them have the same Eq. 6.8. So no value row is needed,
+    and with the position fixings and "a lower robot" rows (laminar on each side of the bipartite
+    graph) the constraint matrix stays totally unimodular: each query is an LP whose basic
+    optimum is integral. Fractional answers (never expected) fall back to a MILP.
+    """
+    count_tasks = [t for t in sorted(teams) if problem.fixed_team[t] is None]
+    u, v = cert.potentials, cert.task_potentials
+    pairs = [(r, t) for t in count_tasks for r in range(problem.n_robots)
+             if r in u and problem.eligible[r, t] and u[r] + v[t] == problem.weight(r, t)]
+    col = {pair: j for j, pair in enumerate(pairs)}
+    n = len(pairs)
+    robots = sorted(u)
+    row_of = {r: i for i, r in enumerate(robots)}
+    rows, cols = [], []
+    for j, (r, t) in enumerate(pairs):
+        rows += [row_of[r], len(robots) + count_tasks.index(t)]
+        cols += [j, j]
+    a = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)),
+                          shape=(len(robots) + len(count_tasks), n))
+    lo = np.array([1.0 if u[r] > 0 else 0.0 for r in robots]
+                  + [float(problem.team_size[t]) for t in count_tasks])
+    hi = np.array([1.0] * len(robots) + [float(problem.team_size[t]) for t in count_tasks])
+    base = LinearConstraint(a, lo, hi)
+    lb, ub = np.zeros(n), np.ones(n)
+    target = exact_value(problem, teams)
+
+    def query(row: NDArray[np.float64], objective: NDArray[np.float64]) -> Teams | None:
+        extra = [base, LinearConstraint(row.reshape(1, -1), 1.0, np.inf)]
+        for integral in (False, True):
+            options: dict[str, object] = {"presolve": False, "mip_rel_gap": 0.0}
+            rem = deadline.remaining()
+            if rem is not None:
+                options["time_limit"] = rem
+            res = milp(-objective, constraints=extra, integrality=np.full(n, float(integral)),
+                       bounds=Bounds(lb, ub), options=options)
+            if res.status == 1:
+                raise _TimeUp(witness, "time limit while breaking ties; the allocation is "
+                              "optimal under Eq. 6.8 but the robot-order tie-break is "
+                              "unproven", target, rank_key(problem, witness)[:3])
+            if res.status == 2 or res.x is None:
+                return None
+            if np.all(np.abs(res.x - np.rint(res.x)) < 1e-9):
+                break
+        found: dict[int, list[int]] = {t: list(tm) for t, tm in teams.items()
+                                       if problem.fixed_team[t] is not None}
+        for j in np.flatnonzero(res.x > 0.5):
+            r, t = pairs[int(j)]
+            found.setdefault(t, []).append(r)
+        out = {t: tuple(sorted(rs)) for t, rs in found.items()}
+        problem.check(out)
+        if exact_value(problem, out) != target:
+            raise RuntimeError("internal error: tight-graph teams changed Eq. 6.8")
+        return out
+
+    witness = dict(teams)
+    used: set[int] = set()
+    for t in count_tasks:
+        prev = -1
+        for _ in range(problem.team_size[t]):
+            while True:
+                m = min(r for r in witness[t] if r > prev)
+                cand = [r for r in range(prev + 1, m)
+                        if r not in used and (r, t) in col and ub[col[(r, t)]] > 0.5]
+                if not cand:
+                    break
+                row = np.zeros(n)
+                obj = np.zeros(n)
+                for r in cand:
+                    row[col[(r, t)]] = 1.0
+                    obj[col[(r, t)]] = float(m - r)
+                found = query(row, obj)
+                if found is None:
+                    for r in cand:
+                        ub[col[(r, t)]] = 0.0
+                    break
+                witness = found
+            lb[col[(m, t)]] = ub[col[(m, t)]] = 1.0
+            prev = m
+        used.update(witness[t])
+        for r in robots:
+            if (r, t) in col and r not in witness[t]:
+                ub[col[(r, t)]] = 0.0
+    return witness
 
 
 def _tie_break(problem: AllocationProblem, model: _Model, counts: Sequence[int], robots: int,
@@ -493,7 +612,8 @@ def _tie_break(problem: AllocationProblem, model: _Model, counts: Sequence[int],
         res = model.solve(objective, [*rows(), *extra], deadline, binary_x=True, lb=lb, ub=ub)
         if res.status == 1:
             raise _TimeUp(witness, "time limit while breaking ties; the allocation is optimal "
-                          "under Eq. 6.8 but the robot-order tie-break is unproven", 0.0)
+                          "under Eq. 6.8 but the robot-order tie-break is unproven", target,
+                          rank_key(problem, witness)[:3])
         if res.infeasible or res.x is None:
             return None
         if res.status != 0:
@@ -581,8 +701,15 @@ def solve(problem: AllocationProblem, *, seed: int | None = None,
     try:
         teams, status = _solve(problem, deadline)
     except _TimeUp as stop:
-        return make_allocation(problem, stop.teams, solver="exact", optimal=False,
-                               status=stop.status, seconds=deadline.elapsed(), gap=stop.gap)
+        teams = stop.teams
+        fallback = greedy.solve(problem).teams  # never return less than the greedy baseline
+        if rank_key(problem, fallback) > rank_key(problem, teams):
+            teams = fallback
+        gap = None
+        if stop.bound is not None and stop.counts == rank_key(problem, teams)[:3]:
+            gap = max(_units_to_rate(problem, stop.bound - exact_value(problem, teams)), 0.0)
+        return make_allocation(problem, teams, solver="exact", optimal=False,
+                               status=stop.status, seconds=deadline.elapsed(), gap=gap)
     return make_allocation(problem, teams, solver="exact", optimal=True, status=status,
                            seconds=deadline.elapsed())
 
@@ -599,10 +726,8 @@ def _solve(problem: AllocationProblem, deadline: _Deadline) -> tuple[Teams, str]
         cert = certify_teams(problem, every)
         if cert.unique:
             return every, "optimal: every task allocated; assignment proven by exact duals"
-        model = _Model(problem)
-        counts, robots = _counts_of(problem, every)
-        return (_tie_break_loop(problem, model, counts, robots, every, deadline),
-                "optimal: every task allocated; ties broken by robot order")
+        return (_tie_break_teams(problem, every, cert, deadline),
+                "optimal: every task allocated; exact duals; ties broken by robot order")
     model = _Model(problem)
     counts, robots, _ = _best_counts(model, deadline)
     pinned = model.count_rows(counts, robots)
@@ -610,10 +735,8 @@ def _solve(problem: AllocationProblem, deadline: _Deadline) -> tuple[Teams, str]
     if not res.optimal:
         if res.status == 1 and res.tasks_on is not None:
             teams = assign_teams(problem, res.tasks_on) or {}
-            gap = None
-            if res.bound is not None:
-                gap = max(_units_to_rate(problem, res.bound - exact_value(problem, teams)), 0.0)
-            raise _TimeUp(teams, "time limit in the Eq. 6.8 stage; not proven optimal", gap)
+            raise _TimeUp(teams, "time limit in the Eq. 6.8 stage; not proven optimal",
+                          res.bound, ((*counts,), sum(counts), robots))
         _require(res, "Eq. 6.8")
     assert res.tasks_on is not None
     teams = _exact_teams(problem, res.tasks_on)
@@ -630,7 +753,8 @@ def _solve(problem: AllocationProblem, deadline: _Deadline) -> tuple[Teams, str]
         if rival.infeasible:
             break
         if rival.status == 1:
-            raise _TimeUp(teams, "time limit while proving the task set optimal", 0.0)
+            raise _TimeUp(teams, "time limit while proving the task set optimal", value,
+                          ((*counts,), sum(counts), robots))
         _require(rival, "certification")
         assert rival.tasks_on is not None
         other = _exact_teams(problem, rival.tasks_on)
@@ -643,11 +767,13 @@ def _solve(problem: AllocationProblem, deadline: _Deadline) -> tuple[Teams, str]
             break
     else:
         raise RuntimeError("exact solver: certification did not converge")
-    if not tie and not certify_teams(problem, teams).unique:
-        tie = True
     if tie:
         teams = _tie_break_loop(problem, model, counts, robots, teams, deadline)
-        return teams, "optimal: ties broken by robot order"
+        return teams, "optimal: ties between task sets broken by robot order"
+    cert = certify_teams(problem, teams)
+    if not cert.unique:
+        return (_tie_break_teams(problem, teams, cert, deadline),
+                "optimal: unique task set; ties between teams broken by robot order")
     return teams, "optimal: unique optimum"
 
 
