@@ -8,7 +8,9 @@ median wall time, its ratio to the exact solver's, and the optimality gap agains
 allocation: in how many runs the rule counts (Rule VI per priority, IV, V) are worse, how many
 tasks fewer are allocated on average, and the median relative Eq. 6.8 shortfall
 (exact - solver) / exact over all runs. The GA gets the exact solver's time on the same instance
-times `--ga-factor` (default 1.0), so its gap is at equal time.
+times `--ga-factor` (default 1.0), so its gap is at equal time. The exact solver runs with
+`--exact-limit` seconds (default 120); "proven" counts the runs it finished with a proof, and
+where it did not, the others are compared with its (unproven) allocation.
 """
 
 from __future__ import annotations
@@ -61,6 +63,7 @@ class Row:
     shortfall: list[float]
     runs: int
     fewer_tasks: list[int]
+    proven: int = 0
 
 
 def shortfall(best: Allocation, other: Allocation) -> tuple[bool, float, int]:
@@ -70,7 +73,8 @@ def shortfall(best: Allocation, other: Allocation) -> tuple[bool, float, int]:
     return worse, rel, best.tasks_allocated - other.tasks_allocated
 
 
-def run(sizes: list[tuple[int, int, bool, int]], ga_factor: float) -> list[Row]:
+def run(sizes: list[tuple[int, int, bool, int]], ga_factor: float,
+        exact_limit: float) -> list[Row]:
     rows: list[Row] = []
     for n_r, n_t, mixed, reps in sizes:
         kind = "mixed" if mixed else "SR"
@@ -80,8 +84,9 @@ def run(sizes: list[tuple[int, int, bool, int]], ga_factor: float) -> list[Row]:
         for rep in range(reps):
             problem = random_instance(n_r, n_t, mixed=mixed, seed=1000 * n_r + rep)
             t0 = time.perf_counter()
-            best = SOLVERS["exact"](problem)
+            best = SOLVERS["exact"](problem, time_limit=exact_limit)
             exact_time = time.perf_counter() - t0
+            acc["exact"].proven += int(best.optimal)
             acc["exact"].seconds.append(exact_time)
             acc["exact"].runs += 1
             acc["exact"].shortfall.append(0.0)
@@ -107,14 +112,15 @@ def run(sizes: list[tuple[int, int, bool, int]], ga_factor: float) -> list[Row]:
 def print_rows(rows: list[Row], *, header: bool) -> None:
     if header:
         print(f"{'kind':6} {'size':>10} {'solver':8} {'median s':>10} {'x exact':>8} "
-              f"{'rules worse':>11} {'tasks fewer':>11} {'Eq6.8 gap':>10}")
+              f"{'rules worse':>11} {'tasks fewer':>11} {'Eq6.8 gap':>10} {'proven':>7}")
     exact = statistics.median(next(r for r in rows if r.solver == "exact").seconds)
     for r in rows:
         med = statistics.median(r.seconds)
         gap = f"{100 * statistics.median(r.shortfall):.2f}%"
         fewer = statistics.mean(r.fewer_tasks)
+        proven = f"{r.proven}/{r.runs}" if r.solver == "exact" else ""
         print(f"{r.kind:6} {r.size:>10} {r.solver:8} {med:10.4f} {med / exact:8.2f} "
-              f"{r.worse_rules:>5}/{r.runs:<5} {fewer:11.1f} {gap:>10}", flush=True)
+              f"{r.worse_rules:>5}/{r.runs:<5} {fewer:11.1f} {gap:>10} {proven:>7}", flush=True)
 
 
 def main() -> None:
@@ -122,14 +128,16 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer repetitions, smaller sizes")
     ap.add_argument("--ga-factor", type=float, default=1.0,
                     help="GA time budget as a multiple of the exact solver's time")
+    ap.add_argument("--exact-limit", type=float, default=120.0,
+                    help="time limit of the exact solver per instance, seconds")
     args = ap.parse_args()
     if args.quick:
         sizes = [(10, 10, True, 5), (100, 100, True, 3), (10, 10, False, 5),
                  (100, 100, False, 3), (1000, 1000, False, 1)]
     else:
-        sizes = [(10, 10, True, 21), (100, 100, True, 11), (1000, 1000, True, 3),
+        sizes = [(10, 10, True, 21), (100, 100, True, 11), (1000, 1000, True, 2),
                  (10, 10, False, 21), (100, 100, False, 11), (1000, 1000, False, 5)]
-    run(sizes, args.ga_factor)
+    run(sizes, args.ga_factor, args.exact_limit)
 
 
 if __name__ == "__main__":
