@@ -106,6 +106,8 @@ class KnowledgeBase:
         # specs never change once stored: parse each JSON text once
         self._task_specs: dict[str, Task] = {}
         self._robot_specs: dict[str, Robot] = {}
+        # this object is the KB's only writer: it mirrors (status, found) of every task
+        self._states: dict[str, tuple[str, bool | None]] | None = None
         if robot_id:
             self.set_meta("robot_id", robot_id)
 
@@ -193,12 +195,27 @@ class KnowledgeBase:
         return [r[0] for r in self.db.execute("SELECT id FROM robots ORDER BY ord")]
 
     # ------------------------------------------------------------------ task list
+    def seed(self, robots: Sequence[Robot], tasks: Sequence[Task]) -> None:
+        """Fill the robot and task lists in one transaction (a robot's KB at mission start)."""
+        self.db.execute("BEGIN")
+        self.db.executemany(
+            "INSERT OR REPLACE INTO robots (id, spec, x, y, battery, failed, conditions, task, "
+            "seen_at, ord) VALUES (?, ?, ?, ?, ?, ?, '{}', NULL, NULL, ?)",
+            [(r.id, _json(r), r.position[0], r.position[1], r.battery, int(r.failed), i)
+             for i, r in enumerate(robots)])
+        self.db.executemany(
+            "INSERT OR IGNORE INTO tasks (id, spec, status, holders, ord) "
+            "VALUES (?, ?, 'pending', '[]', ?)", [(t.id, _json(t), i) for i, t in enumerate(tasks)])
+        self.db.execute("COMMIT")
+        self._states = None
+
     def put_task(self, task: Task, status: str = "pending") -> None:
         n = self.db.execute("SELECT COUNT(*) FROM tasks").fetchone()[0]
         self.db.execute(
             "INSERT OR IGNORE INTO tasks (id, spec, status, holders, ord) "
             "VALUES (?, ?, ?, '[]', ?)",
             (task.id, task.model_dump_json(), status, n))
+        self._states = None
 
     def task_records(self, status: str | Sequence[str] | None = None) -> list[TaskRecord]:
         q = ("SELECT spec, status, released_at, completed_at, found, holders FROM tasks")
@@ -218,9 +235,11 @@ class KnowledgeBase:
         return self._task_record(row)
 
     def task_states(self) -> dict[str, tuple[str, bool | None]]:
-        """Every task's (status, found) in one query (for fusing task lists)."""
-        return {tid: (st, None if f is None else bool(f)) for tid, st, f in self.db.execute(
-            "SELECT id, status, found FROM tasks ORDER BY ord")}
+        """Every task's (status, found), in task order (for fusing task lists)."""
+        if self._states is None:
+            self._states = {tid: (st, None if f is None else bool(f)) for tid, st, f in
+                            self.db.execute("SELECT id, status, found FROM tasks ORDER BY ord")}
+        return dict(self._states)
 
     def _task_record(self, row: tuple[Any, ...]) -> TaskRecord:
         spec, status, released_at, completed_at, found, holders = row
@@ -249,6 +268,7 @@ class KnowledgeBase:
         extra = ", released_at = COALESCE(released_at, ?)" if status == "completed" else ""
         args: tuple[Any, ...] = (status, t, t, tid) if extra else (status, t, tid)
         self.db.execute(f"UPDATE tasks SET status = ?, {col} = ?{extra} WHERE id = ?", args)
+        self._states = None
         return True
 
     def set_task_found(self, tid: str, found: bool) -> bool:
@@ -257,6 +277,7 @@ class KnowledgeBase:
         if rec.found is not None:
             return False
         self.db.execute("UPDATE tasks SET found = ? WHERE id = ?", (int(found), tid))
+        self._states = None
         return True
 
     def set_task_holders(self, tid: str, holders: Iterable[str]) -> None:
@@ -345,3 +366,15 @@ class KnowledgeBase:
                         "success": bool(outcome), "evidence": json.loads(ev)})
         return out
 
+
+_JSON: dict[int, tuple[Robot | Task, str]] = {}
+
+
+def _json(model: Robot | Task) -> str:
+    """A spec's JSON, computed once per object (a fleet's KBs all store the same specs)."""
+    hit = _JSON.get(id(model))
+    if hit is None or hit[0] is not model:
+        if len(_JSON) > 100_000:
+            _JSON.clear()
+        hit = _JSON[id(model)] = (model, model.model_dump_json())
+    return hit[1]

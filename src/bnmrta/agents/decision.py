@@ -67,7 +67,7 @@ class PlanningAgent(Agent):
 
     @property
     def task(self) -> Task | None:
-        return self.settings.mission.task(self.executing) if self.executing else None
+        return self.settings.task(self.executing) if self.executing else None
 
     # ------------------------------------------------------------------ awards
     def _award(self, msg: Message) -> None:
@@ -96,7 +96,7 @@ class PlanningAgent(Agent):
         self.found = None
         self.kb.set_meta("executing", tid)
         if not resumed or self.attempt is None:
-            task = self.settings.mission.task(tid)
+            task = self.settings.task(tid)
             robot = rec.as_robot()
             d = task_cost(self.settings.mission, grids(self).grid(self.kb), robot, task)
             self.attempt = {"task": tid, "started": self.now(), "evidence": {
@@ -351,7 +351,7 @@ class SuccessRateAgent(Agent):
         cfp = msg.content["cfp"]
         mission = self.settings.mission
         tids = [str(t) for t in cfp["tasks"]]
-        tasks = [mission.task(t) for t in tids]
+        tasks = [self.settings.task(t) for t in tids]
         robot, rates, travel = own_rates(self.kb, self.robot_id, tasks, mission,
                                          self.settings.tables, grids(self))
         self.kb.store_rates(str(cfp["process"]), self.now(), self.robot_id, tids,
@@ -411,7 +411,7 @@ class ReallocationAgent(Agent):
 
     def _held(self) -> Task | None:
         tid = self.kb.robot_record(self.robot_id).task
-        return self.settings.mission.task(tid) if tid else None
+        return self.settings.task(tid) if tid else None
 
     def _cpt(self, msg: Message) -> None:
         if msg.content.get("failed") and not msg.content.get("was_failed"):

@@ -8,7 +8,6 @@ that acts on it over the local bus.
 
 from __future__ import annotations
 
-import re
 from collections import deque
 from typing import Any
 
@@ -218,7 +217,6 @@ class TargetDetectionAgent(Agent):
         self.local("target/result", {"task": task, "found": found}, to="planning")
 
 
-_T = re.compile(r"t=(\d+(?:\.\d+)?)")
 
 
 class TaskListAgent(Agent):
@@ -231,11 +229,12 @@ class TaskListAgent(Agent):
     def setup(self) -> None:
         self.on_local("tasks/fuse", self._fuse)
         self.on_local("task/done", self._done)
-        for rec in self.kb.task_records("pending"):
-            for c in rec.task.release:
-                m = _T.fullmatch(c)
-                if m and float(m.group(1)) > self.now():
-                    self.after(float(m.group(1)) - self.now(), self.evaluate)
+        states = self.kb.task_states()
+        times = {at for tid, (st, _) in states.items() if st == "pending"
+                 for kind, _, at in self.settings.release_conditions(tid) if kind == "t"}
+        for at in sorted(times):
+            if at > self.now():
+                self.after(at - self.now(), self.evaluate)
         self.after(0.0, self.evaluate)
 
     def statuses(self, tids: list[str] | None = None) -> dict[str, list[Any]]:
@@ -273,10 +272,9 @@ class TaskListAgent(Agent):
         """Release every pending task whose conditions all hold now."""
         states = self.kb.task_states()
         released = []
-        mission = self.settings.mission
         for tid, (status, _) in states.items():
-            if status == "pending" and release_ready(mission.task(tid).release, states,
-                                                     self.now()):
+            if status == "pending" and release_ready(self.settings.release_conditions(tid),
+                                                     states, self.now()):
                 self.kb.set_task_status(tid, "released", self.now())
                 states[tid] = ("released", states[tid][1])
                 released.append(tid)
@@ -285,18 +283,15 @@ class TaskListAgent(Agent):
                                         "originated": False}, to="selection")
 
 
-def release_ready(conds: tuple[str, ...], states: dict[str, tuple[str, bool | None]],
-                  now: float) -> bool:
-    """Do all of a task's release conditions hold, given every task's (status, found)?"""
-    for c in conds:
-        if c == "start":
-            continue
-        m = _T.fullmatch(c)
-        if m:
-            if now + 1e-9 < float(m.group(1)):
+def release_ready(conds: tuple[tuple[str, str, float], ...],
+                  states: dict[str, tuple[str, bool | None]], now: float) -> bool:
+    """Do all of a task's release conditions (`Settings.release_conditions`) hold, given
+    every task's (status, found)?"""
+    for kind, tid, at in conds:
+        if kind == "t":
+            if now + 1e-9 < at:
                 return False
             continue
-        kind, _, tid = c.partition(":")
         status, found = states[tid]
         if kind == "found" and not (status == "completed" and found):
             return False

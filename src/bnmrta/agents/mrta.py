@@ -365,7 +365,7 @@ class AuctioneerAgent(Agent):
         busy = {r for rs in kept.values() for r in rs}
         bidders = [r for r in bidders if r not in busy]
         robots = [Robot.model_validate(p["bids"][r]["robot_state"]) for r in bidders]
-        tasks = [mission.task(t) for t in offered]
+        tasks = [self.settings.task(t) for t in offered]
         rates = np.zeros((len(bidders), len(tasks)))
         for i, rid in enumerate(bidders):
             row = dict(zip(p["bids"][rid]["tasks"], p["bids"][rid]["rates"], strict=True))

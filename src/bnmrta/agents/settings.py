@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from bnmrta.core.domain import Mission, SystemSpec
+from bnmrta.core.domain import Mission, SystemSpec, Task
 from bnmrta.core.tables import TableSet
 
 
@@ -51,6 +51,36 @@ class Settings:
         base.update(overrides)
         return cls(mission=mission, tables=tables,
                    order=tuple(r.id for r in mission.robots), **base)  # type: ignore[arg-type]
+
+    def task(self, tid: str) -> Task:
+        """A task of the mission by id (a dict lookup; `Mission.task` scans)."""
+        return self._tasks()[tid]
+
+    def _tasks(self) -> dict[str, Task]:
+        cache: dict[str, Task] | None = self.__dict__.get("_task_index")
+        if cache is None:
+            cache = {t.id: t for t in self.mission.tasks}
+            object.__setattr__(self, "_task_index", cache)
+        return cache
+
+    def release_conditions(self, tid: str) -> tuple[tuple[str, str, float], ...]:
+        """A task's release conditions parsed once: (kind, task, seconds) with kind "t",
+        "found", "completed" or "released" ("start" needs nothing and is left out)."""
+        cache: dict[str, tuple[tuple[str, str, float], ...]] | None = \
+            self.__dict__.get("_release_index")
+        if cache is None:
+            cache = {}
+            for t in self.mission.tasks:
+                conds = []
+                for c in t.release:
+                    if c.startswith("t="):
+                        conds.append(("t", "", float(c[2:])))
+                    elif c != "start":
+                        kind, _, dep = c.partition(":")
+                        conds.append((kind, dep, 0.0))
+                cache[t.id] = tuple(conds)
+            object.__setattr__(self, "_release_index", cache)
+        return cache[tid]
 
     @property
     def system(self) -> SystemSpec:

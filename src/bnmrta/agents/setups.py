@@ -57,11 +57,7 @@ def seed_kb(kb: KnowledgeBase, mission: Mission, robot_id: str) -> None:
     kb.set_meta("mission", mission.name)
     kb.set_meta("cpts", mission.cpts)
     kb.set_meta("system", mission.system.model_dump(mode="json"))
-    for r in mission.robots:
-        kb.put_robot(r)
-    kb.update_robot(robot_id, failed=mission.robot(robot_id).failed)
-    for t in mission.tasks:
-        kb.put_task(t)
+    kb.seed(mission.robots, mission.tasks)
     if mission.map is not None:
         known = [b for b in mission.map.obstacles if b.known and b.appears_at == 0.0]
         kb.add_obstacles(known, "map", 0.0)
