@@ -73,3 +73,18 @@ def test_a_degraded_skill_below_the_threshold_triggers_re_allocation() -> None:
     assert re.assignments["T1"] != ("R3",)
     assert [e["robot"] for e in r.events if e["kind"] == "task_completed"
             and e["task"] == "T1"] == list(re.assignments["T1"])
+
+
+def test_shipped_abnormal_mission_table_8_14() -> None:
+    r = run_mission(mission("ch8_abnormal"))
+    assert_invariants(r)
+    seq = r.allocation_sequence()
+    assert seq[:2] == [{"T1": ("R3",), "T3": ("R6",)}, {"T2": ("R1",), "T3": ("R4",)}]
+    p = r.processes[1]
+    assert "robot failure" in p.reasons and set(p.tasks) == {"T1", "T2", "T3", "T4"}
+    from tests.conftest import printed_table
+    tasks, rows = printed_table("8_14")
+    for rid in ("R1", "R2", "R3", "R4", "R5"):
+        for tid, want in zip(tasks, rows[rid], strict=True):
+            assert p.rate(rid, tid) == pytest.approx(want, abs=5e-7), (rid, tid)
+    assert all("R6" not in rs for q in r.processes[1:] for rs in q.assignments.values())
