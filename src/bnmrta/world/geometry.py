@@ -1,0 +1,68 @@
+"""Plane geometry the simulated world needs: segments against boxes, and what a range sensor sees.
+
+Obstacles are closed axis-aligned boxes (`bnmrta.core.domain.Box`), the same sets the grid planner
+blocks (it blocks the lattice points on a box's boundary too), so a robot that follows a planned
+path never touches one, and a step that does touch one is a collision.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+from bnmrta.core.domain import Box, Point
+
+EPS = 1e-9
+
+
+def contains(box: Box, p: Point, margin: float = 0.0) -> bool:
+    """True when `p` lies in the closed box grown by `margin` on every side."""
+    return (box.min[0] - margin <= p[0] <= box.max[0] + margin
+            and box.min[1] - margin <= p[1] <= box.max[1] + margin)
+
+
+def segment_hits_box(a: Point, b: Point, box: Box) -> bool:
+    """Whether the closed segment a-b meets the closed box (Liang-Barsky clipping)."""
+    t0, t1 = 0.0, 1.0
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    for p, q in ((-dx, a[0] - box.min[0]), (dx, box.max[0] - a[0]),
+                 (-dy, a[1] - box.min[1]), (dy, box.max[1] - a[1])):
+        if abs(p) < EPS:
+            if q < -EPS:
+                return False
+            continue
+        r = q / p
+        if p < 0:
+            t0 = max(t0, r)
+        else:
+            t1 = min(t1, r)
+        if t0 > t1 + EPS:
+            return False
+    return True
+
+
+def distance_to_box(p: Point, box: Box) -> float:
+    """Euclidean distance from `p` to the nearest point of the box (0 inside)."""
+    dx = max(box.min[0] - p[0], 0.0, p[0] - box.max[0])
+    dy = max(box.min[1] - p[1], 0.0, p[1] - box.max[1])
+    return math.hypot(dx, dy)
+
+
+def sensed_part(p: Point, box: Box, reach: float) -> Box | None:
+    """The part of `box` a range sensor at `p` with range `reach` reports, or None.
+
+    A box is seen when its nearest point is within `reach`; the report is the box clipped to the
+    square of half-side `reach` around `p`, so a robot learns the end of a long wall it looks at,
+    not the whole wall. Occlusion is not modelled (the IR sensor of Sec. 9.2.1 is short-ranged).
+    """
+    if distance_to_box(p, box) > reach:
+        return None
+    lo = (max(box.min[0], p[0] - reach), max(box.min[1], p[1] - reach))
+    hi = (min(box.max[0], p[0] + reach), min(box.max[1], p[1] + reach))
+    if hi[0] - lo[0] <= EPS or hi[1] - lo[1] <= EPS:
+        return None  # the sensor grazes an edge or corner: nothing with an area to report
+    return Box(min=lo, max=hi, known=False)
+
+
+def polyline_length(points: list[Point]) -> float:
+    return sum(math.dist(a, b) for a, b in itertools.pairwise(points))
