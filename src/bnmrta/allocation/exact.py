@@ -27,14 +27,21 @@ How the order is solved, and why each step is exact:
    a dual certificate that the teams are optimal for this task set, and their tight graph tells
    whether another optimal set of teams exists (an alternating cycle or path).
 4. A second MILP asks whether another task set reaches the same counts and at least the same V;
-   if none does, the task set is the unique optimum.
-5. Only when 3 or 4 finds a tie does `_tie_break` run: it fixes the assignment vector position by
-   position in task-major, robot-minor order, each time asking HiGHS whether an optimal allocation
-   with a lower robot exists (binary x now). Every answer it returns is re-checked in integers.
+   if none does, the task set is the unique optimum. (Skipped when every staffable task is
+   allocated: any other task set would drop one and lose a Rule VI count.)
+5. Ties. If only the teams tie (step 3), `_tie_break_teams` works on the certificate's tight
+   graph, where every b-matching that fills the tasks and employs the positive-potential robots
+   is optimal: it fixes the assignment vector position by position in task-major, robot-minor
+   order with LP queries (still totally unimodular). If task sets tie (step 4), `_tie_break`
+   does the same on the whole model with binary x and the counts and V pinned. Every allocation
+   a query returns is re-checked in integers.
 
-Fast path: when every task can be allocated at once (always so for a pure SR instance whose
+Fast path: when every staffable task can be allocated at once (so for a pure SR instance whose
 tasks can all be matched), steps 1, 2 and 4 are unnecessary: every count is at its maximum and
-step 3 alone is the proof. This is the assignment problem that scales to 1000 x 1000.
+step 3 is the proof. This is the assignment problem that scales to 1000 x 1000.
+
+A time limit that bites returns the best allocation known (never worse than `greedy`) with
+`optimal=False`, the cut stage in `status`, and the Eq. 6.8 gap when the counts were proven.
 """
 
 from __future__ import annotations
@@ -289,50 +296,37 @@ class _Model:
 
     def __init__(self, problem: AllocationProblem) -> None:
         self.p = problem
-        n_t = problem.n_tasks
-        pairs = [(r, t) for t in range(n_t) if problem.fixed_team[t] is None
-                 and problem.staffable[t]
-                 for r in np.flatnonzero(problem.eligible[:, t]).tolist()]
-        self.pairs = pairs
-        self.nx = len(pairs)
+        n_t, n_r = problem.n_tasks, problem.n_robots
+        count_task = np.array([f is None and ok for f, ok in
+                               zip(problem.fixed_team, problem.staffable, strict=True)],
+                              dtype=np.bool_)
+        xt, xr = np.nonzero((problem.eligible & count_task[None, :]).T)  # task-major order
+        self.xr = xr.astype(np.int64)
+        self.xt = xt.astype(np.int64)
+        self.nx = len(self.xr)
         self.n = self.nx + n_t
-        self.xr = np.array([r for r, _ in pairs], dtype=np.int64)
-        self.xt = np.array([t for _, t in pairs], dtype=np.int64)
-        rows: list[int] = []
-        cols: list[int] = []
-        vals: list[float] = []
-        # robot rows: each robot takes at most one task (Rule I)
-        rows.extend(self.xr.tolist())
-        cols.extend(range(self.nx))
-        vals.extend([1.0] * self.nx)
-        for t in range(n_t):
-            team = problem.fixed_team[t]
-            if team is not None and problem.staffable[t]:
-                for r in team:
-                    rows.append(r)
-                    cols.append(self.nx + t)
-                    vals.append(1.0)
-        n_r = problem.n_robots
-        # task rows: a count task takes exactly k_t robots or none (Rule II)
-        for j in range(self.nx):
-            rows.append(n_r + int(self.xt[j]))
-            cols.append(j)
-            vals.append(1.0)
-        for t in range(n_t):
-            if problem.fixed_team[t] is None:
-                rows.append(n_r + t)
-                cols.append(self.nx + t)
-                vals.append(-float(problem.team_size[t]))
-        a = sparse.csr_matrix((vals, (rows, cols)), shape=(n_r + n_t, self.n))
+        fixed = [(r, t) for t in range(n_t) if problem.fixed_team[t] is not None
+                 and problem.staffable[t] for r in problem.fixed_team[t] or ()]
+        counts_t = np.flatnonzero(np.array([f is None for f in problem.fixed_team], dtype=bool))
+        k = np.array(problem.team_size, dtype=np.float64)
+        jx = np.arange(self.nx)
+        # robot rows: each robot takes at most one task (Rule I); task rows: a count task takes
+        # exactly k_t robots or none (Rule II); an `all:` task's y uses each of its robots.
+        rows = np.concatenate([self.xr, [r for r, _ in fixed], n_r + self.xt, n_r + counts_t])
+        cols = np.concatenate([jx, [self.nx + t for _, t in fixed], jx, self.nx + counts_t])
+        vals = np.concatenate([np.ones(self.nx), np.ones(len(fixed)), np.ones(self.nx),
+                               -k[counts_t]])
+        a = sparse.csr_matrix((vals, (rows.astype(np.int64), cols.astype(np.int64))),
+                              shape=(n_r + n_t, self.n))
         lo = np.concatenate([np.full(n_r, -np.inf), np.zeros(n_t)])
         hi = np.concatenate([np.ones(n_r), np.zeros(n_t)])
         self.base = LinearConstraint(a, lo, hi)
         self.ub = np.ones(self.n)
-        for t in range(n_t):
-            if not problem.staffable[t]:
-                self.ub[self.nx + t] = 0.0
+        self.ub[self.nx:][~np.array(problem.staffable, dtype=bool)] = 0.0
+        per = np.array([problem.lcm // kk if kk else 0 for kk in problem.team_size],
+                       dtype=np.int64)
         self.value = np.zeros(self.n)  # Eq. 6.8 in integer units
-        self.value[: self.nx] = [problem.weight(r, t) for r, t in pairs]
+        self.value[: self.nx] = problem.q[self.xr, self.xt] * per[self.xt]
         for t in range(n_t):
             team = problem.fixed_team[t]
             if team is not None and problem.staffable[t]:
@@ -340,12 +334,15 @@ class _Model:
         self.robots_row = np.zeros(self.n)
         self.robots_row[self.nx:] = problem.team_size
         self.level_rows = []
+        prio = np.array(problem.priority, dtype=np.int64)
         for p in problem.levels:
             row = np.zeros(self.n)
-            for t in range(n_t):
-                if problem.priority[t] == p:
-                    row[self.nx + t] = 1.0
+            row[self.nx:][prio == p] = 1.0
             self.level_rows.append(row)
+
+    @property
+    def pairs(self) -> list[tuple[int, int]]:
+        return list(zip(self.xr.tolist(), self.xt.tolist(), strict=True))
 
     def count_rows(self, counts: Sequence[int], robots: int) -> list[LinearConstraint]:
         """Pin the Rule VI counts and Rule V's robots at their lexicographic maxima."""
