@@ -235,11 +235,19 @@ class KnowledgeBase:
         return self._task_record(row)
 
     def task_states(self) -> dict[str, tuple[str, bool | None]]:
-        """Every task's (status, found), in task order (for fusing task lists)."""
+        """Every task's (status, found), in task order (a copy; for fusing task lists)."""
+        return dict(self._state_map())
+
+    def task_state(self, tid: str) -> tuple[str, bool | None]:
+        return self._state_map()[tid]
+
+    def _state_map(self) -> dict[str, tuple[str, bool | None]]:
+        """The write-through mirror of the tasks' (status, found): this object is the only
+        writer of its file, so the mirror is read once and then kept in step."""
         if self._states is None:
             self._states = {tid: (st, None if f is None else bool(f)) for tid, st, f in
                             self.db.execute("SELECT id, status, found FROM tasks ORDER BY ord")}
-        return dict(self._states)
+        return self._states
 
     def _task_record(self, row: tuple[Any, ...]) -> TaskRecord:
         spec, status, released_at, completed_at, found, holders = row
@@ -261,23 +269,23 @@ class KnowledgeBase:
 
     def set_task_status(self, tid: str, status: str, t: float) -> bool:
         """Move a task forward (pending -> released -> completed); never back. True if moved."""
-        rec = self.task_record(tid)
-        if TASK_STATUSES.index(status) <= TASK_STATUSES.index(rec.status):
+        cur, found = self._state_map()[tid]
+        if TASK_STATUSES.index(status) <= TASK_STATUSES.index(cur):
             return False
         col = {"released": "released_at", "completed": "completed_at"}[status]
         extra = ", released_at = COALESCE(released_at, ?)" if status == "completed" else ""
         args: tuple[Any, ...] = (status, t, t, tid) if extra else (status, t, tid)
         self.db.execute(f"UPDATE tasks SET status = ?, {col} = ?{extra} WHERE id = ?", args)
-        self._states = None
+        self._state_map()[tid] = (status, found)
         return True
 
     def set_task_found(self, tid: str, found: bool) -> bool:
         """Record whether the task's target was found; True when this is news."""
-        rec = self.task_record(tid)
-        if rec.found is not None:
+        status, cur = self._state_map()[tid]
+        if cur is not None:
             return False
         self.db.execute("UPDATE tasks SET found = ? WHERE id = ?", (int(found), tid))
-        self._states = None
+        self._state_map()[tid] = (status, bool(found))
         return True
 
     def set_task_holders(self, tid: str, holders: Iterable[str]) -> None:

@@ -9,6 +9,7 @@ that acts on it over the local bus.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Iterable
 from typing import Any
 
 from bnmrta.agents.execution import boxes_from
@@ -246,12 +247,14 @@ class TaskListAgent(Agent):
         return out
 
     def _fuse(self, msg: Message) -> None:
-        before = self.kb.task_states()
-        completed = fuse_statuses(self, msg.content.get("statuses", {}))
+        changed: list[str] = []
+        completed = fuse_statuses(self, msg.content.get("statuses", {}), changed)
         if completed:
             self.local("tasks/completed", {"tasks": completed})
-        if msg.content.get("evaluate") or self.kb.task_states() != before:
+        if msg.content.get("evaluate"):
             self.evaluate()
+        elif changed:
+            self.evaluate([d for t in changed for d in self.settings.dependents(t)])
 
     def _done(self, msg: Message) -> None:
         tid = str(msg.content["task"])
@@ -264,17 +267,17 @@ class TaskListAgent(Agent):
         send_via_exchange(self, Performative.INFORM, TASKS,
                           {"statuses": self.statuses([tid]), "robot": self.robot_id})
         self.local("tasks/completed", {"tasks": [tid]})
-        self.evaluate()
+        self.evaluate(self.settings.dependents(tid))
         self.local("mrta/trigger", {"reason": "task completion", "task": tid,
                                     "originated": True}, to="selection")
 
-    def evaluate(self) -> None:
-        """Release every pending task whose conditions all hold now."""
+    def evaluate(self, candidates: Iterable[str] | None = None) -> None:
+        """Release every pending task (of `candidates`, default all) whose conditions hold."""
         states = self.kb.task_states()
         released = []
-        for tid, (status, _) in states.items():
-            if status == "pending" and release_ready(self.settings.release_conditions(tid),
-                                                     states, self.now()):
+        for tid in (states if candidates is None else dict.fromkeys(candidates)):
+            if states[tid][0] == "pending" and release_ready(
+                    self.settings.release_conditions(tid), states, self.now()):
                 self.kb.set_task_status(tid, "released", self.now())
                 states[tid] = ("released", states[tid][1])
                 released.append(tid)
@@ -302,19 +305,25 @@ def release_ready(conds: tuple[tuple[str, str, float], ...],
     return True
 
 
-def fuse_statuses(agent: Agent, statuses: dict[str, Any]) -> list[str]:
+def fuse_statuses(agent: Agent, statuses: dict[str, Any],
+                  changed: list[str] | None = None) -> list[str]:
     """Merge a received task list into the KB (statuses only move forward); returns the tasks
-    that became completed."""
+    that became completed, and appends every task that changed to `changed`."""
     completed = []
-    known = agent.kb.task_states()
+    kb = agent.kb
     for tid, (status, found) in statuses.items():
-        if tid not in known:
+        try:
+            cur_status, cur_found = kb.task_state(tid)
+        except KeyError:
             continue
-        cur_status, cur_found = known[tid]
+        moved = False
         if found is not None and cur_found is None:
-            agent.kb.set_task_found(tid, bool(found))
+            moved = kb.set_task_found(tid, bool(found))
         if TASK_STATUSES.index(status) > TASK_STATUSES.index(cur_status):
-            agent.kb.set_task_status(tid, status, agent.now())
+            kb.set_task_status(tid, status, agent.now())
+            moved = True
             if status == "completed":
                 completed.append(tid)
+        if moved and changed is not None:
+            changed.append(tid)
     return completed

@@ -82,6 +82,18 @@ class Settings:
             object.__setattr__(self, "_release_index", cache)
         return cache[tid]
 
+    def dependents(self, tid: str) -> tuple[str, ...]:
+        """Tasks whose release waits on `tid` (found:, completed: or released:)."""
+        cache: dict[str, tuple[str, ...]] | None = self.__dict__.get("_dependents")
+        if cache is None:
+            acc: dict[str, list[str]] = {}
+            for t in self.mission.tasks:
+                for dep in t.release_dependencies():
+                    acc.setdefault(dep, []).append(t.id)
+            cache = {k: tuple(dict.fromkeys(v)) for k, v in acc.items()}
+            object.__setattr__(self, "_dependents", cache)
+        return cache.get(tid, ())
+
     @property
     def system(self) -> SystemSpec:
         return self.mission.system
