@@ -11,8 +11,15 @@ robot stamps `time.time()` on receipt; the processes share one machine, so one c
 time until every bid is in. The same bidder loop then runs on the simulated runtime
 (`bnmrta.runtime.sim`, its default network: 5 ms per hop) with the same team, for comparison:
 simulated latency (what the simulation assumes) and the wall time a simulated round costs.
+This is the transport with a minimal bidder.
 
-Phase 1: a minimal bidder, not the real agents (their live round comes with `bnmrta launch`).
+With `--agents`, the real agents instead: a generated centralized mission with N robots (half
+with a camera, half with an arm, on a grid) and N/2 tasks in two waves, run by
+`bnmrta.live_cli.start_team` (the world and N robot processes, at speed 1) and by
+`bnmrta.mission_runner.run_mission` on the simulated runtime. Per MRTA process, from the
+mission timeline: the announcement until the allocation (every bid in, or the bid timeout, and
+the exact solver), and until the process closed (every robot acknowledged the award, then the
+new holders the execute order: an upper bound of "every robot knows the award").
 """
 
 from __future__ import annotations
@@ -227,6 +234,100 @@ def sim_rounds(n: int, rounds: int, warmup: int) -> dict[str, Any]:
     return {"n": n, "lat": lat, "bids": bids, "lost": lost, "wall_ms_per_round": wall}
 
 
+def agents_mission(n: int, seed: int = 1) -> dict[str, Any]:
+    """A centralized mission document: n robots on a grid, n // 2 tasks in two waves."""
+    import random
+
+    rng = random.Random(seed)
+    side = max(2, int(n ** 0.5 + 0.999))
+    robots = []
+    for i in range(n):
+        skills = ["driving", "camera"] if i % 2 == 0 else ["driving", "arm"]
+        robots.append({"id": f"R{i + 1}", "type": "ST", "skills": skills,
+                       "battery": round(rng.uniform(3.0, 3.3), 2), "speed": 2.0,
+                       "position": [float(10 * (i % side)), float(10 * (i // side))]})
+    tasks = []
+    for j in range(max(2, n // 2)):
+        skill = "camera" if j % 2 == 0 else "arm"
+        x, y = rng.uniform(-5, 10 * side), rng.uniform(-5, 10 * side)
+        tasks.append({"id": f"T{j + 1}", "robots": 1, "skills": ["driving", skill],
+                      "target": [round(x, 1), round(y, 1)],
+                      "priority": ["high", "medium", "low"][j % 3],
+                      "release": "start" if j < n // 4 or j < 1 else "t=6"})
+    lo, hi = -20.0, 10.0 * side + 20.0
+    return {"name": f"bench-agents-{n}", "threshold": 0.05, "cpts": "expert",
+            "map": {"bounds": [[lo, lo], [hi, hi]]},
+            "system": {"kind": "centralized", "controller": "R1"},
+            "robots": robots, "tasks": tasks, "world": {"time_limit": 240.0}}
+
+
+def _round_latencies(events: list[dict[str, Any]]) -> tuple[list[float], list[float]]:
+    """(announcement -> allocation, announcement -> process closed) per process, in ms."""
+    ann = {e["process"]: float(e["t"]) for e in events if e["kind"] == "announcement"}
+    alloc, closed = [], []
+    for e in events:
+        if e.get("process") in ann:
+            dt = (float(e["t"]) - ann[e["process"]]) * 1000
+            if e["kind"] == "allocation":
+                alloc.append(dt)
+            elif e["kind"] == "process_closed":
+                closed.append(dt)
+    return alloc, closed
+
+
+def agents_rounds(n: int, timeout: float) -> dict[str, Any]:
+    """The generated mission live (n robot processes + the world) and simulated."""
+    import tempfile
+    import warnings
+    from pathlib import Path
+
+    from bnmrta.io.mission_file import mission_from_document
+    from bnmrta.live_cli import start_team
+    from bnmrta.mission_runner import run_mission
+
+    doc = agents_mission(n)
+    mission = mission_from_document(doc, "bench")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sim = run_mission(mission)
+    s_alloc, s_closed = _round_latencies(sim.events)
+    with tempfile.TemporaryDirectory(prefix="bnmrta-bench-") as tmp:
+        path = Path(tmp) / "mission.json"
+        path.write_text(json.dumps(doc))
+        report = Path(tmp) / "report"
+        t0 = time.monotonic()
+        team = start_team(path, report, speed=1.0, timeout=timeout,
+                          world_log=Path(tmp) / "world.log", start_timeout=120.0)
+        try:
+            code = team.world.wait(timeout=timeout + 180)
+        finally:
+            team.close()
+        wall = time.monotonic() - t0
+        live = json.loads((report / "live.json").read_text())
+        events = json.loads((report / "timeline.json").read_text())
+    alloc, closed = _round_latencies(events)
+    return {"n": n, "code": code, "verdict": live["verdict"], "wall_s": wall,
+            "alloc": alloc, "closed": closed, "sim_alloc": s_alloc, "sim_closed": s_closed,
+            "sim_verdict": sim.verdict, "same": live["allocation_sequence"] == [
+                {t: list(rs) for t, rs in step.items()} for step in sim.allocation_sequence()]}
+
+
+def agents_main(sizes: list[int], timeout: float, out: list[dict[str, Any]]) -> None:
+    print("real agents, centralized, speed 1")
+    print("| robots | processes | to allocation (median / max) | to closed (median / max) "
+          "| sim to allocation | sim to closed | verdict | same allocations as sim |")
+    print("|---|---|---|---|---|---|---|---|")
+    for n in sizes:
+        r = agents_rounds(n, timeout)
+        out.append(r)
+
+        def mm(xs: list[float]) -> str:
+            return f"{statistics.median(xs):.0f} / {max(xs):.0f} ms" if xs else "-"
+        print(f"| {n} | {len(r['closed'])} | {mm(r['alloc'])} | {mm(r['closed'])} "
+              f"| {mm(r['sim_alloc'])} | {mm(r['sim_closed'])} | {r['verdict']} "
+              f"| {'yes' if r['same'] else 'no'} |", flush=True)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--sizes", default="6,20,50")
@@ -234,13 +335,21 @@ def main() -> None:
     p.add_argument("--warmup", type=int, default=5)
     p.add_argument("--topology", choices=["mesh", "router"], default="mesh")
     p.add_argument("--json", help="also write the raw numbers here")
+    p.add_argument("--agents", action="store_true", help="the real agents (see above)")
+    p.add_argument("--timeout", type=float, default=150.0, help="wall seconds per mission")
     p.add_argument("--bidder", help=argparse.SUPPRESS)
     p.add_argument("--connect", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.bidder:
         run_bidder(args.bidder, args.connect, args.topology, lifetime=600.0)
         return
-    out = []
+    out: list[dict[str, Any]] = []
+    if args.agents:
+        agents_main([int(x) for x in args.sizes.split(",")], args.timeout, out)
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(out, f, indent=1)
+        return
     print(f"topology {args.topology}, {args.rounds} rounds after {args.warmup} warm-up rounds")
     print("| robots | live round median | p90 | max | bids in (median) | lost | joined in "
           "| sim round (simulated) | sim wall per round |")

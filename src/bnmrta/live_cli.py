@@ -119,6 +119,13 @@ HardwareFactory = Callable[[LiveRuntime, Robot], Hardware]
 """Makes a robot's `Hardware` (default: `RemoteHardware`, served by the world process)."""
 
 
+def _on_signals(action: Callable[[], None]) -> None:
+    """SIGTERM and SIGINT end the run cleanly (when called from the main thread)."""
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, lambda *_: action())
+
+
 class MissionClock:
     """The runtime's clock held at 0 until the mission starts (its epoch in the future).
 
@@ -185,6 +192,7 @@ class RobotProcess:
         self.exit_code = 1
         self.reason = ""
         self._world_lost: TimerHandle | None = None
+        self._ready_timer: TimerHandle | None = None
         self.ending = False
         self._sees: set[str] = set()
         self.events_sent = 0
@@ -216,6 +224,12 @@ class RobotProcess:
             elif alive and self._world_lost is not None:
                 self._world_lost.cancel()
                 self._world_lost = None
+        if not self.started.is_set() and self._ready_timer is None:
+            # one report per burst of arrivals (a team of 50 appears within milliseconds)
+            self._ready_timer = self.rt.call_later(0.05 * self.rt.speed, self._report_ready)
+
+    def _report_ready(self) -> None:
+        self._ready_timer = None
         if not self.started.is_set():
             self.rt.publish(Message(Performative.INFORM, self.me, READY,
                                     {"sees": sorted(self._sees), "rejoined": self.rejoined},
@@ -289,7 +303,7 @@ def robot_command(mission_path: str | Path, robot_id: str, *,
                      transport=_transport(listen, connect, zenoh_config))
     proc = RobotProcess(mission, robot_id, rt, kb_path, fresh=fresh, hardware=hardware)
     limit = timeout if timeout is not None else mission.world.time_limit / speed + 120.0
-    signal.signal(signal.SIGTERM, lambda *_: proc.terminate())
+    _on_signals(lambda: proc.terminate())
     try:
         rt.start()
         log.info("%s: up (%s); waiting for the world to start the mission", robot_id,
@@ -571,7 +585,7 @@ def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = No
     wp = WorldProcess(mission, rt, seed=seed, on_event=_printer(out),
                       start_timeout=start_timeout, wall_limit=wall_limit)
     stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    _on_signals(stop.set)
     out.print(f"[bold]{mission.name}[/bold]: {len(mission.robots)} robots, "
               f"{len(mission.tasks)} tasks, {mission.system.kind} MRS, live "
               f"(speed {speed:g}); waiting for {', '.join(wp.robots)}")

@@ -52,6 +52,7 @@ from bnmrta.runtime.wire import (
     Verifier,
     liveliness_message,
     message_from_dict,
+    roundtrip,
 )
 
 log = logging.getLogger("bnmrta.live")
@@ -205,6 +206,7 @@ class LiveRuntime:
         self._stopped = threading.Event()
         self.handler_errors = 0
         self.published = 0  # frames sent to the team
+        self.local_published = 0  # messages that stayed in this process (the local bus)
         self.received = 0  # frames from the team that passed verification
 
         # Subscriptions (touched on the loop thread, and by callers before start).
@@ -332,7 +334,9 @@ class LiveRuntime:
         """Stamp, sign and send `msg`; local subscribers get it through the loop too.
 
         Broadcasts go to `bnmrta/M/all/<topic>`, addressed messages to
-        `bnmrta/M/to/<node>/<topic>`, so a bid reaches only the auctioneer's process.
+        `bnmrta/M/to/<node>/<topic>`, so a bid reaches only the auctioneer's process. A message
+        to a node hosted by this process (a robot's local bus) never leaves it: it is only
+        JSON round-tripped, so its receiver sees what a remote one would.
         """
         if msg.topic == LIVELINESS_TOPIC:
             raise ValueError(f"{LIVELINESS_TOPIC!r} is delivered by the runtime, not published")
@@ -340,6 +344,11 @@ class LiveRuntime:
         msg = dataclasses.replace(
             msg, msg_id=f"m{next(self._msg_seq)}.{self.node}.{self.boot[:6]}", sent_at=self.now()
         )
+        if msg.receiver is not None and node_of(msg.receiver) in self._nodes:
+            here = roundtrip(msg)
+            self.local_published += 1
+            self._post(lambda: self._dispatch(here))
+            return
         frame = self._signer.seal(msg)
         local = message_from_dict(json.loads(frame[len(MAGIC) + MAC_LEN :])["msg"])
         self._post(lambda: self._dispatch(local))
