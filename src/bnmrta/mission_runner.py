@@ -278,7 +278,7 @@ def run_mission(mission: Mission, seed: int | None = None, *,
     processes = [_process(e) for e in monitor.events if e["kind"] == "allocation"]
     events = sorted(monitor.events + [{"kind": e.kind, **e.as_dict()} for e in world.events],
                     key=lambda e: float(e.get("t", 0.0)))
-    violations = check_invariants(mission, processes, monitor.completed)
+    violations = check_invariants(mission, processes, monitor.completed, monitor.events)
     success = monitor.done and not violations
     verdict = ("all tasks completed" if success else
                f"invariant violated: {violations[0]}" if violations else
@@ -307,20 +307,37 @@ def _process(e: dict[str, Any]) -> MrtaProcess:
 
 
 def check_invariants(mission: Mission, processes: Sequence[MrtaProcess],
-                     completed: dict[str, list[float]]) -> list[str]:
-    """No robot on two tasks, no task over its team size, no task completed twice."""
+                     completed: dict[str, list[float]],
+                     events: Sequence[dict[str, Any]] = ()) -> list[str]:
+    """No robot on two tasks, no task over its team size (in every allocation and in what the
+    robots actually executed, at every instant), no task completed twice."""
     out = []
     for p in processes:
         seen: dict[str, str] = {}
         for t, rs in p.assignments.items():
-            task = mission.task(t)
-            size = task.robots.count
+            size = mission.task(t).robots.count
             if size is not None and len(rs) > size:
                 out.append(f"process {p.process}: task {t} has {len(rs)} robots, needs {size}")
             for r in rs:
                 if r in seen:
                     out.append(f"process {p.process}: robot {r} on {seen[r]} and {t}")
                 seen[r] = t
+    doing: dict[str, str] = {}
+    for e in events:
+        rid, kind = e.get("robot"), e["kind"]
+        if not isinstance(rid, str):
+            continue
+        if kind == "task_started":
+            tid = str(e["task"])
+            if rid in doing:
+                out.append(f"t={e['t']:.2f}: {rid} starts {tid} while on {doing[rid]}")
+            doing[rid] = tid
+            on = sum(1 for x in doing.values() if x == tid)
+            size = mission.task(tid).robots.count
+            if size is not None and on > size:
+                out.append(f"t={e['t']:.2f}: {on} robots execute {tid}, its team is {size}")
+        elif kind in ("robot_done", "task_abandoned", "task_failed", "node_crashed"):
+            doing.pop(rid, None)
     for t, times in completed.items():
         if len(times) > 1:
             out.append(f"task {t} completed {len(times)} times")
