@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import random
 import statistics
@@ -92,11 +93,13 @@ def main(argv: list[str]) -> int:
                   f"{1000 * row['solver_mean']:6.1f} ms max {1000 * row['solver_max']:7.1f} ms"
                   f"  events {row['events']}", flush=True)
     print()
-    print(f"Machine: {platform.processor() or platform.machine()}, Python "
-          f"{platform.python_version()}")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+          f"load average {load:.1f} at the end, Python {platform.python_version()}; "
+          f"min_interval {args.min_interval} s")
     print()
     print("| robots = tasks | seed | result | wall (s) | mission time (s) | MRTA processes | "
-          "wall per process (ms) | solver mean / max (ms) | events |")
+          "wall / processes (ms) | solver mean / max (ms) | events |")
     print("|---:|---:|---|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         print(f"| {r['n']} | {r['seed']} | {r['completed']}/{r['tasks']} tasks, "
