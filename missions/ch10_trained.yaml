@@ -1,0 +1,65 @@
+# The search-and-rescue mission after training (thesis Chapter 10, Sec. 10.3). Positions in inches.
+# Chapter 9's no-accident mission with the trained CPTs: Table 10.11 is the first MRTA process.
+name: ch10-trained
+threshold: 0.05
+cpts: thesis-trained  # the CPTs after training (Tables 10.1-10.10)
+system: distributed   # Sec. 9.2.2
+seed: 9
+map:
+  # A wreck of my own design after Sec. 9.1 (Fig. 9.1 is not available): red obstacles 12 x 3 in,
+  # blue ones 6 x 3 in, inside the search area roughly x 8-58, y 8-49; the robots start outside it.
+  # Safe points (2, 35), (50, 2), (28, 53) and the gathering point (35, 2) lie outside it too.
+  # Laid out so that the planner (8-connected grid, 1-inch cells) puts every robot's start-position
+  # cost in the bin the printed tables show (Tables 9.3-9.5: all 29 entries), hence the costs:
+  # below are also what the planner computes, to within the 3-s bin.
+  bounds: [[0, 0], [65, 60]]
+  resolution: 1
+  obstacles:
+    - {min: [45, 11], max: [57, 14]}  # red, 12 x 3
+    - {min: [8, 13], max: [11, 25]}   # red, 3 x 12
+    - {min: [41, 13], max: [44, 25]}  # red, 3 x 12
+    - {min: [12, 20], max: [15, 32]}  # red, 3 x 12
+    - {min: [44, 24], max: [56, 27]}  # red, 12 x 3
+    - {min: [11, 42], max: [23, 45]}  # red, 12 x 3
+    - {min: [24, 44], max: [36, 47]}  # red, 12 x 3
+    - {min: [20, 9], max: [23, 15]}   # blue, 3 x 6
+    - {min: [35, 9], max: [41, 12]}   # blue, 6 x 3
+    - {min: [34, 25], max: [37, 31]}  # blue, 3 x 6
+    - {min: [39, 28], max: [42, 34]}  # blue, 3 x 6
+    - {min: [35, 35], max: [38, 41]}  # blue, 3 x 6
+    - {min: [52, 39], max: [55, 45]}  # blue, 3 x 6
+    - {min: [45, 41], max: [48, 47]}  # blue, 3 x 6
+world: {detect_probability: 1.0, detect_time: 3.0, tick: 0.25}
+robots:   # Table 9.2; all ST (one mission), batteries in volts, speeds in in/s
+  - {id: R1, type: ST, other_tasks: 0, skills: [driving, camera, sensor], battery: 3.3, position: [10, 5], speed: 2.0}
+  - {id: R2, type: ST, other_tasks: 0, skills: [driving, camera, sensor], battery: 3.1, position: [55, 5], speed: 2.0}
+  - {id: R3, type: ST, other_tasks: 0, skills: [driving, camera, sensor], battery: 3.2, position: [60, 20], speed: 2.0}
+  - {id: R4, type: ST, other_tasks: 0, skills: [driving, arm, sensor], battery: 3.3, position: [20, 50], speed: 2.0}
+  - {id: R5, type: ST, other_tasks: 0, skills: [driving, arm, sensor], battery: 3.1, position: [5, 15], speed: 2.0}
+  - {id: R6, type: ST, other_tasks: 0, skills: [driving, arm, sensor], battery: 3.2, position: [60, 45], speed: 2.0}
+tasks:   # Table 9.1. Detection tasks: drive there and recognise the target within 3 s (Sec. 9.2.3)
+  - {id: T1, robots: 1, skills: [driving, camera, sensor], target: [20, 35], work_time: 3, priority: high, release: start}
+  - {id: T2, robots: 1, skills: [driving, arm, sensor], target: [20, 35], deliver_to: [2, 35], priority: medium, release: "found:T1"}
+  # In the thesis's run no target was found at Task 3's point, so Task 4 was never released (Sec. 9.3).
+  - {id: T3, robots: 1, skills: [driving, camera, sensor], target: [31, 20], work_time: 3, priority: high, release: start,
+     target_present: false}
+  - {id: T4, robots: 1, skills: [driving, arm, sensor], target: [31, 20], deliver_to: [50, 2], priority: medium, release: "found:T3",
+     target_present: false}
+  - {id: T5, robots: 1, skills: [driving, camera, sensor], target: [45, 35], work_time: 3, priority: high, release: start}
+  - {id: T6, robots: 1, skills: [driving, arm, sensor], target: [45, 35], deliver_to: [28, 53], priority: medium, release: "found:T5"}
+  # Task 7: every working camera robot retreats to the gathering point (no target there).
+  - {id: T7, robots: "all:camera", skills: [driving, camera], target: [35, 2], priority: low, release: start,
+     target_present: false}
+# Start-position travel times (cost D, seconds). Fig. 9.1's map exists only as a picture, so these
+# are read back from the printed success rates, not computed from the map above: each printed value
+# names one cost bin (3 s wide), and the time given is the middle of it, bin*3 + 1.5 s
+# (scripts/readback_costs.py). Tasks 1/3/5/7 from Table 10.11 (the first MRTA process); Tasks 2/6
+# of Robots 4-6 from Tables 10.12/10.13, printed while those robots were still at their start.
+# Everywhere else the planner computes costs on the map above.
+costs:
+  R1: {T1: 19.5, T3: 16.5, T5: 28.5, T7: 13.5}
+  R2: {T1: 31.5, T3: 19.5, T5: 22.5, T7: 10.5}
+  R3: {T1: 28.5, T3: 22.5, T5: 16.5, T7: 19.5}
+  R4: {T1: 16.5, T3: 25.5, T5: 19.5, T7: 34.5, T2: 22.5, T6: 31.5}
+  R5: {T1: 19.5, T3: 19.5, T5: 31.5, T7: 16.5, T2: 25.5, T6: 40.5}
+  R6: {T1: 25.5, T3: 22.5, T5: 13.5, T7: 28.5, T6: 25.5}
