@@ -82,3 +82,22 @@ def test_errors_name_the_file(tmp_path: Path) -> None:
         conn.execute("UPDATE records SET skills = '[1]'")
     with pytest.raises(InputError, match="records row id 1: skills must be a JSON object"):
         read_records(db)
+
+
+def test_shares_a_file_with_other_tables(tmp_path: Path) -> None:
+    """A robot's knowledge base holds other tables and may use user_version itself."""
+    db = tmp_path / "robot.sqlite"
+    with sqlite3.connect(db) as conn:
+        conn.execute("CREATE TABLE attempts (robot TEXT)")
+        conn.execute("PRAGMA user_version=7")
+    append_records(db, RECS)
+    assert read_records(db) == RECS
+    with sqlite3.connect(db) as conn:
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == 7
+        conn.execute("UPDATE records_meta SET value = '2' WHERE key = 'schema_version'")
+    with pytest.raises(InputError, match="schema version 2 is newer"):
+        append_records(db, RECS)
+    csv_file = tmp_path / "records.csv"
+    csv_file.write_text("task,A,B,C,D,E,H\n")
+    with pytest.raises(InputError, match="knowledge base error"):
+        append_records(csv_file, RECS)

@@ -4,7 +4,8 @@ Every mission bnmrta runs appends its records here (the mission runner of a late
 `bnmrta train` reads them back. The file is in WAL mode so readers never block the writer, and
 each `append_records` call is one transaction: a batch is stored whole or not at all.
 
-Schema (version 1, kept in ``PRAGMA user_version``)::
+Schema (version 1, kept in table ``records_meta``, so the file's ``PRAGMA user_version`` stays
+free for the rest of a robot's knowledge base)::
 
     records(id INTEGER PRIMARY KEY, task TEXT NOT NULL, a INTEGER, b TEXT, c INTEGER, d REAL,
             e REAL, h INTEGER, skills TEXT NOT NULL, source TEXT, recorded_at TEXT NOT NULL)
@@ -48,6 +49,7 @@ CREATE TABLE IF NOT EXISTS records (
     recorded_at TEXT    NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
 );
 CREATE INDEX IF NOT EXISTS records_task ON records(task);
+CREATE TABLE IF NOT EXISTS records_meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
 
 
@@ -80,13 +82,14 @@ def _connect(path: Path, *, create: bool) -> Iterator[sqlite3.Connection]:
 
 def _ensure_schema(conn: sqlite3.Connection) -> None:
     conn.execute("PRAGMA journal_mode=WAL")
-    version = conn.execute("PRAGMA user_version").fetchone()[0]
+    conn.executescript(_SCHEMA)
+    conn.execute("INSERT OR IGNORE INTO records_meta (key, value) VALUES ('schema_version', ?)",
+                 (str(SCHEMA_VERSION),))
+    version = int(conn.execute("SELECT value FROM records_meta WHERE key = "
+                               "'schema_version'").fetchone()[0])
     if version > SCHEMA_VERSION:
         raise sqlite3.DatabaseError(f"records schema version {version} is newer than this "
                                     f"bnmrta's ({SCHEMA_VERSION})")
-    conn.executescript(_SCHEMA)
-    if version < SCHEMA_VERSION:
-        conn.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
 
 
 def _flag(v: bool | None) -> int | None:
