@@ -116,3 +116,15 @@ def test_learned_set_is_a_file_missions_load(thesis_fit: EMLearner, tmp_path: Pa
     assert ts.meta["initial_tables"] == "thesis-as-run"
     assert ts.meta["sharing"] == {"F": "task", "G": "k", "H": "all", "C": "fixed",
                                   "D": "fixed", "K": "fixed"}
+
+
+def test_parameters_scikit_learn_style() -> None:
+    em = EMLearner("expert", tol=None, max_iter=5)
+    assert em.get_params()["max_iter"] == 5 and em.get_params()["init"] == "expert"
+    assert em.set_params(max_iter=1) is em and em.max_iter == 1
+    with pytest.raises(ValueError, match="no parameter 'iterations'"):
+        em.set_params(iterations=3)
+    assert repr(em) == "EMLearner(init='expert', until_ll=None, tol=None, max_iter=1)"
+    em.fit(few_records(), {"T1": SK3})
+    assert em.n_iter_ == 1 and em.tables_.name == "trained"
+    assert not hasattr(EMLearner(), "tables_")  # learned attributes exist only after fit

@@ -536,6 +536,26 @@ class EMLearner:
         self.unknown_tasks = unknown_tasks
         self.name = name
 
+    _PARAMS = ("init", "sharing", "priors", "until_ll", "tol", "max_iter", "clamp",
+               "unknown_tasks", "name")
+
+    def get_params(self) -> dict[str, Any]:
+        """The constructor's parameters (scikit-learn convention)."""
+        return {p: getattr(self, p) for p in self._PARAMS}
+
+    def set_params(self, **params: Any) -> EMLearner:
+        """Change parameters before the next `fit`; unknown names are an error."""
+        for key, value in params.items():
+            if key not in self._PARAMS:
+                raise ValueError(f"EMLearner has no parameter {key!r}")
+            setattr(self, key, value)
+        return self
+
+    def __repr__(self) -> str:
+        init = self.init.name if isinstance(self.init, TableSet) else self.init
+        return (f"EMLearner(init={init!r}, until_ll={self.until_ll}, tol={self.tol}, "
+                f"max_iter={self.max_iter})")
+
     # ----------------------------------------------------------------- helpers
     def _init_tables(self) -> TableSet:
         if isinstance(self.init, TableSet):
