@@ -6,6 +6,10 @@ k best (lower robot on equal rates), a count task with fewer, or an `all:` task 
 is dropped. Fitness is the full order of `result.rank_key` without the tie-break (Rule VI counts,
 tasks, robots, Eq. 6.8 in integers), compared as tuples, so no weights are needed. Tournament
 selection, uniform crossover, per-gene mutation to a random eligible task or none, and elitism.
+The thesis does not say how the population starts; this one is seeded as GAs for assignment
+usually are: the greedy allocation, a few randomised greedy constructions (tasks in random order
+within each priority level, each taking a random one of its best free teams), and random
+chromosomes for diversity. With elitism the GA is therefore never worse than `greedy`.
 Deterministic for a seed; runs until `time_limit` (or `generations`).
 """
 
@@ -14,7 +18,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from bnmrta.allocation._common import Clock
+from bnmrta.allocation import greedy
+from bnmrta.allocation._common import Clock, best_team
 from bnmrta.allocation.problem import AllocationProblem
 from bnmrta.allocation.result import Allocation, make_allocation
 
@@ -24,6 +29,7 @@ Fitness = tuple[tuple[int, ...], int, int, int]
 POPULATION = 40
 GENERATIONS = 200
 ELITE = 2
+CONSTRUCTED = 6
 
 
 class _Decoder:
@@ -81,6 +87,34 @@ class _Decoder:
     def random(self, rng: np.random.Generator) -> Genes:
         return np.array([c[rng.integers(len(c))] for c in self.choices], dtype=np.int64)
 
+    def genes(self, teams: dict[int, tuple[int, ...]]) -> Genes:
+        g = np.full(self.p.n_robots, -1, dtype=np.int64)
+        for t, team in teams.items():
+            g[list(team)] = t
+        return g
+
+    def constructed(self, rng: np.random.Generator) -> Genes:
+        """Randomised greedy: random task order per level, a random member of the best few."""
+        p = self.p
+        free = np.ones(p.n_robots, dtype=np.bool_)
+        g = np.full(p.n_robots, -1, dtype=np.int64)
+        for level in p.levels:
+            tasks = [t for t in range(p.n_tasks) if p.priority[t] == level]
+            for t in rng.permutation(tasks):
+                team = best_team(p, int(t), free)
+                if team is None:
+                    continue
+                if p.fixed_team[t] is None and rng.random() < 0.5:
+                    spare = np.flatnonzero(free & p.eligible[:, t])
+                    if len(spare) > len(team):  # swap one member for a random spare robot
+                        out = int(rng.integers(len(team)))
+                        others = [int(r) for r in spare if int(r) not in team]
+                        team = (*team[:out], others[int(rng.integers(len(others)))],
+                                *team[out + 1:])
+                g[list(team)] = t
+                free[list(team)] = False
+        return g
+
 
 def solve(problem: AllocationProblem, *, seed: int | None = 0,
           time_limit: float | None = None, population: int = POPULATION,
@@ -92,7 +126,10 @@ def solve(problem: AllocationProblem, *, seed: int | None = 0,
     rng = np.random.default_rng(seed)
     dec = _Decoder(problem)
     n_r = problem.n_robots
-    pop = [dec.repair(dec.random(rng)) for _ in range(population)]
+    pop = [dec.genes(greedy.solve(problem).teams)]
+    while len(pop) < population:
+        made = len(pop) <= CONSTRUCTED and not clock.expired()
+        pop.append(dec.repair(dec.constructed(rng) if made else dec.random(rng)))
     fit = [dec.fitness(g) for g in pop]
     gen = 0
     rate = min(1.0, 2.0 / max(n_r, 1))
