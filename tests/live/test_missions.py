@@ -42,12 +42,14 @@ def mission(name: str) -> tuple[Path, Mission]:
         return path, load_mission(path)
 
 
-def simulated_sequence(m: Mission) -> list[dict[str, list[str]]]:
+def simulated(m: Mission) -> tuple[list[dict[str, list[str]]], float]:
+    """The simulation's allocation sequence and mission duration."""
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*thesis-as-run.*")
         result = run_mission(m)
     assert result.success, result.verdict
-    return [{t: list(rs) for t, rs in step.items()} for step in result.allocation_sequence()]
+    seq = [{t: list(rs) for t, rs in step.items()} for step in result.allocation_sequence()]
+    return seq, result.end_time
 
 
 def wait_line(path: Path, pattern: str, timeout: float, team: Team) -> re.Match[str]:
@@ -97,9 +99,12 @@ def test_launch_matches_simulation_and_ignores_a_rogue(
     """The mission over seven processes ends with the allocations of the simulation, while a
     process without the team key injects CFPs, bids and awards on the agents' own topics."""
     path, m = mission(CH9.name if CH9.exists() else "ch8_distributed.yaml")
-    expected = simulated_sequence(m)
+    expected, duration = simulated(m)
+    # About 15 s of wall time, but never so fast that a loaded machine's pauses look like
+    # silent agents (heartbeat timeouts are 3.5 mission seconds).
+    speed = min(8.0, max(SPEED, duration / 15.0))
     report = tmp_path / "report"
-    team = start_team(path, report, speed=SPEED, timeout=60.0, world_log=tmp_path / "world.log")
+    team = start_team(path, report, speed=speed, timeout=60.0, world_log=tmp_path / "world.log")
     team_box.append(team)
     wait_line(tmp_path / "world.log", r"released|MRTA process", 40, team)  # under way
     rogue = spawn.start("rogue", "--mission", mission_key(m), "--node", "rogue",
