@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -69,3 +70,13 @@ def test_tie_across_task_sets_prefers_the_earlier_task() -> None:
     assert exact.solve(problem).assignments == {"T1": ("R1",)}
     problem = AllocationProblem.build(["R1"], ["T1", "T2"], [[0.6, 0.6]], priorities=[1, 0])
     assert exact.solve(problem).assignments == {"T2": ("R1",)}
+
+
+@settings(max_examples=40, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(problem=random_problems())
+def test_level_by_level_counting_equals_the_weighted_solve(
+        problem: AllocationProblem, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Large instances count Rule VI level by level (the weights would exceed 2**31); force it.
+    monkeypatch.setattr(exact, "MAX_WEIGHTED_OBJECTIVE", 1)
+    _same(problem)

@@ -443,33 +443,45 @@ def _best_counts(model: _Model, deadline: _Deadline) -> tuple[list[int], int, _S
     if weights is not None:
         obj = sum((w * row for w, row in zip(weights, model.level_rows, strict=True)),
                   start=np.zeros(model.n)) + model.robots_row
-        # The LP relaxation bounds the weighted counts from above; when its y is integral it
-        # is attained (for a 0/1 y the x part is integral, see the module docstring).
-        lp = model.solve(obj, [], deadline, relax=True)
-        if lp.optimal and lp.tasks_on is not None and lp.value is not None:
-            teams = assign_teams(p, lp.tasks_on)
-            if teams is not None:
-                best, robots = _counts_of(p, teams)
-                if sum(w * c for w, c in zip(weights, best, strict=True)) + robots \
-                        >= lp.value - 0.5:
-                    return best, robots, lp
-        res = model.solve(obj, [], deadline)
-        _require(res, "Rule VI/V counts", p)
+        res = _maximise_counts(model, obj, [], deadline, "Rule VI/V counts")
         assert res.x is not None
         best = [round(float(row @ res.x)) for row in model.level_rows]
         return best, round(float(model.robots_row @ res.x)), res
     counts: list[int] = []
     extra: list[LinearConstraint] = []
     for j, row in enumerate(model.level_rows):
-        res = model.solve(row, extra, deadline)
-        _require(res, f"Rule VI level {p.levels[j]}", p)
+        res = _maximise_counts(model, row, extra, deadline, f"Rule VI level {p.levels[j]}")
         assert res.x is not None
         counts.append(round(float(row @ res.x)))
         extra.append(LinearConstraint(row.reshape(1, -1), counts[-1] - 0.5, np.inf))
-    res = model.solve(model.robots_row, extra, deadline)
-    _require(res, "Rule V robots", p)
+    res = _maximise_counts(model, model.robots_row, extra, deadline, "Rule V robots")
     assert res.x is not None
     return counts, round(float(model.robots_row @ res.x)), res
+
+
+def _maximise_counts(model: _Model, objective: NDArray[np.float64],
+                     extra: Sequence[LinearConstraint], deadline: _Deadline,
+                     stage: str) -> _Solved:
+    """Maximise a count objective over y: the LP relaxation first, the MILP if needed.
+
+    The relaxation bounds the objective from above; when its y is integral the bound is attained
+    (for a 0/1 y the x part is integral, see the module docstring), so it is the optimum. The
+    returned x is then replaced by 0/1 values for y, which is all the callers read.
+    """
+    lp = model.solve(objective, extra, deadline, relax=True)
+    if lp.optimal and lp.tasks_on is not None and lp.value is not None and lp.x is not None:
+        teams = assign_teams(model.p, lp.tasks_on)
+        if teams is not None:
+            x = lp.x.copy()
+            x[model.nx:] = 0.0
+            x[[model.nx + t for t in lp.tasks_on]] = 1.0
+            if float(objective[model.nx:] @ x[model.nx:]) >= lp.value - 0.5 and \
+                    all(float(np.ravel(c.A @ x)[0]) >= float(np.ravel(c.lb)[0]) for c in extra):
+                lp.x = x
+                return lp
+    res = model.solve(objective, extra, deadline)
+    _require(res, stage, model.p)
+    return res
 
 
 def _require(res: _Solved, stage: str, problem: AllocationProblem | None = None) -> None:
