@@ -8,9 +8,10 @@ median wall time, its ratio to the exact solver's, and the optimality gap agains
 allocation: in how many runs the rule counts (Rule VI per priority, IV, V) are worse, how many
 tasks fewer are allocated on average, and the median relative Eq. 6.8 shortfall
 (exact - solver) / exact over all runs. The GA gets the exact solver's time on the same instance
-times `--ga-factor` (default 1.0), so its gap is at equal time. The exact solver runs with
-`--exact-limit` seconds (default 120); "proven" counts the runs it finished with a proof, and
-where it did not, the others are compared with its (unproven) allocation.
+times `--ga-factor` (default 1.0), so its gap is at equal time; "ga x10" gets ten times that
+(at most 60 s). The exact solver runs with `--exact-limit` seconds (default 60); "proven"
+counts the runs it finished with a proof; where it did not, the others are compared with its
+(unproven) allocation.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import numpy as np
 from bnmrta.allocation import SOLVERS, Allocation, AllocationProblem
 
 N_SKILLS = 4
+GA_X10_CAP = 60.0  # seconds: "ga x10" gets ten times the exact solver's time, at most this
 
 
 def random_instance(n_robots: int, n_tasks: int, *, mixed: bool, seed: int) -> AllocationProblem:
@@ -79,7 +81,7 @@ def run(sizes: list[tuple[int, int, bool, int]], ga_factor: float,
     for n_r, n_t, mixed, reps in sizes:
         kind = "mixed" if mixed else "SR"
         size = f"{n_r}x{n_t}"
-        names = ["exact", "ga", "greedy", "auction"] + ([] if mixed else ["cbba"])
+        names = ["exact", "ga", "ga x10", "greedy", "auction"] + ([] if mixed else ["cbba"])
         acc = {n: Row(kind, size, n, [], 0, [], 0, []) for n in names}
         for rep in range(reps):
             problem = random_instance(n_r, n_t, mixed=mixed, seed=1000 * n_r + rep)
@@ -92,10 +94,13 @@ def run(sizes: list[tuple[int, int, bool, int]], ga_factor: float,
             acc["exact"].shortfall.append(0.0)
             acc["exact"].fewer_tasks.append(0)
             for name in names[1:]:
-                solver: Callable[..., Allocation] = SOLVERS[name]
+                solver: Callable[..., Allocation] = SOLVERS[name.split()[0]]
                 kwargs: dict[str, float | int] = {"seed": rep}
                 if name == "ga":
                     kwargs["time_limit"] = max(exact_time * ga_factor, 0.01)
+                elif name == "ga x10":
+                    kwargs["time_limit"] = max(exact_time * ga_factor,
+                                               min(10 * exact_time, GA_X10_CAP), 0.01)
                 t0 = time.perf_counter()
                 got = solver(problem, **kwargs)
                 acc[name].seconds.append(time.perf_counter() - t0)
@@ -128,7 +133,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer repetitions, smaller sizes")
     ap.add_argument("--ga-factor", type=float, default=1.0,
                     help="GA time budget as a multiple of the exact solver's time")
-    ap.add_argument("--exact-limit", type=float, default=120.0,
+    ap.add_argument("--exact-limit", type=float, default=60.0,
                     help="time limit of the exact solver per instance, seconds")
     args = ap.parse_args()
     if args.quick:
