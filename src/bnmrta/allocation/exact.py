@@ -617,7 +617,6 @@ def _tie_break(problem: AllocationProblem, model: _Model, counts: Sequence[int],
                 LinearConstraint(model.value.reshape(1, -1), target - 0.5, np.inf)]
 
     def query(extra: list[LinearConstraint], objective: NDArray[np.float64]) -> Teams | None:
-        nonlocal target, witness
         res = model.solve(objective, [*rows(), *extra], deadline, binary_x=True, lb=lb, ub=ub)
         if res.status == 1:
             raise _TimeUp(witness, "time limit while breaking ties; the allocation is optimal "
