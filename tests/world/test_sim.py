@@ -9,6 +9,7 @@ from typing import Any
 import pytest
 
 from bnmrta.core.domain import Box, Mission
+from bnmrta.world.geometry import contains
 from bnmrta.world.grid import Grid
 from bnmrta.world.hardware import Hardware
 from bnmrta.world.sim import FAILED_CONDITION, World
@@ -85,9 +86,8 @@ def test_unsensed_obstacle_blocks_and_range_scan_sees_it(loop: Loop) -> None:
     assert hw.range_scan() == []                   # 8 inches away, range 4
     hw.drive([(12, 0)], done)                      # straight through the unknown wall
     loop.run()
-    assert done.calls == [(pytest.approx(3.75), False)]
-    x, y = hw.pose()
-    assert 7.5 <= x < 8.0 and y == 0.0             # stopped one step short of it
+    assert done.calls == [(pytest.approx(3.5), False)]
+    assert hw.pose() == (7.0, 0.0)                 # stopped one 1-inch step short of it
     assert [e.kind for e in w.events] == ["blocked"]
     seen = hw.range_scan()
     assert seen == [Box(min=(8, -3), max=(9, 3), known=False)]
@@ -98,6 +98,25 @@ def test_unsensed_obstacle_blocks_and_range_scan_sees_it(loop: Loop) -> None:
     w2 = World(mission(map={"bounds": [[-20, -20], [20, 20]], "obstacles": [long_wall]}), loop)
     assert w2.hardware("C").range_scan() == [Box(min=(-4, 3), max=(4, 4), known=False)]
     assert not any(e.kind == "obstacle_sensed" for e in w2.events)   # known: not news
+
+
+@pytest.mark.parametrize("tick", [0.25, 0.3, 0.7])
+def test_a_blocked_robot_stops_on_a_cell_it_can_plan_from(loop: Loop, tick: float) -> None:
+    """Whatever the tick, the robot stops on a waypoint (a lattice point outside the box), so
+    once it knows the box its own planner can still route from where it stands."""
+    hidden = Box(min=(5.5, 3.5), max=(12, 6), known=False)
+    m = mission(map={"bounds": [[-20, -20], [20, 20]], "obstacles": [hidden]},
+                world={"tick": tick})
+    w = World(m, loop)
+    done = Recorder(loop)
+    w.hardware("C").drive(Grid(m.map).path((0, 0), (10, 10)), done)   # diagonal into the box
+    loop.run()
+    assert done.calls[0][1] is False
+    x, y = w.pose("C")
+    assert (x, y) == (5.0, 5.0) and not contains(hidden, (x, y))
+    knows = Grid(m.map)
+    knows.add_obstacles([hidden])
+    assert knows.is_free((x, y)) and math.isfinite(knows.distance((x, y), (10, 10)))
 
 
 def test_planned_route_around_a_known_obstacle_is_not_blocked(loop: Loop) -> None:
@@ -248,8 +267,8 @@ def test_obstacle_fault_and_late_map_obstacle_appear_on_time(loop: Loop) -> None
     east, west = Recorder(loop), Recorder(loop)
     w.hardware("C").drive([(10, 0)], east)        # the box at x=3 appears at 2 s, ahead
     loop.run()
-    assert east.calls == [(2.75, False)]           # the step from x=2.5 onto x=3 is refused
-    assert w.pose("C") == (2.5, 0.0)
+    assert east.calls == [(2.5, False)]            # the step from x=2 onto x=3 is refused
+    assert w.pose("C") == (2.0, 0.0)
     assert [e.kind for e in w.events] == ["obstacle_appeared", "obstacle_appeared", "blocked"]
     w.robots["C"].position = (0.0, 0.0)
     w.hardware("C").drive([(-10, 0)], west)

@@ -107,6 +107,7 @@ class _Motion:
     step_len: float = 0.0
     rest: list[Point] = field(default_factory=list)
     step_t0: float = 0.0
+    blocked_by: Obstacle | None = None
     timer: TimerHandle | None = None
     active: bool = True
 
@@ -293,7 +294,7 @@ class World:
         r = self.robots[robot_id]
         if r.motion is not None:
             self._finish(robot_id, r.motion, False)   # a new command preempts the old one
-        m = _Motion(waypoints=[(float(p[0]), float(p[1])) for p in waypoints], on_done=on_done,
+        m = _Motion(waypoints=self._steps(r.position, waypoints), on_done=on_done,
                     carrying=carrying, dst=dst, replan=replan)
         r.motion = m
         if not r.alive:
@@ -305,34 +306,59 @@ class World:
         else:
             self._plan_step(robot_id, m)
 
+    def _steps(self, start: Point, waypoints: Sequence[Point]) -> list[Point]:
+        """The waypoints with long legs cut into steps of at most one grid cell."""
+        cell = self.mission.map.resolution if self.mission.map is not None else 1.0
+        out: list[Point] = []
+        cur = start
+        for p in waypoints:
+            q = (float(p[0]), float(p[1]))
+            n = max(1, math.ceil(math.dist(cur, q) / cell - 1e-9))
+            out.extend((cur[0] + (q[0] - cur[0]) * k / n, cur[1] + (q[1] - cur[1]) * k / n)
+                       for k in range(1, n))
+            out.append(q)
+            cur = q
+        return out
+
     def stop(self, robot_id: str) -> None:
         r = self.robots[robot_id]
         if r.motion is not None:
             self._finish(robot_id, r.motion, False)
 
-    def _blocking(self, robot_id: str, pts: Sequence[Point]) -> Obstacle | None:
-        """The first active obstacle the step's polyline enters (one the robot is inside of,
-        because it appeared on top of it, does not hold the robot)."""
-        here = pts[0]
+    def _blocking(self, a: Point, b: Point) -> Obstacle | None:
+        """The first active obstacle the segment a-b enters (one the robot is already inside
+        of, because it appeared on top of it, does not hold the robot)."""
         for ob in self.obstacles:
-            if not ob.active or contains(ob.box, here):
-                continue
-            for a, b in itertools.pairwise(pts):
-                if segment_hits_box(a, b, ob.box):
-                    return ob
+            if ob.active and not contains(ob.box, a) and segment_hits_box(a, b, ob.box):
+                return ob
         return None
 
     def _plan_step(self, robot_id: str, m: _Motion) -> None:
+        """Schedule the next tick. Every step (waypoint to waypoint, at most one grid cell) the
+        tick sets off on is checked whole first: a robot never starts a step into an obstacle,
+        so it stops on a waypoint (a free lattice point of a planned path), not inside a cell
+        the planner has blocked."""
         r = self.robots[robot_id]
         pts, rest, length = _advance(r.position, m.waypoints, r.spec.speed * self.spec.tick)
         if length <= 1e-12:
             self._finish(robot_id, m, True)
             return
-        ob = self._blocking(robot_id, pts)
-        if ob is not None:
-            self._log("blocked", robot_id, obstacle=ob.index, x=r.position[0], y=r.position[1])
-            self._finish(robot_id, m, False)
-            return
+        passed = len(m.waypoints) - len(rest)
+        mid_step = bool(rest) and pts[-1] != rest[0] and (
+            passed == 0 or pts[-1] != m.waypoints[passed - 1])
+        ahead = [r.position, *m.waypoints[:passed + (1 if mid_step else 0)]]
+        for i, (a, b) in enumerate(itertools.pairwise(ahead)):
+            ob = self._blocking(a, b)
+            if ob is None:
+                continue
+            if i == 0:      # the step under way: something appeared in front of the robot
+                self._log("blocked", robot_id, obstacle=ob.index, x=a[0], y=a[1])
+                self._finish(robot_id, m, False)
+                return
+            pts, rest = ahead[:i + 1], m.waypoints[i:]     # up to that step's start only
+            length = sum(math.dist(p, q) for p, q in itertools.pairwise(pts))
+            m.blocked_by = ob
+            break
         m.step, m.rest, m.step_len, m.step_t0 = pts, rest, length, self.clock.now()
         m.timer = self.clock.call_later(length / r.spec.speed,
                                         lambda: self._apply_step(robot_id, m))
@@ -342,15 +368,22 @@ class World:
             return
         m.timer = None
         r = self.robots[robot_id]
-        ob = self._blocking(robot_id, m.step)   # it may have appeared during the step
-        if ob is not None:
-            self._log("blocked", robot_id, obstacle=ob.index, x=r.position[0], y=r.position[1])
-            self._finish(robot_id, m, False)
-            return
+        for a, b in itertools.pairwise(m.step):   # it may have appeared during the tick
+            ob = self._blocking(a, b)
+            if ob is not None:
+                self._log("blocked", robot_id, obstacle=ob.index, x=r.position[0],
+                          y=r.position[1])
+                self._finish(robot_id, m, False)
+                return
         self._moved(robot_id, m.step[-1], m.step_len)
         m.waypoints = m.rest
         if r.battery < MIN_VOLTAGE:
             self.fail_robot(robot_id, reason="battery")
+            return
+        if m.blocked_by is not None:
+            self._log("blocked", robot_id, obstacle=m.blocked_by.index, x=r.position[0],
+                      y=r.position[1])
+            self._finish(robot_id, m, False)
             return
         if not m.waypoints:
             self._finish(robot_id, m, True)
@@ -384,7 +417,8 @@ class World:
         if self._map_version.get(robot_id, 0) == before or m.dst is None:
             return True
         try:
-            m.waypoints = self._robot_map(robot_id).path(r.position, m.dst)
+            m.waypoints = self._steps(r.position, self._robot_map(robot_id).path(r.position,
+                                                                              m.dst))
         except PlanningError:
             self._finish(robot_id, m, False)
             return False
