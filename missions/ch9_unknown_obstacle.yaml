@@ -55,16 +55,7 @@ tasks:   # Table 9.1. Detection tasks: drive there and recognise the target with
   # Task 7: every working camera robot retreats to the gathering point (no target there).
   - {id: T7, robots: "all:camera", skills: [driving, camera], target: [35, 2], priority: low, release: start,
      target_present: false}
-# Start-position travel times (cost D, seconds). Fig. 9.1's map exists only as a picture, so these
-# are read back from the printed success rates, not computed from the map above: each printed value
-# names one cost bin (3 s wide), and the time given is the middle of it, bin*3 + 1.5 s
-# (scripts/readback_costs.py). Tasks 1/3/5/7 from Table 9.3 (the first MRTA process); Tasks 2/6
-# of Robots 4-6 from Tables 9.4/9.5, printed while those robots were still at their start.
-# Everywhere else the planner computes costs on the map above.
-costs:
-  R1: {T1: 19.5, T3: 16.5, T5: 28.5, T7: 13.5}
-  R2: {T1: 31.5, T3: 19.5, T5: 22.5, T7: 10.5}
-  R3: {T1: 28.5, T3: 22.5, T5: 16.5, T7: 19.5}
-  R4: {T1: 16.5, T3: 25.5, T5: 19.5, T7: 34.5, T2: 22.5, T6: 31.5}
-  R5: {T1: 19.5, T3: 19.5, T5: 31.5, T7: 16.5, T2: 25.5, T6: 40.5}
-  R6: {T1: 25.5, T3: 22.5, T5: 13.5, T7: 28.5, T6: 25.5}
+# No costs: block here. The planner on this map gives every start cost the bin Table 9.3 prints
+# (so the first MRTA process is still Table 9.3), and fixed times would hide what this mission is
+# about: the unknown obstacle raising Robot 2's cost to Task 3 once it is sensed (costs: times
+# are fixed wherever the robot stands, not only at its start).
