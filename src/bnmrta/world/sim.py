@@ -291,6 +291,7 @@ class World:
     def drive(self, robot_id: str, waypoints: Sequence[Point], on_done: Done, *,
               carrying: str | None = None, dst: Point | None = None, replan: bool = False
               ) -> None:
+        """`Hardware.drive` for `robot_id`; `carrying`/`dst`/`replan` are move_target's."""
         r = self.robots[robot_id]
         if r.motion is not None:
             self._finish(robot_id, r.motion, False)   # a new command preempts the old one
@@ -482,6 +483,7 @@ class World:
             self._map_version[robot_id] = self._map_version.get(robot_id, 0) + 1
 
     def detect(self, robot_id: str, point: Point, on_done: Done) -> None:
+        """`Hardware.detect_target`: the answer comes `detect_time` seconds later."""
         r = self.robots[robot_id]
         d = _Detection(point=(float(point[0]), float(point[1])), on_done=on_done)
         if not r.alive or CAMERA not in r.spec.skills:
@@ -524,6 +526,7 @@ class World:
     # ------------------------------------------------------------------ the arm
     def move_target(self, robot_id: str, src: Point, dst: Point, on_done: Done,
                     waypoints: Sequence[Point] | None = None) -> None:
+        """`Hardware.move_target` (see `SimHardware.move_target`)."""
         r = self.robots[robot_id]
         target = self.target_near(src)
         reason = ("robot failed" if not r.alive else "no arm skill" if ARM not in r.spec.skills
