@@ -58,24 +58,37 @@ def task_path_length(grid: Grid, start: Point, task: Task) -> float:
     return d
 
 
+def fixed_cost(mission: Mission, robot: Robot, task: Task, position: Point) -> float | None:
+    """The mission's `costs:` entry for the pair, which holds only at the robot's start."""
+    row = mission.costs.get(robot.id)
+    if row is None or task.id not in row:
+        return None
+    start = mission.robot(robot.id).position
+    if math.dist(start, position) > 1e-9:
+        return None
+    return row[task.id]
+
+
 def travel_seconds(mission: Mission, robots: Sequence[Robot], tasks: Sequence[Task],
                    grid: Grid | None = None,
                    positions: Sequence[Point] | None = None) -> FloatArray:
-    """Cost D in seconds: path length / speed + the task's work time; `costs:` overrides."""
+    """Cost D in seconds: path length / speed + the task's work time. `costs:` overrides the
+    planner for a robot still at its start position."""
     g = grid or mission_grid(mission)
     pos = list(positions) if positions is not None else [r.position for r in robots]
     out = np.empty((len(robots), len(tasks)))
     for j, t in enumerate(tasks):
-        need = [i for i, r in enumerate(robots) if t.id not in mission.costs.get(r.id, {})]
+        fixed = [fixed_cost(mission, r, t, pos[i]) for i, r in enumerate(robots)]
+        need = [i for i, c in enumerate(fixed) if c is None]
         if need:
             dist = g.distances([pos[i] for i in need], t.target)
             if t.deliver_to is not None:
                 dist = dist + g.distance(t.target, t.deliver_to)
             for i, dd in zip(need, dist, strict=True):
                 out[i, j] = dd / robots[i].speed + t.work_time
-        for i, r in enumerate(robots):
-            if t.id in mission.costs.get(r.id, {}):
-                out[i, j] = mission.costs[r.id][t.id]
+        for i, c in enumerate(fixed):
+            if c is not None:
+                out[i, j] = c
     return out
 
 

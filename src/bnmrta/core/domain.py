@@ -319,6 +319,8 @@ class Mission(Frozen):
     cpts: str = "expert"
     skills: tuple[str, ...] | None = None
     map: MapSpec | None = None
+    #: Travel seconds per robot and task from the robot's *start position*, overriding the
+    #: planner there (once a robot has moved, the planner gives its costs).
     costs: dict[str, dict[str, Annotated[float, Field(ge=0.0)]]] = Field(default_factory=dict)
     system: SystemSpec = SystemSpec()
     faults: tuple[Fault, ...] = ()
