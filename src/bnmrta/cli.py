@@ -169,6 +169,70 @@ def run(
     raise typer.Exit(code)
 
 
+Endpoints = Annotated[list[str] | None, typer.Option(help="zenoh endpoint, e.g. "
+                                                        "tcp/127.0.0.1:7447 (repeatable).")]
+
+
+@app.command()
+def robot(
+    mission: Annotated[Path, typer.Option("--mission", help="Mission file.")],
+    robot_id: Annotated[str, typer.Option("--id", help="This robot's id.")],
+    connect: Endpoints = None,
+    listen: Endpoints = None,
+    kb: Annotated[Path | None, typer.Option(help="Knowledge-base file (rejoin from it).")] = None,
+    key_file: Annotated[Path | None, typer.Option(help="Team key file (else "
+                                                       "$BNMRTA_TEAM_KEY).")] = None,
+    zenoh_config: Annotated[Path | None, typer.Option(help="zenoh JSON5 config (TLS, "
+                                                           "access control).")] = None,
+    speed: Annotated[float, typer.Option(help="Mission-time speed-up.")] = 1.0,
+    timeout: Annotated[float | None, typer.Option(help="Wall-clock bound, seconds.")] = None,
+    fresh: Annotated[bool, typer.Option(help="Ignore an existing knowledge base.")] = False,
+) -> None:
+    """Run one robot's agents live, on the wall clock, over eclipse-zenoh."""
+    from bnmrta.live_cli import robot_command
+
+    code = guarded(lambda: robot_command(mission, robot_id, connect=connect, listen=listen,
+                                         kb=kb, key_file=key_file, zenoh_config=zenoh_config,
+                                         speed=speed, timeout=timeout, fresh=fresh))
+    raise typer.Exit(code)
+
+
+@app.command()
+def world(
+    mission: Annotated[Path, typer.Option("--mission", help="Mission file.")],
+    connect: Endpoints = None,
+    listen: Endpoints = None,
+    key_file: Annotated[Path | None, typer.Option(help="Team key file.")] = None,
+    zenoh_config: Annotated[Path | None, typer.Option(help="zenoh JSON5 config.")] = None,
+    report: Annotated[Path | None, typer.Option(help="Write the report here.")] = None,
+    seed: Annotated[int | None, typer.Option(help="Random seed.")] = None,
+    speed: Annotated[float, typer.Option(help="Mission-time speed-up.")] = 1.0,
+    timeout: Annotated[float | None, typer.Option(help="Wall-clock bound, seconds.")] = None,
+) -> None:
+    """Serve the simulated world to robot processes, watch the mission, write the report."""
+    from bnmrta.live_cli import world_command
+
+    code = guarded(lambda: world_command(mission, listen=listen, connect=connect,
+                                         key_file=key_file, zenoh_config=zenoh_config,
+                                         report=report, seed=seed, speed=speed,
+                                         timeout=timeout))
+    raise typer.Exit(code)
+
+
+@app.command()
+def launch(
+    scenario: Annotated[Path, typer.Argument(help="Mission file.")],
+    report: Annotated[Path | None, typer.Option(help="Write the report here.")] = None,
+    speed: Annotated[float, typer.Option(help="Mission-time speed-up.")] = 1.0,
+    timeout: Annotated[float | None, typer.Option(help="Wall-clock bound, seconds.")] = None,
+) -> None:
+    """Start the world and the whole team as processes on loopback and run the mission."""
+    from bnmrta.live_cli import launch_command
+
+    code = guarded(lambda: launch_command(scenario, report, speed=speed, timeout=timeout))
+    raise typer.Exit(code)
+
+
 def main() -> None:
     app()
 
