@@ -16,6 +16,7 @@ from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.agents.information import ACK, BID, send_via_exchange
 from bnmrta.agents.knowledge import GridCache, own_rates, task_cost
 from bnmrta.core.domain import Point, Task
+from bnmrta.core.tables import cost_bin
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.world.grid import PlanningError
 
@@ -421,14 +422,25 @@ class ReallocationAgent(Agent):
             self._recheck(reason="skill condition change")
 
     def _map(self, msg: Message) -> None:
+        """A new obstacle: ask for a process when it pushes the held task's cost into a
+        higher bin (the rate depends on the cost only through its bin, Table 6.4)."""
         task = self._held()
         if task is None:
             return
-        before = (self.kb.get_meta("bid_costs") or {}).get(task.id)
+        new = {tuple(map(tuple, b)) for b in msg.content.get("boxes", [])}
+        known = self.kb.obstacles()
+        old = [b for b in known if (tuple(b.min), tuple(b.max)) not in new]
         robot = self.kb.robot(self.robot_id)
-        now = task_cost(self.settings.mission, grids(self).grid(self.kb), robot, task)
-        if before is not None and (not math.isfinite(now) or now > float(before) + 1e-6):
-            trigger(self, "obstacle found (cost change)", task=task.id)
+        mission = self.settings.mission
+        before = task_cost(mission, grids(self).grid_of(old), robot, task)
+        now = task_cost(mission, grids(self).grid_of(known), robot, task)
+        tables = self.settings.tables
+
+        def bin_of(c: float) -> int:
+            return int(cost_bin(c, tables.cost_bin_width, tables.n_cost_bins))
+        if math.isfinite(before) and (not math.isfinite(now) or bin_of(now) > bin_of(before)):
+            trigger(self, "obstacle found (cost change)", task=task.id,
+                    cost=now if math.isfinite(now) else None, was=before)
 
     def _recheck(self, reason: str = "success rate below threshold") -> None:
         task = self._held()

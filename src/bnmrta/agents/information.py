@@ -14,6 +14,7 @@ from typing import Any
 
 from bnmrta.agents.execution import boxes_from
 from bnmrta.agents.framework import AgencyKind, Agent
+from bnmrta.core.domain import Box
 from bnmrta.kb import TASK_STATUSES
 from bnmrta.runtime.base import Message, Performative
 
@@ -172,7 +173,10 @@ class MapUpdateAgent(Agent):
         self.on_local("map/bump", self._scan)
 
     def _scan(self, msg: Message) -> None:
-        new = self.kb.add_obstacles(boxes_from(msg.content["boxes"]), self.robot_id, self.now())
+        known = self.kb.obstacles()
+        seen = [b for b in boxes_from(msg.content["boxes"])
+                if not any(_inside(b, k) for k in known)]   # parts of what the map has
+        new = self.kb.add_obstacles(seen, self.robot_id, self.now())
         if not new:
             return
         data = [[list(b.min), list(b.max)] for b in new]
@@ -180,6 +184,11 @@ class MapUpdateAgent(Agent):
         self.local("map/changed", {"boxes": data, "by": self.robot_id})
         send_via_exchange(self, Performative.INFORM, MAP, {"robot": self.robot_id,
                                                            "boxes": data})
+
+
+def _inside(b: Box, k: Box, eps: float = 1e-6) -> bool:
+    return (k.min[0] - eps <= b.min[0] and k.min[1] - eps <= b.min[1]
+            and b.max[0] <= k.max[0] + eps and b.max[1] <= k.max[1] + eps)
 
 
 class MapFusionAgent(Agent):

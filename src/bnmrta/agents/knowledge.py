@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from bnmrta.core.domain import MapSpec, Mission, Point, Robot, Task
+from bnmrta.core.domain import Box, MapSpec, Mission, Point, Robot, Task
 from bnmrta.core.inference import success_rate_matrix
 from bnmrta.core.tables import FloatArray, TableSet
 from bnmrta.kb import KnowledgeBase
@@ -35,11 +35,15 @@ class GridCache:
         self._legs: dict[tuple[int, Point, Point], float] = {}
 
     def grid(self, kb: KnowledgeBase) -> Grid:
-        key = kb.map_key()
+        return self.grid_of(kb.obstacles())
+
+    def grid_of(self, obstacles: Sequence[Box]) -> Grid:
+        """The grid of the base map plus these obstacles."""
+        key = tuple(sorted((b.min[0], b.min[1], b.max[0], b.max[1]) for b in obstacles))
         g = self._grids.get(key)
         if g is None:
             g = Grid(self.spec)
-            g.add_obstacles(kb.obstacles())
+            g.add_obstacles(obstacles)
             self._grids[key] = g
         return g
 
@@ -89,9 +93,22 @@ def path_length(grid: Grid, start: Point, goal: Point) -> float:
     return best
 
 
+def fixed_costs(mission: Mission, robot: Robot) -> dict[str, float]:
+    """The mission's `costs:` for this robot, which hold only at its start position: they are
+    the travel times from there (Chapter 9's map exists only as a picture, so its start costs
+    are read back from the printed tables); once it moves, the planner prices its way."""
+    fixed = mission.costs.get(robot.id)
+    if not fixed:
+        return {}
+    start = next((r.position for r in mission.robots if r.id == robot.id), None)
+    if start is None or math.dist(start, robot.position) > 1e-6:
+        return {}
+    return fixed
+
+
 def task_cost(mission: Mission, grid: Grid, robot: Robot, task: Task) -> float:
-    """Cost D in seconds (path / speed + work time); the mission's `costs:` override it."""
-    fixed = mission.costs.get(robot.id, {})
+    """Cost D in seconds (path / speed + work time); `fixed_costs` override it."""
+    fixed = fixed_costs(mission, robot)
     if task.id in fixed:
         return fixed[task.id]
     d = path_length(grid, robot.position, task.target)
@@ -119,7 +136,7 @@ def task_costs(mission: Mission, grids: GridCache, grid: Grid, robot: Robot,
             if 0 <= i < grid.nx and 0 <= j < grid.ny and not grid.blocked[i, j]:
                 best = np.minimum(best, stack[:, i, j] + math.hypot(fx - i, fy - j) * res)
     out = np.empty(len(tasks))
-    fixed = mission.costs.get(robot.id, {})
+    fixed = fixed_costs(mission, robot)
     for k, t in enumerate(tasks):
         if t.id in fixed:
             out[k] = fixed[t.id]
