@@ -23,7 +23,7 @@ from bnmrta.mission_runner import MissionResult, run_mission
 
 _SHOWN = {"task_released": "released", "task_started": "starts", "task_completed": "completed",
           "task_failed": "failed", "task_abandoned": "leaves", "robot_failure": "FAILED",
-          "obstacle_found": "found an obstacle", "obstacle_appeared": "obstacle appeared",
+          "obstacle_sensed": "sensed an unknown obstacle", "obstacle_appeared": "obstacle appeared",
           "takeover": "backup took over", "auctioneer_elected": "elected auctioneer",
           "target_found": "found the target", "target_not_found": "found no target",
           "skill_degradation": "skill degraded", "node_crashed": "computer died"}

@@ -109,10 +109,14 @@ def plot_paths(result: MissionResult, path: Path) -> None:
                 label=r.id)
         ax.plot(*pts[0], "o", color=c, ms=7)
         ax.plot(*pts[-1], "s", color=c, ms=6)
+    at: dict[tuple[float, float], list[str]] = {}
     for t in m.tasks:
-        ax.plot(*t.target, "*", color="black", ms=12)
-        ax.annotate(t.id, t.target, textcoords="offset points", xytext=(6, 4))
-        if t.deliver_to is not None:
+        at.setdefault((float(t.target[0]), float(t.target[1])), []).append(t.id)
+    for point, ids in at.items():
+        ax.plot(*point, "*", color="black", ms=12)
+        ax.annotate("/".join(ids), point, textcoords="offset points", xytext=(6, 4))
+    for t in m.tasks:
+        if t.deliver_to is not None and t.id in result.released:
             ax.annotate("", t.deliver_to, t.target,
                         arrowprops={"arrowstyle": "->", "color": "0.4", "ls": "--"})
     ax.set_aspect("equal")
