@@ -350,3 +350,9 @@ def run_command(scenario_path: str | Path, report_dir: str | Path | None = None,
     from bnmrta.report.cli import run_command as _run
 
     return _run(scenario_path, report_dir, seed)
+
+
+#: Public names for the pieces a live mission (`bnmrta.live_cli`) reuses.
+Monitor = _Monitor
+time_points = _time_points
+process_from_event = _process
