@@ -63,3 +63,16 @@ def test_a_dead_robot_s_task_is_offered_again() -> None:
     t3 = [p.assignments["T3"] for p in r.processes if "T3" in p.new_assignments()]
     assert t3[0] == ("R6",) and t3[-1] != ("R6",)
     assert any(e["kind"] == "robots_silent" and e["robots"] == ["R6"] for e in r.events)
+
+
+@pytest.mark.parametrize("name,seed", [("ch9_search_and_rescue", 2), ("ch8_abnormal", 3),
+                                       ("ch9_unknown_obstacle", 1)])
+def test_lossy_network_in_the_search_and_rescue_and_abnormal_runs(name: str, seed: int) -> None:
+    """Seeds that once split the auctioneer's view (a new auctioneer missing a holder's bid) or
+    left a two-robot task waiting on a lost bid."""
+    m = mission(name).model_copy(update={"network": LOSSY})
+    r = run_mission(m, seed=seed)
+    assert r.violations == [] and r.success, r.verdict
+    assert set(r.completed) == set(r.released)
+    assert all(len(ts) == 1 for ts in r.completed.values())
+    assert r.end_time < 100.0

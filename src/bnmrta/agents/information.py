@@ -96,9 +96,17 @@ class ExchangeAgent(Agent):
         self.kb.set_meta("award_key", list(key))
         self.kb.set_meta("award", {"process": c["process"], "round": c["round"],
                                    "task": mine, "team": team})
+        # the whole allocation goes into the robot list: whoever is auctioneer next knows who
+        # holds what, even for robots whose bids it will miss
+        held = {r: t for t, rs in c["assignments"].items() for r in rs}
+        for rid in set(c.get("bidders", [])) | set(held):
+            try:
+                self.kb.update_robot(str(rid), task=held.get(rid), set_task=True)
+            except KeyError:
+                continue
         self.kb.update_robot(self.robot_id, task=mine, set_task=True)
-        if mine is not None:
-            self.kb.set_task_holders(mine, team)
+        for tid, robots in c["assignments"].items():
+            self.kb.set_task_holders(tid, robots)
         self.local("award", {"process": c["process"], "task": mine, "team": team},
                    to="planning")
         self.local("coop/team", {"task": mine, "team": team, "process": c["process"]},

@@ -357,8 +357,8 @@ class AuctioneerAgent(Agent):
         now = self.now()
         for rid in missing:
             rec = self.kb.robot_record(rid)
-            silent = rec.seen_at is not None and now - rec.seen_at > self.settings.liveness_timeout
-            if rec.task and rec.task in offered and not silent and not rec.failed:
+            if rec.task and rec.task in offered and not self._silent(rid, now) \
+                    and not rec.failed:
                 holders = [h for h in self.kb.task_record(rec.task).holders or (rid,)]
                 kept[rec.task] = holders
         offered = [t for t in offered if t not in kept]
@@ -378,6 +378,9 @@ class AuctioneerAgent(Agent):
                                      "seconds": 0.0}
         assignments.update(kept)
         p["assignments"] = assignments
+        # a bid lost on the way may be why a task stayed unallocated: ask again soon
+        reachable = [r for r in missing if not self._silent(r, now)]
+        p["retry_missing"] = bool(reachable and any(t not in assignments for t in offered))
         p["bidders"] = bidders + sorted(busy & set(p["bids"]))
         self.kb.store_allocation(p["pid"], now, "; ".join(p["reasons"]), assignments)
         for rid in order:
@@ -391,9 +394,14 @@ class AuctioneerAgent(Agent):
                   assignments=assignments, missing=missing, kept=kept,
                   announced_at=p["t"], **info)
         award = {"process": p["pid"], "round": p["round"], "auctioneer": self.robot_id,
-                 "assignments": assignments, "reply_to": self.endpoint}
+                 "assignments": assignments, "bidders": sorted(p["bids"]),
+                 "reply_to": self.endpoint}
         p["award"] = award
         self._send_phase("award")
+
+    def _silent(self, rid: str, now: float) -> bool:
+        seen = self.kb.robot_record(rid).seen_at
+        return seen is not None and now - seen > self.settings.liveness_timeout
 
     # ------------------------------------------------------------------ award and execute
     def _targets(self, phase: str) -> set[str]:
@@ -473,6 +481,9 @@ class AuctioneerAgent(Agent):
         self.kb.set_meta("open_process", None)
         if p is not None:
             self.emit("process_closed", process=p["pid"])
+            if p.get("retry_missing"):
+                self.after(2 * self.settings.bid_timeout,
+                           lambda: self._queue(["missing bids: allocate again"]))
         if self.queue:
             self._queue([])
 
