@@ -5,10 +5,12 @@
 
 For each size and kind, every solver runs on the same instances in the same run. Reported: the
 median wall time, its ratio to the exact solver's, and the optimality gap against the exact
-allocation: in how many runs the rule counts (Rule VI per priority, IV, V) are worse, how many
-tasks fewer are allocated on average, and the median relative Eq. 6.8 shortfall
-(exact - solver) / exact over all runs. The GA gets the exact solver's time on the same instance
-times `--ga-factor` (default 1.0), so its gap is at equal time; "ga x10" gets ten times that
+allocation: in how many runs the rule counts (Rule VI per priority, IV, V) are lexicographically
+worse (and, only possible where the exact solver ran out of time, better), how many tasks fewer
+are allocated on average, and the median relative Eq. 6.8 shortfall (exact - solver) / exact
+over all runs (negative when the solver traded rule counts for rates). The GA gets the exact
+solver's time on the same instance times `--ga-factor` (default 1.0), so its gap is at equal
+time; "ga x10" gets ten times that
 (at most 60 s). The exact solver runs with `--exact-limit` seconds (default 60); "proven"
 counts the runs it finished with a proof; where it did not, the others are compared with its
 (unproven) allocation.
@@ -66,13 +68,14 @@ class Row:
     runs: int
     fewer_tasks: list[int]
     proven: int = 0
+    better_rules: int = 0
 
 
-def shortfall(best: Allocation, other: Allocation) -> tuple[bool, float, int]:
-    """(rule counts worse?, relative Eq. 6.8 shortfall, tasks fewer)."""
-    worse = other.key[:3] != best.key[:3]
+def shortfall(best: Allocation, other: Allocation) -> tuple[int, float, int]:
+    """(rule counts -1 worse / 0 equal / 1 better, relative Eq. 6.8 shortfall, tasks fewer)."""
+    order = (other.key[:3] > best.key[:3]) - (other.key[:3] < best.key[:3])
     rel = (best.objective - other.objective) / best.objective if best.objective > 0 else 0.0
-    return worse, rel, best.tasks_allocated - other.tasks_allocated
+    return order, rel, best.tasks_allocated - other.tasks_allocated
 
 
 def run(sizes: list[tuple[int, int, bool, int]], ga_factor: float,
@@ -104,9 +107,10 @@ def run(sizes: list[tuple[int, int, bool, int]], ga_factor: float,
                 t0 = time.perf_counter()
                 got = solver(problem, **kwargs)
                 acc[name].seconds.append(time.perf_counter() - t0)
-                worse, short, fewer = shortfall(best, got)
+                order, short, fewer = shortfall(best, got)
                 acc[name].runs += 1
-                acc[name].worse_rules += int(worse)
+                acc[name].worse_rules += int(order < 0)
+                acc[name].better_rules += int(order > 0)
                 acc[name].shortfall.append(short)
                 acc[name].fewer_tasks.append(fewer)
         rows.extend(acc.values())
@@ -117,7 +121,8 @@ def run(sizes: list[tuple[int, int, bool, int]], ga_factor: float,
 def print_rows(rows: list[Row], *, header: bool) -> None:
     if header:
         print(f"{'kind':6} {'size':>10} {'solver':8} {'median s':>10} {'x exact':>8} "
-              f"{'rules worse':>11} {'tasks fewer':>11} {'Eq6.8 gap':>10} {'proven':>7}")
+              f"{'rules worse':>11} {'better':>6} {'tasks fewer':>11} {'Eq6.8 gap':>10} "
+              f"{'proven':>7}")
     exact = statistics.median(next(r for r in rows if r.solver == "exact").seconds)
     for r in rows:
         med = statistics.median(r.seconds)
@@ -125,7 +130,8 @@ def print_rows(rows: list[Row], *, header: bool) -> None:
         fewer = statistics.mean(r.fewer_tasks)
         proven = f"{r.proven}/{r.runs}" if r.solver == "exact" else ""
         print(f"{r.kind:6} {r.size:>10} {r.solver:8} {med:10.4f} {med / exact:8.2f} "
-              f"{r.worse_rules:>5}/{r.runs:<5} {fewer:11.1f} {gap:>10} {proven:>7}", flush=True)
+              f"{r.worse_rules:>5}/{r.runs:<5} {r.better_rules:>6} {fewer:11.1f} {gap:>10} "
+              f"{proven:>7}", flush=True)
 
 
 def main() -> None:
