@@ -10,10 +10,9 @@ worse (and, only possible where the exact solver ran out of time, better), how m
 are allocated on average, and the median relative Eq. 6.8 shortfall (exact - solver) / exact
 over all runs (negative when the solver traded rule counts for rates). The GA gets the exact
 solver's time on the same instance times `--ga-factor` (default 1.0), so its gap is at equal
-time; "ga x10" gets ten times that
-(at most 60 s). The exact solver runs with `--exact-limit` seconds (default 60); "proven"
-counts the runs it finished with a proof; where it did not, the others are compared with its
-(unproven) allocation.
+time; "ga x10" gets ten times that (at most 60 s). The exact solver runs with `--exact-limit`
+seconds (default 60); "proven" counts the runs it finished with a proof; where it did not, the
+others are compared with its (unproven) allocation.
 """
 
 from __future__ import annotations
