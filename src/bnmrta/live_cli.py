@@ -427,7 +427,7 @@ class WorldProcess:
         self._start()
 
     def _start(self) -> None:
-        from bnmrta.mission_runner import _Monitor, _time_points
+        from bnmrta.mission_runner import Monitor, time_points
         from bnmrta.world.remote import HardwareServer
         from bnmrta.world.sim import World
 
@@ -439,10 +439,10 @@ class WorldProcess:
         clock = MissionClock(self.rt)
         self.world = World(self.mission, clock, np.random.default_rng(self.seed))
         self.server = HardwareServer(self.rt, self.world)
-        self.monitor = _Monitor(self.mission, cast(Any, clock), self.on_event)
+        self.monitor = Monitor(self.mission, cast(Any, clock), self.on_event)
         for ev in self.extra_events:
             self.monitor.emit(ev["kind"], {k: v for k, v in ev.items() if k != "kind"})
-        for tp in _time_points(self.mission):
+        for tp in time_points(self.mission):
             clock.call_later(tp, self.monitor.tick_releases)
         for rid in self.robots:
             self.server.push(rid, force=True)
@@ -511,11 +511,12 @@ class WorldProcess:
 
     def outcome(self) -> WorldOutcome:
         """The mission result (call once the loop stopped)."""
-        from bnmrta.mission_runner import MissionResult, _process, check_invariants
+        from bnmrta.mission_runner import MissionResult, check_invariants, process_from_event
 
         mission = self.mission
         m = self.monitor
-        processes = [_process(e) for e in m.events if e["kind"] == "allocation"] if m else []
+        processes = ([process_from_event(e) for e in m.events if e["kind"] == "allocation"]
+                     if m else [])
         world_events = [{"kind": e.kind, **e.as_dict()} for e in self.world.events] \
             if self.world is not None else []
         events = sorted((m.events if m else []) + world_events,
@@ -573,7 +574,7 @@ def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = No
     mission succeeded, 1 when it failed or timed out; InputError on bad input."""
     from rich.console import Console
 
-    from bnmrta.report.cli import _printer, store_records
+    from bnmrta.report.cli import event_printer, store_records
     from bnmrta.report.files import write_report
 
     mission = _load_mission(mission_path)
@@ -582,7 +583,7 @@ def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = No
     rt = LiveRuntime(mission_key(mission), WORLD, key, speed=speed,
                      transport=_transport(listen, connect, zenoh_config))
     wall_limit = timeout if timeout is not None else mission.world.time_limit / speed + 60.0
-    wp = WorldProcess(mission, rt, seed=seed, on_event=_printer(out),
+    wp = WorldProcess(mission, rt, seed=seed, on_event=event_printer(out),
                       start_timeout=start_timeout, wall_limit=wall_limit)
     stop = threading.Event()
     _on_signals(stop.set)

@@ -104,7 +104,7 @@ class MissionResult:
         return out
 
 
-class _Monitor:
+class Monitor:
     """Collects agents' and world events; knows when the mission is over."""
 
     def __init__(self, mission: Mission, runtime: SimRuntime,
@@ -187,7 +187,7 @@ class _Monitor:
         self._check_releases()
 
 
-def _time_points(mission: Mission) -> list[float]:
+def time_points(mission: Mission) -> list[float]:
     out = []
     for t in mission.tasks:
         for c in t.release:
@@ -212,7 +212,7 @@ def run_mission(mission: Mission, seed: int | None = None, *,
     world = World(mission, runtime, np.random.default_rng(seed))
     ts = tables or mission_tables(mission)
     cfg = Settings.from_mission(mission, ts, **(settings or {}))
-    monitor = _Monitor(mission, runtime, on_event)
+    monitor = Monitor(mission, runtime, on_event)
     tmp: tempfile.TemporaryDirectory[str] | None = None
     if kb_dir is None:
         shm = Path("/dev/shm")   # a simulated fleet's KBs may as well live in memory
@@ -237,7 +237,7 @@ def run_mission(mission: Mission, seed: int | None = None, *,
             nodes[r.id] = build_node(ctx)
         for n in nodes.values():
             n.start()
-        for tp in _time_points(mission):
+        for tp in time_points(mission):
             runtime.call_later(tp, monitor.tick_releases)
         for t, rid in crashes:
             def crash(rid: str = rid) -> None:
@@ -275,7 +275,7 @@ def run_mission(mission: Mission, seed: int | None = None, *,
             kb.db.close()
         if tmp is not None:
             tmp.cleanup()
-    processes = [_process(e) for e in monitor.events if e["kind"] == "allocation"]
+    processes = [process_from_event(e) for e in monitor.events if e["kind"] == "allocation"]
     events = sorted(monitor.events + [{"kind": e.kind, **e.as_dict()} for e in world.events],
                     key=lambda e: float(e.get("t", 0.0)))
     violations = check_invariants(mission, processes, monitor.completed, monitor.events)
@@ -296,7 +296,7 @@ def run_mission(mission: Mission, seed: int | None = None, *,
         kb_dir=None if tmp is not None else base, violations=violations)
 
 
-def _process(e: dict[str, Any]) -> MrtaProcess:
+def process_from_event(e: dict[str, Any]) -> MrtaProcess:
     return MrtaProcess(
         process=str(e["process"]), t=float(e["t"]), announced_at=float(e["announced_at"]),
         auctioneer=str(e["robot"]), reasons=tuple(e["reasons"]), tasks=tuple(e["tasks"]),
@@ -351,8 +351,3 @@ def run_command(scenario_path: str | Path, report_dir: str | Path | None = None,
 
     return _run(scenario_path, report_dir, seed)
 
-
-#: Public names for the pieces a live mission (`bnmrta.live_cli`) reuses.
-Monitor = _Monitor
-time_points = _time_points
-process_from_event = _process

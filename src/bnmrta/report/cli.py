@@ -56,7 +56,7 @@ def store_records(result: MissionResult, report_dir: Path) -> int:
     return n
 
 
-def _printer(console: Console) -> Callable[[dict[str, Any]], None]:
+def event_printer(console: Console) -> Callable[[dict[str, Any]], None]:
     def show(ev: dict[str, Any]) -> None:
         kind = ev["kind"]
         t = float(ev.get("t", 0.0))
@@ -108,7 +108,7 @@ def run_command(scenario_path: str | Path, report_dir: str | Path | None = None,
               f"{len(mission.tasks)} tasks, {mission.system.kind} MRS, tables {mission.cpts}")
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*thesis-as-run.*")
-        result = run_mission(mission, seed, on_event=_printer(out),
+        result = run_mission(mission, seed, on_event=event_printer(out),
                              kb_dir=None if rep is None else rep / "kb")
     verdict = "[bold green]mission succeeded[/]" if result.success else \
         "[bold red]mission failed[/]"
