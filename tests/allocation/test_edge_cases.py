@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from bnmrta.allocation import AllocationProblem, brute, exact, greedy
+from bnmrta.allocation import AllocationProblem, auction, brute, exact, greedy
 
 from .conftest import run_solver
 
@@ -102,4 +102,5 @@ def test_time_limit_reports_not_proven() -> None:
     assert not got.optimal
     assert "time limit" in got.status
     p.check(got.teams)
-    assert got.key >= greedy.solve(p).key  # never less than the greedy baseline
+    assert got.key >= greedy.solve(p).key  # never less than the cheap baselines
+    assert got.key >= auction.solve(p).key

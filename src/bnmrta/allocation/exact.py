@@ -43,8 +43,9 @@ Fast path: when every staffable task can be allocated at once (so for a pure SR 
 tasks can all be matched), steps 1, 2 and 4 are unnecessary: every count is at its maximum and
 step 3 is the proof. This is the assignment problem that scales to 1000 x 1000.
 
-A time limit that bites returns the best allocation known (never worse than `greedy`) with
-`optimal=False`, the cut stage in `status`, and the Eq. 6.8 gap when the counts were proven.
+A time limit that bites returns the best allocation known (never worse than `greedy` or
+`auction`) with `optimal=False`, the cut stage in `status`, and the Eq. 6.8 gap when the counts
+were proven.
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ from scipy.sparse.csgraph import (
     connected_components,
 )
 
-from bnmrta.allocation import greedy
+from bnmrta.allocation import auction, greedy
 from bnmrta.allocation.problem import AllocationProblem
 from bnmrta.allocation.result import Allocation, exact_value, make_allocation, rank_key
 
@@ -751,9 +752,10 @@ def solve(problem: AllocationProblem, *, seed: int | None = None,
         teams, status = _solve(problem, deadline)
     except _TimeUp as stop:
         teams = stop.teams
-        fallback = greedy.solve(problem).teams  # never return less than the greedy baseline
-        if rank_key(problem, fallback) > rank_key(problem, teams):
-            teams = fallback
+        for baseline in (greedy, auction):  # never return less than the cheap baselines
+            fallback = baseline.solve(problem).teams
+            if rank_key(problem, fallback) > rank_key(problem, teams):
+                teams = fallback
         gap = None
         if stop.bound is not None and stop.counts == rank_key(problem, teams)[:3]:
             gap = max(_units_to_rate(problem, stop.bound - exact_value(problem, teams)), 0.0)
