@@ -6,8 +6,11 @@ tie-break of `result.tie_vector`. Everything is compared in integers: Eq. 6.8 is
 
     V = sum over allocated t of (1 / k_t) sum_{r in team t} q[r, t]
 
-and `lcm * V` is an integer (`problem.weight`), so ties are exact and HiGHS never has to tell two
-numbers apart that differ by less than one unit.
+and `lcm * V` is an integer (`problem.weight`; q are the rates on the problem's decimal grid), so
+ties are exact and HiGHS never has to tell apart two numbers closer than one unit. What we prove
+ourselves is checked in integers (feasibility, every count, V, the team certificates); what a
+MILP answers ("optimal", "infeasible") is HiGHS's branch-and-bound on integer data with a zero
+gap, trusted as in any MILP work.
 
 How the order is solved, and why each step is exact:
 
@@ -51,7 +54,6 @@ were proven.
 from __future__ import annotations
 
 import time
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -359,9 +361,8 @@ class _Model:
     def solve(self, objective: NDArray[np.float64], extra: Sequence[LinearConstraint],
               deadline: _Deadline, *, binary_x: bool = False, relax: bool = False,
               lb: NDArray[np.float64] | None = None,
-              ub: NDArray[np.float64] | None = None, abs_gap: float | None = None) -> _Solved:
-        """Maximise `objective`; HiGHS with a zero relative gap (`relax`: the LP only;
-        `abs_gap`: stop once the incumbent is provably within it of the optimum)."""
+              ub: NDArray[np.float64] | None = None) -> _Solved:
+        """Maximise `objective`; HiGHS with a zero relative gap (`relax`: the LP only)."""
         integrality = np.ones(self.n)
         if not binary_x:
             integrality[: self.nx] = 0
@@ -373,13 +374,9 @@ class _Model:
         rem = deadline.remaining()
         if rem is not None:
             options["time_limit"] = rem
-        if abs_gap is not None:
-            options["mip_abs_gap"] = abs_gap  # a HiGHS option scipy passes on verbatim
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", "Unrecognized options", RuntimeWarning)
-            res = milp(-objective, constraints=[self.base, *extra], integrality=integrality,
-                       bounds=Bounds(np.zeros(self.n) if lb is None else lb,
-                                     self.ub if ub is None else ub), options=options)
+        res = milp(-objective, constraints=[self.base, *extra], integrality=integrality,
+                   bounds=Bounds(np.zeros(self.n) if lb is None else lb,
+                                 self.ub if ub is None else ub), options=options)
         y = None
         if res.x is not None and relax:
             ys = res.x[self.nx:]
