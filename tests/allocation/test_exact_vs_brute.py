@@ -80,3 +80,40 @@ def test_level_by_level_counting_equals_the_weighted_solve(
     # Large instances count Rule VI level by level (the weights would exceed 2**31); force it.
     monkeypatch.setattr(exact, "MAX_WEIGHTED_OBJECTIVE", 1)
     _same(problem)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(st.lists(st.integers(0, 6), min_size=1, max_size=4), st.integers(1, 12),
+       st.data())
+def test_count_weights_preserve_the_lexicographic_order(sizes: list[int], n_robots: int,
+                                                        data: st.DataObject) -> None:
+    # The proof in `_count_weights`, checked: weighted sums order (counts, robots) like tuples.
+    tasks = [f"T{j}" for j in range(sum(sizes))]
+    prios = [level for level, n in enumerate(sizes) for _ in range(n)]
+    if not tasks:
+        return
+    problem = AllocationProblem.build([f"R{i}" for i in range(n_robots)], tasks,
+                                      np.full((n_robots, len(tasks)), 0.5),
+                                      priorities=prios)
+    weights = exact._count_weights(problem)
+    assert weights is not None
+    n_max = min(n_robots, len(tasks))
+    levels = [sum(1 for p in prios if p == lv) for lv in problem.levels]
+
+    def draw() -> tuple[tuple[int, ...], int]:
+        counts = tuple(data.draw(st.integers(0, n)) for n in levels)
+        return counts, data.draw(st.integers(0, n_max))
+
+    a, b = draw(), draw()
+    fa = sum(w * c for w, c in zip(weights, a[0], strict=True)) + a[1]
+    fb = sum(w * c for w, c in zip(weights, b[0], strict=True)) + b[1]
+    assert (fa > fb) == (a > b) and (fa == fb) == (a == b)
+
+
+def test_pure_sr_instances_take_the_assignment_fast_path() -> None:
+    rng = np.random.default_rng(0)
+    problem = AllocationProblem.build([f"R{i}" for i in range(40)], [f"T{j}" for j in range(30)],
+                                      rng.uniform(0.06, 0.95, (40, 30)).round(6))
+    got = exact.solve(problem)
+    assert got.optimal and "every task allocated" in got.status
+    assert got.tasks_allocated == 30
