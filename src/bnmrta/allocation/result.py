@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from bnmrta.allocation.problem import AllocationProblem
+from bnmrta.core.domain import Priority
 
 #: The lexicographic order of REPRODUCING.md section 2, as a comparable tuple: allocated tasks per
 #: priority (highest first, Rule VI), allocated tasks (Rule IV), assigned robots (Rule V), Eq. 6.8
@@ -50,7 +51,8 @@ class Allocation:
             "optimal": self.optimal,
             "gap": self.gap,
             "rules": {
-                "VI_tasks_by_priority": {str(p): n for p, n in self.tasks_by_priority.items()},
+                "VI_tasks_by_priority": {_PRIORITY_NAMES.get(p, str(p)): n
+                                         for p, n in self.tasks_by_priority.items()},
                 "IV_tasks_allocated": self.tasks_allocated,
                 "V_robots_assigned": self.robots_assigned,
             },
@@ -58,6 +60,9 @@ class Allocation:
             "status": self.status,
             "seconds": self.seconds,
         }
+
+
+_PRIORITY_NAMES = {p.rank: p.value for p in Priority}
 
 
 def tie_vector(problem: AllocationProblem, teams: Mapping[int, Sequence[int]]) -> tuple[int, ...]:
