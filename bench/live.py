@@ -18,8 +18,10 @@ with a camera, half with an arm, on a grid) and N/2 tasks in two waves, run by
 `bnmrta.live_cli.start_team` (the world and N robot processes, at speed 1) and by
 `bnmrta.mission_runner.run_mission` on the simulated runtime. Per MRTA process, from the
 mission timeline: the announcement until the allocation (every bid in, or the bid timeout, and
-the exact solver), and until the process closed (every robot acknowledged the award, then the
-new holders the execute order: an upper bound of "every robot knows the award").
+the exact solver); until every robot has the award (the last robot's first `award_received`
+observation in its KB, which its exchange agent files on receipt: the round latency proper);
+and until the process closed (every robot acknowledged the award, then the new holders the
+execute order).
 """
 
 from __future__ import annotations
@@ -275,6 +277,33 @@ def _round_latencies(events: list[dict[str, Any]]) -> tuple[list[float], list[fl
     return alloc, closed
 
 
+def _award_latencies(events: list[dict[str, Any]], kb_dir: Any,
+                     robots: list[str]) -> tuple[list[float], list[int]]:
+    """Per process, announcement -> the last robot's first receipt of the award, in ms (from
+    the `award_received` observations every robot's exchange agent files in its KB), and how
+    many robots received it."""
+    import sqlite3
+
+    ann = {e["process"]: float(e["t"]) for e in events if e["kind"] == "announcement"}
+    first: dict[str, dict[str, float]] = {}
+    for rid in robots:
+        db = sqlite3.connect(f"file:{kb_dir / f'{rid}.sqlite'}?mode=ro", uri=True)
+        try:
+            rows = db.execute("SELECT t, data FROM observations "
+                              "WHERE kind = 'award_received'").fetchall()
+        finally:
+            db.close()
+        for t, data in rows:
+            got = first.setdefault(json.loads(data)["process"], {})
+            got[rid] = min(float(t), got.get(rid, float("inf")))
+    last, count = [], []
+    for pid, t0 in ann.items():
+        if pid in first:
+            last.append((max(first[pid].values()) - t0) * 1000)
+            count.append(len(first[pid]))
+    return last, count
+
+
 def agents_rounds(n: int, timeout: float) -> dict[str, Any]:
     """The generated mission live (n robot processes + the world) and simulated."""
     import tempfile
@@ -287,11 +316,13 @@ def agents_rounds(n: int, timeout: float) -> dict[str, Any]:
 
     doc = agents_mission(n)
     mission = mission_from_document(doc, "bench")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sim = run_mission(mission)
-    s_alloc, s_closed = _round_latencies(sim.events)
+    robots = [r.id for r in mission.robots]
     with tempfile.TemporaryDirectory(prefix="bnmrta-bench-") as tmp:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sim = run_mission(mission, kb_dir=Path(tmp) / "sim-kb")
+        s_alloc, s_closed = _round_latencies(sim.events)
+        s_award, _ = _award_latencies(sim.events, Path(tmp) / "sim-kb", robots)
         path = Path(tmp) / "mission.json"
         path.write_text(json.dumps(doc))
         report = Path(tmp) / "report"
@@ -305,27 +336,40 @@ def agents_rounds(n: int, timeout: float) -> dict[str, Any]:
         wall = time.monotonic() - t0
         live = json.loads((report / "live.json").read_text())
         events = json.loads((report / "timeline.json").read_text())
+        award, received = _award_latencies(events, report / "kb", robots)
     alloc, closed = _round_latencies(events)
     return {"n": n, "code": code, "verdict": live["verdict"], "wall_s": wall,
-            "alloc": alloc, "closed": closed, "sim_alloc": s_alloc, "sim_closed": s_closed,
+            "load": os.getloadavg(), "alloc": alloc, "award": award, "received": received,
+            "closed": closed, "sim_alloc": s_alloc, "sim_award": s_award, "sim_closed": s_closed,
             "sim_verdict": sim.verdict, "same": live["allocation_sequence"] == [
                 {t: list(rs) for t, rs in step.items()} for step in sim.allocation_sequence()]}
 
 
 def agents_main(sizes: list[int], timeout: float, out: list[dict[str, Any]]) -> None:
     print("real agents, centralized, speed 1")
-    print("| robots | processes | to allocation (median / max) | to closed (median / max) "
-          "| sim to allocation | sim to closed | verdict | same allocations as sim |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| robots | processes | to allocation (median / max) "
+          "| every robot has the award (median / p90 / max) | robots reached "
+          "| to closed (median / max) | sim: allocation / award / closed | verdict "
+          "| same allocations as sim | load average |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for n in sizes:
         r = agents_rounds(n, timeout)
         out.append(r)
 
         def mm(xs: list[float]) -> str:
             return f"{statistics.median(xs):.0f} / {max(xs):.0f} ms" if xs else "-"
-        print(f"| {n} | {len(r['closed'])} | {mm(r['alloc'])} | {mm(r['closed'])} "
-              f"| {mm(r['sim_alloc'])} | {mm(r['sim_closed'])} | {r['verdict']} "
-              f"| {'yes' if r['same'] else 'no'} |", flush=True)
+
+        def med(xs: list[float]) -> str:
+            return f"{statistics.median(xs):.0f}" if xs else "-"
+        aw = r["award"]
+        award = (f"**{statistics.median(aw):.0f}** / {pct(aw, 0.9):.0f} / {max(aw):.0f} ms"
+                 if aw else "-")
+        reached = f"{min(r['received'])}-{max(r['received'])} of {n}" if r["received"] else "-"
+        print(f"| {n} | {len(r['closed'])} | {mm(r['alloc'])} | {award} | {reached} "
+              f"| {mm(r['closed'])} | {med(r['sim_alloc'])} / {med(r['sim_award'])} / "
+              f"{med(r['sim_closed'])} ms | {r['verdict']} "
+              f"| {'yes' if r['same'] else 'no'} "
+              f"| {' '.join(f'{x:.1f}' for x in r['load'])} |", flush=True)
 
 
 def main() -> None:

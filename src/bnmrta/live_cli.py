@@ -64,6 +64,8 @@ MONITOR = f"{WORLD}/monitor"
 
 #: wall seconds between the start broadcast and mission time 0
 START_LEAD = 0.5
+#: the world prints an allocation's rate table up to this many bidders, else its assignments
+WORLD_TABLE_ROWS = 12
 
 
 # --- helpers ---------------------------------------------------------------------------------
@@ -184,8 +186,10 @@ class RobotProcess:
         robot = mission.robot(robot_id)
         self.hw = (hardware(rt, robot) if hardware is not None
                    else RemoteHardware(rt, robot, WORLD))
+        grids = GridCache(mission)
+        grids.warm(self.kb, mission.tasks)   # path searches now, not during the first bids
         ctx = RobotContext(robot_id, rt, self.kb, settings, self.hw, self._emit,
-                           {"grids": GridCache(mission)})
+                           {"grids": grids})
         self.node = build_node(ctx)
         self.started = threading.Event()
         self.finished = threading.Event()
@@ -583,7 +587,9 @@ def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = No
     rt = LiveRuntime(mission_key(mission), WORLD, key, speed=speed,
                      transport=_transport(listen, connect, zenoh_config))
     wall_limit = timeout if timeout is not None else mission.world.time_limit / speed + 60.0
-    wp = WorldProcess(mission, rt, seed=seed, on_event=event_printer(out),
+    # no printer when quiet (rich would still render); big rate tables as assignments only
+    wp = WorldProcess(mission, rt, seed=seed,
+                      on_event=None if quiet else event_printer(out, table_rows=WORLD_TABLE_ROWS),
                       start_timeout=start_timeout, wall_limit=wall_limit)
     stop = threading.Event()
     _on_signals(stop.set)

@@ -76,3 +76,25 @@ def test_rates_allocations_and_attempts_round_trip(tmp_path: Path) -> None:
         kb.store_attempt("R3", "T1", 0.1, 7.2, True, {"a": 0, "d": 7.07, "e": 3.2})
         (a,) = kb.attempts()
         assert a["success"] and a["evidence"]["d"] == 7.07
+
+
+def test_transaction_commits_once_and_rolls_back_on_error(tmp_path: Path) -> None:
+    import pytest
+
+    kb = KnowledgeBase(tmp_path / "R1.sqlite", "R1")
+    kb.put_robot(_robot())
+    kb.put_task(Task(id="T1", skills=("driving", "camera"), target=(1.0, 1.0)))
+    with kb.transaction():
+        kb.update_robot("R1", task="T1", set_task=True)
+        with kb.transaction():                 # joins the outer one
+            kb.set_task_holders("T1", ["R1"])
+        assert kb.db.in_transaction
+    assert not kb.db.in_transaction
+    assert kb.robot_record("R1").task == "T1" and kb.task_record("T1").holders == ("R1",)
+    with pytest.raises(RuntimeError), kb.transaction():
+        kb.update_robot("R1", task=None, set_task=True)
+        kb.set_task_status("T1", "released", 1.0)
+        raise RuntimeError("handler failed")
+    assert kb.robot_record("R1").task == "T1"
+    assert kb.task_state("T1")[0] == "pending"   # the status mirror was rolled back too
+    kb.close()

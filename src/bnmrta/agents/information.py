@@ -79,8 +79,14 @@ class ExchangeAgent(Agent):
                              "payload": {"cfp": c, "reply_to": reply}}, to="drive")
 
     def receive_task(self, msg: Message) -> None:
-        """An award (receive_task and receive_coop_robot_list): adopt it unless superseded."""
+        """An award (receive_task and receive_coop_robot_list): adopt it unless superseded.
+
+        Every award that reaches this robot is first recorded as an observation
+        (`award_received`, at handler entry, stale or not): when this robot knew the award, which
+        the live benchmark compares with the announcement."""
         c = msg.content
+        self.kb.store_observation(self.now(), "award_received", None,
+                                  {"process": c["process"], "round": c["round"]})
         self._note_round(c)
         reply = str(c.get("reply_to") or msg.sender)
         key = award_key(c, self.settings.rank(str(c["auctioneer"])))
@@ -93,20 +99,21 @@ class ExchangeAgent(Agent):
         for tid, robots in c["assignments"].items():
             if self.robot_id in robots:
                 mine, team = tid, list(robots)
-        self.kb.set_meta("award_key", list(key))
-        self.kb.set_meta("award", {"process": c["process"], "round": c["round"],
-                                   "task": mine, "team": team})
-        # the whole allocation goes into the robot list: whoever is auctioneer next knows who
-        # holds what, even for robots whose bids it will miss
-        held = {r: t for t, rs in c["assignments"].items() for r in rs}
-        for rid in set(c.get("bidders", [])) | set(held):
-            try:
-                self.kb.update_robot(str(rid), task=held.get(rid), set_task=True)
-            except KeyError:
-                continue
-        self.kb.update_robot(self.robot_id, task=mine, set_task=True)
-        for tid, robots in c["assignments"].items():
-            self.kb.set_task_holders(tid, robots)
+        with self.kb.transaction():
+            self.kb.set_meta("award_key", list(key))
+            self.kb.set_meta("award", {"process": c["process"], "round": c["round"],
+                                       "task": mine, "team": team})
+            # the whole allocation goes into the robot list: whoever is auctioneer next knows
+            # who holds what, even for robots whose bids it will miss
+            held = {r: t for t, rs in c["assignments"].items() for r in rs}
+            for rid in set(c.get("bidders", [])) | set(held):
+                try:
+                    self.kb.update_robot(str(rid), task=held.get(rid), set_task=True)
+                except KeyError:
+                    continue
+            self.kb.update_robot(self.robot_id, task=mine, set_task=True)
+            for tid, robots in c["assignments"].items():
+                self.kb.set_task_holders(tid, robots)
         self.local("award", {"process": c["process"], "task": mine, "team": team},
                    to="planning")
         self.local("coop/team", {"task": mine, "team": team, "process": c["process"]},

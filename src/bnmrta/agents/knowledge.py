@@ -47,6 +47,16 @@ class GridCache:
             self._grids[key] = g
         return g
 
+    def warm(self, kb: KnowledgeBase, tasks: Sequence[Task]) -> None:
+        """Compute the distance fields to every task's target on the map `kb` knows now, ahead
+        of the first announcements (a live robot process, before its mission starts): the same
+        fields its bids would compute on demand, so the same rates, without a path search per
+        target while the whole team is bidding at once."""
+        grid = self.grid(kb)
+        for t in tasks:
+            with contextlib.suppress(PlanningError):   # a target inside an obstacle
+                grid.distance_field((float(t.target[0]), float(t.target[1])))
+
     def fields(self, grid: Grid, goals: tuple[Point, ...]) -> np.ndarray[Any, Any]:
         """The distance fields of several goals stacked (goals x nx x ny); inf where a goal is
         inside an obstacle. Robots bidding on the same tasks share one stack."""

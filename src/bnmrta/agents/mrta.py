@@ -382,13 +382,14 @@ class AuctioneerAgent(Agent):
         reachable = [r for r in missing if not self._silent(r, now)]
         p["retry_missing"] = bool(reachable and any(t not in assignments for t in offered))
         p["bidders"] = bidders + sorted(busy & set(p["bids"]))
-        self.kb.store_allocation(p["pid"], now, "; ".join(p["reasons"]), assignments)
-        for rid in order:
-            held = next((t for t, rs in assignments.items() if rid in rs), None)
-            if rid in p["bids"] or held is not None:
-                self.kb.update_robot(rid, task=held, set_task=True)
-        for t, rs in assignments.items():
-            self.kb.set_task_holders(t, rs)
+        with self.kb.transaction():
+            self.kb.store_allocation(p["pid"], now, "; ".join(p["reasons"]), assignments)
+            for rid in order:
+                held = next((t for t, rs in assignments.items() if rid in rs), None)
+                if rid in p["bids"] or held is not None:
+                    self.kb.update_robot(rid, task=held, set_task=True)
+            for t, rs in assignments.items():
+                self.kb.set_task_holders(t, rs)
         self.emit("allocation", process=p["pid"], round=p["round"], reasons=p["reasons"],
                   tasks=offered, robots=bidders, rates=rates.tolist(),
                   assignments=assignments, missing=missing, kept=kept,

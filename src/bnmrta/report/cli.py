@@ -56,14 +56,24 @@ def store_records(result: MissionResult, report_dir: Path) -> int:
     return n
 
 
-def event_printer(console: Console) -> Callable[[dict[str, Any]], None]:
+def event_printer(console: Console,
+                  table_rows: int | None = None) -> Callable[[dict[str, Any]], None]:
+    """Print a mission's events as they happen; an allocation with its rate table, or, with
+    more bidders than `table_rows`, only its assignments (a 50-robot table costs the printing
+    process a few hundred ms of CPU, which a live team on the same machine would feel)."""
     def show(ev: dict[str, Any]) -> None:
         kind = ev["kind"]
         t = float(ev.get("t", 0.0))
         if kind == "allocation":
             console.print(f"[bold]MRTA process {ev['process']}[/bold] at {t:.2f} s, "
                           f"auctioneer {ev['robot']} ({'; '.join(ev['reasons'])})")
-            console.print(_rate_table(ev))
+            if table_rows is None or len(ev["robots"]) <= table_rows:
+                console.print(_rate_table(ev))
+            else:
+                given = ", ".join(f"{tid} {'+'.join(rs)}"
+                                  for tid, rs in sorted(ev["assignments"].items()))
+                console.print(f"  {len(ev['robots'])} bidders, {len(ev['tasks'])} tasks: "
+                              f"{given or 'nothing allocated'}", highlight=False, markup=False)
             return
         if kind not in _SHOWN:
             return
