@@ -334,6 +334,9 @@ def agents_rounds(n: int, timeout: float) -> dict[str, Any]:
         finally:
             team.close()
         wall = time.monotonic() - t0
+        if not (report / "live.json").exists():
+            tail = (Path(tmp) / "world.log").read_text(errors="replace")[-3000:]
+            raise RuntimeError(f"the world wrote no report (exit {code}); its log ends:\n{tail}")
         live = json.loads((report / "live.json").read_text())
         events = json.loads((report / "timeline.json").read_text())
         award, received = _award_latencies(events, report / "kb", robots)
