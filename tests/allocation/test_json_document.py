@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from bnmrta.allocation import SOLVERS, AllocationProblem
 from tests.conftest import printed_table
+
+from bnmrta.allocation import SOLVERS, AllocationProblem
 
 
 def test_rule_counts_by_priority_name() -> None:
