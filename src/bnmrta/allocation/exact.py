@@ -54,7 +54,7 @@ were proven.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -543,6 +543,53 @@ def _units_to_rate(problem: AllocationProblem, units: float) -> float:
     return units / (problem.scale * problem.lcm)
 
 
+@dataclass
+class _TieSearch:
+    """The state of a robot-order tie-break: the current witness and the fixed positions."""
+
+    witness: Teams
+    lb: NDArray[np.float64]
+    ub: NDArray[np.float64]
+    col: dict[tuple[int, int], int]
+    used: set[int] = field(default_factory=set)
+
+
+TieQuery = Callable[[NDArray[np.float64], NDArray[np.float64]], Teams | None]
+
+
+def _fix_team(problem: AllocationProblem, t: int, s: _TieSearch, query: TieQuery) -> None:
+    """Fix task t's team robot by robot, lowest first: for each seat, ask whether an optimal
+    allocation seats a lower free robot there (`query(row, objective)` returns one, or None),
+    then fix the seat and exclude every robot not in the final team."""
+    col, lb, ub = s.col, s.lb, s.ub
+    n = len(lb)
+    prev = -1
+    for _ in range(problem.team_size[t]):
+        while True:
+            m = min(r for r in s.witness[t] if r > prev)
+            cand = [r for r in range(prev + 1, m)
+                    if r not in s.used and (r, t) in col and ub[col[(r, t)]] > 0.5]
+            if not cand:
+                break
+            row = np.zeros(n)
+            obj = np.zeros(n)
+            for r in cand:
+                row[col[(r, t)]] = 1.0
+                obj[col[(r, t)]] = float(m - r)
+            found = query(row, obj)
+            if found is None:
+                for r in cand:
+                    ub[col[(r, t)]] = 0.0
+                break
+            s.witness = found
+        lb[col[(m, t)]] = ub[col[(m, t)]] = 1.0
+        prev = m
+    s.used.update(s.witness[t])
+    for r in range(problem.n_robots):
+        if (r, t) in col and r not in s.witness[t]:
+            ub[col[(r, t)]] = 0.0
+
+
 def _tie_break_teams(problem: AllocationProblem, teams: Teams, cert: TeamCertificate,
                      deadline: _Deadline) -> Teams:
     """The tie-break among optimal teams for a fixed task set, on the certificate's tight graph.
@@ -574,6 +621,7 @@ def _tie_break_teams(problem: AllocationProblem, teams: Teams, cert: TeamCertifi
     base = LinearConstraint(a, lo, hi)
     lb, ub = np.zeros(n), np.ones(n)
     target = exact_value(problem, teams)
+    state = _TieSearch(dict(teams), lb, ub, col)
 
     def query(row: NDArray[np.float64], objective: NDArray[np.float64]) -> Teams | None:
         extra = [base, LinearConstraint(row.reshape(1, -1), 1.0, np.inf)]
@@ -585,9 +633,9 @@ def _tie_break_teams(problem: AllocationProblem, teams: Teams, cert: TeamCertifi
             res = milp(-objective, constraints=extra, integrality=np.full(n, float(integral)),
                        bounds=Bounds(lb, ub), options=options)
             if res.status == 1:
-                raise _TimeUp(witness, "time limit while breaking ties; the allocation is "
-                              "optimal under Eq. 6.8 but the robot-order tie-break is "
-                              "unproven", target, rank_key(problem, witness)[:3])
+                raise _TimeUp(state.witness, "time limit while breaking ties; the allocation "
+                              "is optimal under Eq. 6.8 but the robot-order tie-break is "
+                              "unproven", target, rank_key(problem, state.witness)[:3])
             if res.status == 2 or res.x is None:
                 return None
             if np.all(np.abs(res.x - np.rint(res.x)) < 1e-9):
@@ -603,35 +651,9 @@ def _tie_break_teams(problem: AllocationProblem, teams: Teams, cert: TeamCertifi
             raise RuntimeError("internal error: tight-graph teams changed Eq. 6.8")
         return out
 
-    witness = dict(teams)
-    used: set[int] = set()
     for t in count_tasks:
-        prev = -1
-        for _ in range(problem.team_size[t]):
-            while True:
-                m = min(r for r in witness[t] if r > prev)
-                cand = [r for r in range(prev + 1, m)
-                        if r not in used and (r, t) in col and ub[col[(r, t)]] > 0.5]
-                if not cand:
-                    break
-                row = np.zeros(n)
-                obj = np.zeros(n)
-                for r in cand:
-                    row[col[(r, t)]] = 1.0
-                    obj[col[(r, t)]] = float(m - r)
-                found = query(row, obj)
-                if found is None:
-                    for r in cand:
-                        ub[col[(r, t)]] = 0.0
-                    break
-                witness = found
-            lb[col[(m, t)]] = ub[col[(m, t)]] = 1.0
-            prev = m
-        used.update(witness[t])
-        for r in robots:
-            if (r, t) in col and r not in witness[t]:
-                ub[col[(r, t)]] = 0.0
-    return witness
+        _fix_team(problem, t, state, query)
+    return state.witness
 
 
 def _tie_break(problem: AllocationProblem, model: _Model, counts: Sequence[int], robots: int,
@@ -645,11 +667,10 @@ def _tie_break(problem: AllocationProblem, model: _Model, counts: Sequence[int],
     the search from it.
     """
     target = exact_value(problem, best)
-    witness = dict(best)
     lb = np.zeros(model.n)
     ub = model.ub.copy()
     col = {pair: j for j, pair in enumerate(model.pairs)}
-    used: set[int] = set()
+    state = _TieSearch(dict(best), lb, ub, col)
 
     def rows() -> list[LinearConstraint]:
         return [*model.count_rows(counts, robots),
@@ -658,9 +679,9 @@ def _tie_break(problem: AllocationProblem, model: _Model, counts: Sequence[int],
     def query(extra: list[LinearConstraint], objective: NDArray[np.float64]) -> Teams | None:
         res = model.solve(objective, [*rows(), *extra], deadline, binary_x=True, lb=lb, ub=ub)
         if res.status == 1:
-            raise _TimeUp(witness, "time limit while breaking ties; the allocation is optimal "
-                          "under Eq. 6.8 but the robot-order tie-break is unproven", target,
-                          rank_key(problem, witness)[:3])
+            raise _TimeUp(state.witness, "time limit while breaking ties; the allocation is "
+                          "optimal under Eq. 6.8 but the robot-order tie-break is unproven",
+                          target, rank_key(problem, state.witness)[:3])
         if res.infeasible or res.x is None:
             return None
         if res.status != 0:
@@ -681,7 +702,7 @@ def _tie_break(problem: AllocationProblem, model: _Model, counts: Sequence[int],
         if not problem.staffable[t]:
             continue
         yj = model.nx + t
-        if t not in witness:
+        if t not in state.witness:
             ub_y = ub[yj]
             lb[yj] = 1.0
             found = query([], np.zeros(model.n))
@@ -693,37 +714,14 @@ def _tie_break(problem: AllocationProblem, model: _Model, counts: Sequence[int],
                         ub[col[(r, t)]] = 0.0
                 continue
             ub[yj] = ub_y
-            witness = found
+            state.witness = found
         lb[yj] = ub[yj] = 1.0
         if problem.fixed_team[t] is not None:
-            used.update(witness[t])
+            state.used.update(state.witness[t])
             continue
-        prev = -1
-        for _ in range(problem.team_size[t]):
-            while True:
-                m = min(r for r in witness[t] if r > prev)
-                cand = [r for r in range(prev + 1, m)
-                        if r not in used and (r, t) in col and ub[col[(r, t)]] > 0.5]
-                if not cand:
-                    break
-                row = np.zeros(model.n)
-                obj = np.zeros(model.n)
-                for r in cand:
-                    row[col[(r, t)]] = 1.0
-                    obj[col[(r, t)]] = float(m - r)
-                found = query([LinearConstraint(row.reshape(1, -1), 1.0, np.inf)], obj)
-                if found is None:
-                    for r in cand:
-                        ub[col[(r, t)]] = 0.0
-                    break
-                witness = found
-            lb[col[(m, t)]] = ub[col[(m, t)]] = 1.0
-            prev = m
-        used.update(witness[t])
-        for r in range(problem.n_robots):
-            if (r, t) in col and r not in witness[t]:
-                ub[col[(r, t)]] = 0.0
-    return witness
+        _fix_team(problem, t, state, lambda row, obj: query(
+            [LinearConstraint(row.reshape(1, -1), 1.0, np.inf)], obj))
+    return state.witness
 
 
 class _Restart(Exception):
