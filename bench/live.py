@@ -304,7 +304,7 @@ def _award_latencies(events: list[dict[str, Any]], kb_dir: Any,
     return last, count
 
 
-def agents_rounds(n: int, timeout: float) -> dict[str, Any]:
+def agents_rounds(n: int, timeout: float, topology: str = "mesh") -> dict[str, Any]:
     """The generated mission live (n robot processes + the world) and simulated."""
     import tempfile
     import warnings
@@ -328,7 +328,8 @@ def agents_rounds(n: int, timeout: float) -> dict[str, Any]:
         report = Path(tmp) / "report"
         t0 = time.monotonic()
         team = start_team(path, report, speed=1.0, timeout=timeout,
-                          world_log=Path(tmp) / "world.log", start_timeout=120.0)
+                          world_log=Path(tmp) / "world.log", start_timeout=120.0,
+                          topology=topology)
         try:
             code = team.world.wait(timeout=timeout + 180)
         finally:
@@ -348,15 +349,17 @@ def agents_rounds(n: int, timeout: float) -> dict[str, Any]:
                 {t: list(rs) for t, rs in step.items()} for step in sim.allocation_sequence()]}
 
 
-def agents_main(sizes: list[int], timeout: float, out: list[dict[str, Any]]) -> None:
-    print("real agents, centralized, speed 1")
+def agents_main(sizes: list[int], timeout: float, out: list[dict[str, Any]],
+                topology: str = "mesh") -> None:
+    print(f"real agents, centralized, speed 1, topology {topology}")
     print("| robots | processes | to allocation (median / max) "
           "| every robot has the award (median / p90 / max) | robots reached "
           "| to closed (median / max) | sim: allocation / award / closed | verdict "
           "| same allocations as sim | load average |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for n in sizes:
-        r = agents_rounds(n, timeout)
+        r = agents_rounds(n, timeout, topology)
+        r["topology"] = topology
         out.append(r)
 
         def mm(xs: list[float]) -> str:
@@ -392,7 +395,7 @@ def main() -> None:
         return
     out: list[dict[str, Any]] = []
     if args.agents:
-        agents_main([int(x) for x in args.sizes.split(",")], args.timeout, out)
+        agents_main([int(x) for x in args.sizes.split(",")], args.timeout, out, args.topology)
         if args.json:
             with open(args.json, "w") as f:
                 json.dump(out, f, indent=1)

@@ -171,6 +171,8 @@ def run(
 
 Endpoints = Annotated[list[str] | None, typer.Option(help="zenoh endpoint, e.g. "
                                                         "tcp/127.0.0.1:7447 (repeatable).")]
+Mode = Annotated[str | None, typer.Option(help="zenoh mode: peer (default) or client (through "
+                                               "a router given with --connect).")]
 
 
 @app.command()
@@ -187,13 +189,15 @@ def robot(
     speed: Annotated[float, typer.Option(help="Mission-time speed-up.")] = 1.0,
     timeout: Annotated[float | None, typer.Option(help="Wall-clock bound, seconds.")] = None,
     fresh: Annotated[bool, typer.Option(help="Ignore an existing knowledge base.")] = False,
+    mode: Mode = None,
 ) -> None:
     """Run one robot's agents live, on the wall clock, over eclipse-zenoh."""
     from bnmrta.live_cli import robot_command
 
     code = guarded(lambda: robot_command(mission, robot_id, connect=connect, listen=listen,
                                          kb=kb, key_file=key_file, zenoh_config=zenoh_config,
-                                         speed=speed, timeout=timeout, fresh=fresh))
+                                         speed=speed, timeout=timeout, fresh=fresh,
+                                         mode=mode))
     raise typer.Exit(code)
 
 
@@ -208,6 +212,7 @@ def world(
     seed: Annotated[int | None, typer.Option(help="Random seed.")] = None,
     speed: Annotated[float, typer.Option(help="Mission-time speed-up.")] = 1.0,
     timeout: Annotated[float | None, typer.Option(help="Wall-clock bound, seconds.")] = None,
+    mode: Mode = None,
 ) -> None:
     """Serve the simulated world to robot processes, watch the mission, write the report."""
     from bnmrta.live_cli import world_command
@@ -215,7 +220,20 @@ def world(
     code = guarded(lambda: world_command(mission, listen=listen, connect=connect,
                                          key_file=key_file, zenoh_config=zenoh_config,
                                          report=report, seed=seed, speed=speed,
-                                         timeout=timeout))
+                                         timeout=timeout, mode=mode))
+    raise typer.Exit(code)
+
+
+@app.command()
+def router(
+    listen: Endpoints = None,
+    zenoh_config: Annotated[Path | None, typer.Option(help="zenoh JSON5 config.")] = None,
+    timeout: Annotated[float | None, typer.Option(help="Wall-clock bound, seconds.")] = None,
+) -> None:
+    """Run a zenoh router for robot and world processes started with --mode client."""
+    from bnmrta.live_cli import router_command
+
+    code = guarded(lambda: router_command(listen, zenoh_config=zenoh_config, timeout=timeout))
     raise typer.Exit(code)
 
 
@@ -225,11 +243,15 @@ def launch(
     report: Annotated[Path | None, typer.Option(help="Write the report here.")] = None,
     speed: Annotated[float, typer.Option(help="Mission-time speed-up.")] = 1.0,
     timeout: Annotated[float | None, typer.Option(help="Wall-clock bound, seconds.")] = None,
+    topology: Annotated[str, typer.Option(help="mesh (peer to peer) or router (every "
+                                               "process a client of one zenoh router).")]
+    = "mesh",
 ) -> None:
     """Start the world and the whole team as processes on loopback and run the mission."""
     from bnmrta.live_cli import launch_command
 
-    code = guarded(lambda: launch_command(scenario, report, speed=speed, timeout=timeout))
+    code = guarded(lambda: launch_command(scenario, report, speed=speed, timeout=timeout,
+                                          topology=topology))
     raise typer.Exit(code)
 
 

@@ -192,6 +192,12 @@ class KnowledgeBase:
         if sets:
             self.db.execute(f"UPDATE robots SET {', '.join(sets)} WHERE id = ?", (*args, rid))
 
+    def set_robot_tasks(self, tasks: dict[str, str | None]) -> None:
+        """Write the held task of many robots in one statement (an award's whole robot
+        list: one `executemany` instead of a statement per robot). Unknown robots are skipped."""
+        self.db.executemany("UPDATE robots SET task = ? WHERE id = ?",
+                            [(t, rid) for rid, t in tasks.items()])
+
     def robot_record(self, rid: str) -> RobotRecord:
         row = self.db.execute(
             "SELECT spec, x, y, battery, failed, conditions, task, seen_at FROM robots "

@@ -7,8 +7,11 @@
 - `world_command`: `bnmrta world --mission M [--report DIR]` serves the simulated world
   (`HardwareServer`), watches the mission (the same monitor as `bnmrta run`), and writes the
   same report at the end.
-- `launch_command`: `bnmrta launch SCENARIO [--report DIR]` starts the world and every robot
-  as processes on loopback with a fresh team key, runs the mission, leaves no process behind.
+- `router_command`: `bnmrta router [--listen E]` runs a zenoh router; processes started with
+  `--mode client --connect E` talk through it instead of a peer mesh.
+- `launch_command`: `bnmrta launch SCENARIO [--report DIR] [--topology mesh|router]` starts the
+  world and every robot (and, for `router`, a router) as processes on loopback with a fresh
+  team key, runs the mission, leaves no process behind.
 
 The mission protocol on top of the agents' own messages (all signed, see `runtime.wire`):
 robots report `mission/ready` (who they see) until the world, once every robot sees the whole
@@ -18,7 +21,7 @@ once and joins the running mission. Robots send their agents' events on `mission
 end the world broadcasts `mission/end`; robots answer `mission/report` (their attempts for the
 training records) and exit. Every wait is bounded.
 
-`main` is a plain argparse entry (`python -m bnmrta.live_cli robot|world|launch ...`) so that
+`main` is a plain argparse entry (`python -m bnmrta.live_cli robot|world|router|launch ...`) so that
 `launch` can start its children without depending on how the typer CLI is wired.
 """
 
@@ -111,6 +114,10 @@ def _team_key(key_file: str | Path | None) -> bytes:
 
 def _transport(listen: Sequence[str] | None, connect: Sequence[str] | None,
                zenoh_config: str | Path | None, mode: str | None = None) -> TransportConfig:
+    if mode not in (None, "peer", "client"):
+        raise InputError("--mode", None, f"{mode!r}: use peer or client")
+    if mode == "client" and not connect and zenoh_config is None:
+        raise InputError("--mode", None, "client needs --connect (the router's endpoint)")
     m = cast(Any, mode)
     return TransportConfig(listen=list(listen) if listen else None,
                            connect=list(connect) if connect else None,
@@ -294,7 +301,8 @@ def robot_command(mission_path: str | Path, robot_id: str, *,
                   kb: str | Path | None = None, key_file: str | Path | None = None,
                   zenoh_config: str | Path | None = None, speed: float = 1.0,
                   start_timeout: float = 120.0, timeout: float | None = None,
-                  fresh: bool = False, hardware: HardwareFactory | None = None) -> int:
+                  fresh: bool = False, hardware: HardwareFactory | None = None,
+                  mode: str | None = None) -> int:
     """`bnmrta robot`: 0 when the mission ended, 1 on a timeout or a lost world, InputError
     on bad input. `timeout` (wall seconds) bounds the whole run; by default the mission's
     time limit at `speed`, plus two minutes."""
@@ -304,7 +312,7 @@ def robot_command(mission_path: str | Path, robot_id: str, *,
     key = _team_key(key_file)
     kb_path = Path(kb) if kb is not None else Path("kb") / f"{robot_id}.sqlite"
     rt = LiveRuntime(mission_key(mission), robot_id, key, speed=speed,
-                     transport=_transport(listen, connect, zenoh_config))
+                     transport=_transport(listen, connect, zenoh_config, mode))
     proc = RobotProcess(mission, robot_id, rt, kb_path, fresh=fresh, hardware=hardware)
     limit = timeout if timeout is not None else mission.world.time_limit / speed + 120.0
     _on_signals(lambda: proc.terminate())
@@ -569,11 +577,58 @@ def write_live_summary(outcome: WorldOutcome, path: Path) -> None:
     path.write_text(json.dumps(plain(doc), indent=1) + "\n")
 
 
+class DeferredPrinter:
+    """Runs a console printer on its own thread, a moment after the events arrive.
+
+    Why: rendering an allocation (a rich table) takes the world process milliseconds of CPU,
+    and on one machine that CPU is taken from the robots right while they receive the award.
+    Printing a fifth of a second later keeps the output in order and off the round trip."""
+
+    def __init__(self, show: Callable[[dict[str, Any]], None], delay: float = 0.2) -> None:
+        self._show, self._delay = show, delay
+        self._items: list[dict[str, Any]] = []
+        self._cond = threading.Condition()
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="bnmrta-printer", daemon=True)
+        self._thread.start()
+
+    def __call__(self, ev: dict[str, Any]) -> None:
+        with self._cond:
+            self._items.append(ev)
+            self._cond.notify()
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while not self._items and not self._closed:
+                    self._cond.wait()
+                if not self._items and self._closed:
+                    return
+                closing = self._closed
+            if not closing:
+                time.sleep(self._delay)
+            with self._cond:
+                batch, self._items = self._items, []
+            for ev in batch:
+                try:
+                    self._show(ev)
+                except Exception:
+                    log.exception("world: printing an event failed")
+
+    def close(self, timeout: float = 5.0) -> None:
+        """Print whatever is pending, then stop (bounded by `timeout`)."""
+        with self._cond:
+            self._closed = True
+            self._cond.notify()
+        self._thread.join(timeout)
+
+
 def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = None,
                   connect: Sequence[str] | None = None, key_file: str | Path | None = None,
                   zenoh_config: str | Path | None = None, report: str | Path | None = None,
                   seed: int | None = None, speed: float = 1.0, start_timeout: float = 120.0,
-                  timeout: float | None = None, quiet: bool = False) -> int:
+                  timeout: float | None = None, quiet: bool = False,
+                  mode: str | None = None) -> int:
     """`bnmrta world`: serve the world, watch the mission, write the report. 0 when the
     mission succeeded, 1 when it failed or timed out; InputError on bad input."""
     from rich.console import Console
@@ -585,11 +640,12 @@ def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = No
     key = _team_key(key_file)
     out = Console(highlight=False, quiet=quiet)
     rt = LiveRuntime(mission_key(mission), WORLD, key, speed=speed,
-                     transport=_transport(listen, connect, zenoh_config))
+                     transport=_transport(listen, connect, zenoh_config, mode))
     wall_limit = timeout if timeout is not None else mission.world.time_limit / speed + 60.0
     # no printer when quiet (rich would still render); big rate tables as assignments only
-    wp = WorldProcess(mission, rt, seed=seed,
-                      on_event=None if quiet else event_printer(out, table_rows=WORLD_TABLE_ROWS),
+    printer = None if quiet else DeferredPrinter(
+        event_printer(out, table_rows=WORLD_TABLE_ROWS))
+    wp = WorldProcess(mission, rt, seed=seed, on_event=printer,
                       start_timeout=start_timeout, wall_limit=wall_limit)
     stop = threading.Event()
     _on_signals(stop.set)
@@ -611,6 +667,8 @@ def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = No
         outcome = wp.outcome()
     finally:
         rt.close(timeout=3.0)
+        if printer is not None:
+            printer.close()
     result = outcome.result
     verdict = "[bold green]mission succeeded[/]" if result.success else \
         "[bold red]mission failed[/]"
@@ -624,6 +682,36 @@ def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = No
         out.print(f"report: {files['summary']} ({n} training records in "
                   f"{rep / 'records.sqlite'})")
     return 0 if result.success else 1
+
+
+# --- router ----------------------------------------------------------------------------------
+
+
+def router_command(listen: Sequence[str] | None = None, *,
+                   zenoh_config: str | Path | None = None, timeout: float | None = None) -> int:
+    """`bnmrta router`: a zenoh router for processes started with `--mode client`.
+
+    Why: a peer mesh of N processes keeps N(N-1)/2 links alive, each with its keep-alives; on
+    one machine with dozens of processes that alone takes most of a core. Through a router each
+    process keeps one link. The router only forwards frames: it needs no team key and cannot
+    forge a message (they are signed), though it sees them (use TLS where that matters). It
+    runs until SIGTERM/SIGINT or `timeout` wall seconds; the team does not survive its death.
+    """
+    import zenoh
+
+    cfg = _transport(listen or ["tcp/127.0.0.1:7447"], None, zenoh_config, "peer").to_zenoh()
+    cfg.insert_json5("mode", '"router"')
+    stop = threading.Event()
+    _on_signals(stop.set)
+    session = zenoh.open(cfg)
+    try:
+        locators = json.loads(cfg.get_json("listen/endpoints"))
+        print(f"router {session.info.zid()} listening on {', '.join(locators)}", flush=True)
+        stop.wait(timeout)
+    finally:
+        with contextlib.suppress(Exception):
+            session.close()  # type: ignore[no-untyped-call]  # the stub lacks "-> None"
+    return 0
 
 
 # --- launch ----------------------------------------------------------------------------------
@@ -648,14 +736,23 @@ class Team:
     mission_path: Path
     speed: float
     extra: list[subprocess.Popen[bytes]] = field(default_factory=list)
+    #: the zenoh router every process goes through (topology "router"), else None (a mesh)
+    router: subprocess.Popen[bytes] | None = None
 
     def all(self) -> list[subprocess.Popen[bytes]]:
-        return [self.world, *self.robots.values(), *self.extra]
+        return [self.world, *self.robots.values(), *self.extra,
+                *([self.router] if self.router is not None else [])]
+
+    @property
+    def mode(self) -> str:
+        """The zenoh mode of the team's processes: `client` through a router, else `peer`."""
+        return "peer" if self.router is None else "client"
 
     def start_robot(self, rid: str) -> subprocess.Popen[bytes]:
         """(Re)start robot `rid` (a restart rejoins from its knowledge base)."""
         p = _spawn(["robot", str(self.mission_path), "--id", rid, "--connect", self.endpoint,
-                    "--kb", str(self.kb_dir / f"{rid}.sqlite"), "--speed", str(self.speed)],
+                    "--kb", str(self.kb_dir / f"{rid}.sqlite"), "--speed", str(self.speed),
+                    "--mode", self.mode],
                    self.env, self.logs / f"{rid}.log")
         self.robots[rid] = p
         return p
@@ -670,6 +767,8 @@ class Team:
         """Wait `grace` s for the processes to exit, then SIGTERM, then SIGKILL."""
         deadline = time.monotonic() + grace
         for p in self.all():
+            if p is self.router:
+                continue  # it never ends by itself: the signals below stop it
             with contextlib.suppress(subprocess.TimeoutExpired):
                 p.wait(timeout=max(0.0, deadline - time.monotonic()))
         for sig in (signal.SIGTERM, signal.SIGKILL):
@@ -703,10 +802,19 @@ def _spawn(args: list[str], env: dict[str, str], log_path: Path | None,
             out.close()
 
 
+TOPOLOGIES = ("mesh", "router")
+
+
 def start_team(mission_path: str | Path, report: Path, *, speed: float = 1.0,
                timeout: float | None = None, world_log: Path | None = None,
-               start_timeout: float = 120.0) -> Team:
-    """Start the world and every robot on loopback with a fresh team key."""
+               start_timeout: float = 120.0, topology: str = "mesh") -> Team:
+    """Start the world and every robot on loopback with a fresh team key.
+
+    `topology`: `mesh` (peer to peer: every process connects to the world's endpoint, zenoh
+    completes the mesh) or `router` (a router process first; every process a client of it).
+    """
+    if topology not in TOPOLOGIES:
+        raise InputError("--topology", None, f"{topology!r}: use mesh or router")
     mission = _load_mission(mission_path)
     port = free_loopback_port()
     endpoint = f"tcp/127.0.0.1:{port}"
@@ -718,13 +826,24 @@ def start_team(mission_path: str | Path, report: Path, *, speed: float = 1.0,
         for suffix in ("", "-wal", "-shm"):
             (kb_dir / f"{r.id}.sqlite{suffix}").unlink(missing_ok=True)
     logs = report / "logs"
-    wargs = ["world", str(mission_path), "--listen", endpoint, "--report", str(report),
-             "--speed", str(speed), "--start-timeout", str(start_timeout)]
+    router = None
+    if topology == "router":
+        router = _spawn(["router", "--listen", endpoint], env, logs / "router.log")
+        wargs = ["world", str(mission_path), "--connect", endpoint, "--mode", "client"]
+    else:
+        wargs = ["world", str(mission_path), "--listen", endpoint]
+    wargs += ["--report", str(report), "--speed", str(speed),
+              "--start-timeout", str(start_timeout)]
     if timeout is not None:
         wargs += ["--timeout", str(timeout)]
-    world = _spawn(wargs, env, world_log)
+    try:
+        world = _spawn(wargs, env, world_log)
+    except BaseException:
+        if router is not None:
+            router.kill()
+        raise
     team = Team(world=world, robots={}, endpoint=endpoint, env=env, kb_dir=kb_dir, logs=logs,
-                mission_path=Path(mission_path), speed=speed)
+                mission_path=Path(mission_path), speed=speed, router=router)
     try:
         for r in mission.robots:
             team.start_robot(r.id)
@@ -735,7 +854,8 @@ def start_team(mission_path: str | Path, report: Path, *, speed: float = 1.0,
 
 
 def launch_command(scenario: str | Path, report: str | Path | None = None, *,
-                   speed: float = 1.0, timeout: float | None = None) -> int:
+                   speed: float = 1.0, timeout: float | None = None,
+                   topology: str = "mesh") -> int:
     """`bnmrta launch`: the whole team as processes on loopback; the report as `bnmrta run`.
     0 when the mission succeeded, 1 otherwise; no process is left behind either way."""
     mission = _load_mission(scenario)
@@ -747,7 +867,7 @@ def launch_command(scenario: str | Path, report: str | Path | None = None, *,
         rep = Path(report)
         rep.mkdir(parents=True, exist_ok=True)
     wall = timeout if timeout is not None else mission.world.time_limit / speed + 60.0
-    team = start_team(scenario, rep, speed=speed, timeout=wall)
+    team = start_team(scenario, rep, speed=speed, timeout=wall, topology=topology)
     try:
         try:
             code = team.world.wait(timeout=wall + 180.0)
@@ -777,6 +897,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     common.add_argument("--speed", type=float, default=1.0)
     common.add_argument("--timeout", type=float)
     common.add_argument("--start-timeout", type=float, default=120.0)
+    common.add_argument("--mode", choices=["peer", "client"])
     r = sub.add_parser("robot", parents=[common])
     r.add_argument("mission")
     r.add_argument("--id", required=True)
@@ -786,8 +907,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     w.add_argument("mission")
     w.add_argument("--report")
     w.add_argument("--seed", type=int)
+    ro = sub.add_parser("router")
+    ro.add_argument("--listen", action="append")
+    ro.add_argument("--zenoh-config")
+    ro.add_argument("--timeout", type=float)
     la = sub.add_parser("launch")
     la.add_argument("scenario")
+    la.add_argument("--topology", choices=list(TOPOLOGIES), default="mesh")
     la.add_argument("--report")
     la.add_argument("--speed", type=float, default=1.0)
     la.add_argument("--timeout", type=float)
@@ -799,13 +925,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             return robot_command(a.mission, a.id, connect=a.connect, listen=a.listen, kb=a.kb,
                                  key_file=a.key_file, zenoh_config=a.zenoh_config,
                                  speed=a.speed, start_timeout=a.start_timeout,
-                                 timeout=a.timeout, fresh=a.fresh)
+                                 timeout=a.timeout, fresh=a.fresh, mode=a.mode)
         if a.cmd == "world":
             return world_command(a.mission, listen=a.listen, connect=a.connect,
                                  key_file=a.key_file, zenoh_config=a.zenoh_config,
                                  report=a.report, seed=a.seed, speed=a.speed,
-                                 start_timeout=a.start_timeout, timeout=a.timeout)
-        return launch_command(a.scenario, a.report, speed=a.speed, timeout=a.timeout)
+                                 start_timeout=a.start_timeout, timeout=a.timeout,
+                                 mode=a.mode)
+        if a.cmd == "router":
+            return router_command(a.listen, zenoh_config=a.zenoh_config, timeout=a.timeout)
+        return launch_command(a.scenario, a.report, speed=a.speed, timeout=a.timeout,
+                              topology=a.topology)
     except InputError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

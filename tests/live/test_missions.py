@@ -159,18 +159,21 @@ def test_kill9_robot_mid_task_is_reallocated_and_a_restart_rejoins(
     assert again["t"] - crash < 7.0 - 1.0, (crash, again["t"])
 
 
+@pytest.mark.parametrize("topology", ["mesh", "router"])
 def test_kill9_auctioneer_mid_auction_mission_completes(
-    tmp_path: Path, team_box: list[Team]
+    tmp_path: Path, team_box: list[Team], topology: str
 ) -> None:
     """The elected auctioneer dies between its CFP and its award: a re-election follows, the
-    MRTA process resumes, and no task is awarded twice."""
+    MRTA process resumes, and no task is awarded twice. Through a router too, where the
+    router, not the TCP link to each peer, tells the team that the auctioneer is gone."""
     import json
 
     path, m = mission("ch8_distributed.yaml")
     report = tmp_path / "report"
     team = start_team(path, report, speed=SPEED, timeout=70.0,
-                      world_log=tmp_path / "world.log")
+                      world_log=tmp_path / "world.log", topology=topology)
     team_box.append(team)
+    assert (team.router is not None) == (topology == "router")
     killed: list[str] = []
     spy = LiveRuntime(mission_key(m), "spy", team.env[KEY_ENV].encode(),
                       transport=TransportConfig(connect=[team.endpoint]))
@@ -203,10 +206,19 @@ def test_kill9_auctioneer_mid_auction_mission_completes(
 
 
 def test_launch_command_leaves_no_process_behind(tmp_path: Path) -> None:
-    path, _ = mission("ch8_centralized.yaml")
-    code = launch_command(path, tmp_path / "rep", speed=SPEED, timeout=60.0)
-    assert code == 0
+    """Through a router (the world and robots its clients): the router goes too."""
+    import json
     import subprocess
 
+    path, m = mission("ch8_centralized.yaml")
+    code = launch_command(path, tmp_path / "rep", speed=SPEED, timeout=60.0, topology="router")
+    assert code == 0
+    summary = json.loads((tmp_path / "rep" / "live.json").read_text())
+    assert summary["success"]
+    assert {t for step in summary["allocation_sequence"] for t in step} == {t.id for t in m.tasks}
+    assert "router" in (tmp_path / "rep" / "logs" / "router.log").read_text()
+    logs = tmp_path / "rep" / "logs"
+    assert all("zenoh mode client" in (logs / f"{r.id}.log").read_text() for r in m.robots)
     ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True, timeout=10)
     assert str(tmp_path) not in ps.stdout
+    assert "bnmrta.live_cli router" not in ps.stdout

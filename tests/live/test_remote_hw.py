@@ -176,4 +176,9 @@ def test_robot_command_input_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     monkeypatch.setenv("BNMRTA_TEAM_KEY", "k" * 32)
     with pytest.raises(InputError, match="another mission"):
         robot_command(path, "R1", kb=kb_path, start_timeout=0.1, timeout=0.1)
+    # a client needs a router to connect to; a mode zenoh does not have is refused
+    with pytest.raises(InputError, match="--mode: client needs --connect"):
+        robot_command(path, "R1", mode="client")
+    with pytest.raises(InputError, match="--mode: 'router': use peer or client"):
+        robot_command(path, "R1", mode="router")
 

@@ -234,4 +234,4 @@ def test_transport_defaults_are_loopback_peer_without_multicast() -> None:
     assert cfg.get_json("scouting/multicast/enabled") == "false"
     client = TransportConfig(mode="client", connect=["tcp/127.0.0.1:7447"]).to_zenoh()
     assert client.get_json("listen/endpoints") == "[]"
-    assert client.get_json("transport/link/tx/lease") == "3000"
+    assert client.get_json("transport/link/tx/lease") == "10000"

@@ -106,12 +106,9 @@ class ExchangeAgent(Agent):
             # the whole allocation goes into the robot list: whoever is auctioneer next knows
             # who holds what, even for robots whose bids it will miss
             held = {r: t for t, rs in c["assignments"].items() for r in rs}
-            for rid in set(c.get("bidders", [])) | set(held):
-                try:
-                    self.kb.update_robot(str(rid), task=held.get(rid), set_task=True)
-                except KeyError:
-                    continue
-            self.kb.update_robot(self.robot_id, task=mine, set_task=True)
+            self.kb.set_robot_tasks({**{str(rid): held.get(rid)
+                                        for rid in set(c.get("bidders", [])) | set(held)},
+                                     self.robot_id: mine})
             for tid, robots in c["assignments"].items():
                 self.kb.set_task_holders(tid, robots)
         self.local("award", {"process": c["process"], "task": mine, "team": team},

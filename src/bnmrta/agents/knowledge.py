@@ -32,6 +32,7 @@ class GridCache:
         self.spec: MapSpec = base.spec
         self._grids: dict[tuple[tuple[float, float, float, float], ...], Grid] = {(): base}
         self._stacks: dict[tuple[int, tuple[Point, ...]], np.ndarray[Any, Any]] = {}
+        self._asked: set[tuple[int, tuple[Point, ...]]] = set()
         self._legs: dict[tuple[int, Point, Point], float] = {}
 
     def grid(self, kb: KnowledgeBase) -> Grid:
@@ -57,12 +58,21 @@ class GridCache:
             with contextlib.suppress(PlanningError):   # a target inside an obstacle
                 grid.distance_field((float(t.target[0]), float(t.target[1])))
 
-    def fields(self, grid: Grid, goals: tuple[Point, ...]) -> np.ndarray[Any, Any]:
-        """The distance fields of several goals stacked (goals x nx x ny); inf where a goal is
-        inside an obstacle. Robots bidding on the same tasks share one stack."""
+    def fields(self, grid: Grid, goals: tuple[Point, ...]) -> np.ndarray[Any, Any] | None:
+        """The distance fields of several goals stacked (goals x nx x ny; inf where a goal is
+        inside an obstacle) once a second caller asks for the same goals, else None.
+
+        Why: in simulation every robot's bid reads the same goals from one shared cache, so one
+        stack serves them all; a live robot process asks once per announcement, and copying
+        every field into a stack would cost more than reading the few cells it needs."""
         key = (id(grid), goals)
         st = self._stacks.get(key)
         if st is None:
+            if key not in self._asked:
+                if len(self._asked) > 64:
+                    self._asked.clear()
+                self._asked.add(key)
+                return None
             if len(self._stacks) > 8:
                 self._stacks.clear()
             st = np.full((len(goals), grid.nx, grid.ny), math.inf)
@@ -135,16 +145,28 @@ def task_costs(mission: Mission, grids: GridCache, grid: Grid, robot: Robot,
     """`task_cost` for many tasks at once (the same numbers, vectorised over the tasks)."""
     if not tasks:
         return np.zeros(0)
-    stack = grids.fields(grid, tuple((float(t.target[0]), float(t.target[1])) for t in tasks))
+    goals = tuple((float(t.target[0]), float(t.target[1])) for t in tasks)
     (x0, y0), (x1, y1) = grid.spec.bounds
     res = grid.spec.resolution
     fx = (min(max(robot.position[0], x0), x1) - x0) / res
     fy = (min(max(robot.position[1], y0), y1) - y0) / res
+    # the free lattice points around the robot, and the straight step to each
+    near = [(i, j, math.hypot(fx - i, fy - j) * res)
+            for i in {math.floor(fx + 1e-9), math.ceil(fx - 1e-9)}
+            for j in {math.floor(fy + 1e-9), math.ceil(fy - 1e-9)}
+            if 0 <= i < grid.nx and 0 <= j < grid.ny and not grid.blocked[i, j]]
     best = np.full(len(tasks), math.inf)
-    for i in {math.floor(fx + 1e-9), math.ceil(fx - 1e-9)}:
-        for j in {math.floor(fy + 1e-9), math.ceil(fy - 1e-9)}:
-            if 0 <= i < grid.nx and 0 <= j < grid.ny and not grid.blocked[i, j]:
-                best = np.minimum(best, stack[:, i, j] + math.hypot(fx - i, fy - j) * res)
+    stack = grids.fields(grid, goals)
+    if stack is not None:
+        for i, j, step in near:
+            best = np.minimum(best, stack[:, i, j] + step)
+    else:
+        for k, goal in enumerate(goals):
+            try:
+                f = grid.distance_field(goal)
+            except PlanningError:   # a goal inside an obstacle
+                continue
+            best[k] = min((float(f[i, j]) + step for i, j, step in near), default=math.inf)
     out = np.empty(len(tasks))
     fixed = fixed_costs(mission, robot)
     for k, t in enumerate(tasks):

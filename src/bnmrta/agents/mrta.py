@@ -390,15 +390,24 @@ class AuctioneerAgent(Agent):
                     self.kb.update_robot(rid, task=held, set_task=True)
             for t, rs in assignments.items():
                 self.kb.set_task_holders(t, rs)
-        self.emit("allocation", process=p["pid"], round=p["round"], reasons=p["reasons"],
-                  tasks=offered, robots=bidders, rates=rates.tolist(),
-                  assignments=assignments, missing=missing, kept=kept,
-                  announced_at=p["t"], **info)
         award = {"process": p["pid"], "round": p["round"], "auctioneer": self.robot_id,
                  "assignments": assignments, "bidders": sorted(p["bids"]),
                  "reply_to": self.endpoint}
         p["award"] = award
-        self._send_phase("award")
+
+        def report() -> None:
+            self.emit("allocation", process=p["pid"], round=p["round"], reasons=p["reasons"],
+                      tasks=offered, robots=bidders, rates=rates.tolist(),
+                      assignments=assignments, missing=missing, kept=kept,
+                      announced_at=p["t"], **info)
+        if self._targets("award"):
+            # the award goes out first: reporting the allocation (its whole rate table) costs
+            # this process and the mission monitor CPU the team's award round should not wait on
+            self._send_phase("award")
+            report()
+        else:
+            report()    # nobody to tell: the process closes at once, after this event
+            self._send_phase("award")
 
     def _silent(self, rid: str, now: float) -> bool:
         seen = self.kb.robot_record(rid).seen_at

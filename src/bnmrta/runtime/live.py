@@ -85,7 +85,8 @@ class TransportConfig:
     multicast: bool | None = None
     """Multicast scouting (discovery on the LAN); off by default."""
     lease: float | None = None
-    """Seconds without traffic before a silent peer is declared gone (default 3)."""
+    """Seconds without traffic before a silent peer is declared gone (default 10, zenoh's own:
+    a keep-alive every lease / 4 on each link is most of an idle mesh's CPU)."""
     zenoh_config: str | Path | None = None
 
     def to_zenoh(self) -> zenoh.Config:
@@ -98,7 +99,7 @@ class TransportConfig:
             listen = ()
         connect = self.connect if self.connect is not None else (() if base else None)
         multicast = self.multicast if self.multicast is not None else (False if base else None)
-        lease = self.lease if self.lease is not None else (3.0 if base else None)
+        lease = self.lease if self.lease is not None else (10.0 if base else None)
         settings: dict[str, Any] = {
             "mode": mode,
             "listen/endpoints": None if listen is None else list(listen),
@@ -269,8 +270,8 @@ class LiveRuntime:
         token_key = f"{self.prefix}/alive/{self.node}/{self.boot}"
         tag = self._signer.tag(f"{self.mission}/{self.node}/{self.boot}")
         self._token = s.liveliness().declare_token(f"{token_key}/{tag}")
-        log.info("%s: joined mission %s (epoch %.3f, run %s)", self.node, self.mission,
-                 self.epoch, self.boot)
+        log.info("%s: joined mission %s (epoch %.3f, run %s, zenoh mode %s)", self.node,
+                 self.mission, self.epoch, self.boot, json.loads(cfg.get_json("mode")))
         return self
 
     def __enter__(self) -> LiveRuntime:
