@@ -304,7 +304,7 @@ def _award_latencies(events: list[dict[str, Any]], kb_dir: Any,
     return last, count
 
 
-def agents_rounds(n: int, timeout: float, topology: str = "mesh") -> dict[str, Any]:
+def agents_rounds(n: int, timeout: float, topology: str = "mesh", seed: int = 1) -> dict[str, Any]:
     """The generated mission live (n robot processes + the world) and simulated."""
     import tempfile
     import warnings
@@ -314,7 +314,7 @@ def agents_rounds(n: int, timeout: float, topology: str = "mesh") -> dict[str, A
     from bnmrta.live_cli import start_team
     from bnmrta.mission_runner import run_mission
 
-    doc = agents_mission(n)
+    doc = agents_mission(n, seed)
     mission = mission_from_document(doc, "bench")
     robots = [r.id for r in mission.robots]
     with tempfile.TemporaryDirectory(prefix="bnmrta-bench-") as tmp:
@@ -350,32 +350,41 @@ def agents_rounds(n: int, timeout: float, topology: str = "mesh") -> dict[str, A
 
 
 def agents_main(sizes: list[int], timeout: float, out: list[dict[str, Any]],
-                topology: str = "mesh") -> None:
-    print(f"real agents, centralized, speed 1, topology {topology}")
-    print("| robots | processes | to allocation (median / max) "
+                topology: str = "mesh", repeat: int = 1) -> None:
+    print(f"real agents, centralized, speed 1, topology {topology}, {repeat} mission(s) per size")
+    print("| robots | missions | MRTA processes | to allocation (median / max) "
           "| every robot has the award (median / p90 / max) | robots reached "
-          "| to closed (median / max) | sim: allocation / award / closed | verdict "
+          "| to closed (median / max) | sim: allocation / award / closed | verdicts "
           "| same allocations as sim | load average |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for n in sizes:
-        r = agents_rounds(n, timeout, topology)
-        r["topology"] = topology
-        out.append(r)
+        runs = []
+        for seed in range(1, repeat + 1):
+            r = agents_rounds(n, timeout, topology, seed)
+            r["topology"], r["seed"] = topology, seed
+            out.append(r)
+            runs.append(r)
+
+        def pool(key: str, runs: list[dict[str, Any]] = runs) -> list[float]:
+            return [x for r in runs for x in r[key]]
 
         def mm(xs: list[float]) -> str:
             return f"{statistics.median(xs):.0f} / {max(xs):.0f} ms" if xs else "-"
 
         def med(xs: list[float]) -> str:
             return f"{statistics.median(xs):.0f}" if xs else "-"
-        aw = r["award"]
+        aw = pool("award")
         award = (f"**{statistics.median(aw):.0f}** / {pct(aw, 0.9):.0f} / {max(aw):.0f} ms"
                  if aw else "-")
-        reached = f"{min(r['received'])}-{max(r['received'])} of {n}" if r["received"] else "-"
-        print(f"| {n} | {len(r['closed'])} | {mm(r['alloc'])} | {award} | {reached} "
-              f"| {mm(r['closed'])} | {med(r['sim_alloc'])} / {med(r['sim_award'])} / "
-              f"{med(r['sim_closed'])} ms | {r['verdict']} "
-              f"| {'yes' if r['same'] else 'no'} "
-              f"| {' '.join(f'{x:.1f}' for x in r['load'])} |", flush=True)
+        got = pool("received")
+        reached = f"{min(got):.0f}-{max(got):.0f} of {n}" if got else "-"
+        verdicts = sorted({r["verdict"] for r in runs})
+        same = sum(bool(r["same"]) for r in runs)
+        print(f"| {n} | {len(runs)} | {len(pool('closed'))} | {mm(pool('alloc'))} | {award} "
+              f"| {reached} | {mm(pool('closed'))} | {med(pool('sim_alloc'))} / "
+              f"{med(pool('sim_award'))} / {med(pool('sim_closed'))} ms | {'; '.join(verdicts)} "
+              f"| {same} of {len(runs)} "
+              f"| {' '.join(f'{x:.1f}' for x in runs[-1]['load'])} |", flush=True)
 
 
 def main() -> None:
@@ -387,6 +396,8 @@ def main() -> None:
     p.add_argument("--json", help="also write the raw numbers here")
     p.add_argument("--agents", action="store_true", help="the real agents (see above)")
     p.add_argument("--timeout", type=float, default=150.0, help="wall seconds per mission")
+    p.add_argument("--repeat", type=int, default=1,
+                   help="--agents: missions per size (seeds 1..K), latencies pooled")
     p.add_argument("--bidder", help=argparse.SUPPRESS)
     p.add_argument("--connect", help=argparse.SUPPRESS)
     args = p.parse_args()
@@ -395,7 +406,8 @@ def main() -> None:
         return
     out: list[dict[str, Any]] = []
     if args.agents:
-        agents_main([int(x) for x in args.sizes.split(",")], args.timeout, out, args.topology)
+        agents_main([int(x) for x in args.sizes.split(",")], args.timeout, out, args.topology,
+                    args.repeat)
         if args.json:
             with open(args.json, "w") as f:
                 json.dump(out, f, indent=1)
