@@ -316,6 +316,11 @@ class KnowledgeBase:
         self.db.execute("UPDATE tasks SET holders = ? WHERE id = ?",
                         (json.dumps(list(holders)), tid))
 
+    def set_holders(self, holders: dict[str, Sequence[str]]) -> None:
+        """`set_task_holders` for a whole allocation in one statement."""
+        self.db.executemany("UPDATE tasks SET holders = ? WHERE id = ?",
+                            [(json.dumps(list(rs)), tid) for tid, rs in holders.items()])
+
     # ------------------------------------------------------------------ map
     def add_obstacles(self, boxes: Iterable[Box], source: str, t: float) -> list[Box]:
         """Add obstacles to the map; returns the ones that were not known before."""

@@ -109,8 +109,7 @@ class ExchangeAgent(Agent):
             self.kb.set_robot_tasks({**{str(rid): held.get(rid)
                                         for rid in set(c.get("bidders", [])) | set(held)},
                                      self.robot_id: mine})
-            for tid, robots in c["assignments"].items():
-                self.kb.set_task_holders(tid, robots)
+            self.kb.set_holders(c["assignments"])
         self.local("award", {"process": c["process"], "task": mine, "team": team},
                    to="planning")
         self.local("coop/team", {"task": mine, "team": team, "process": c["process"]},

@@ -45,14 +45,10 @@ import zenoh
 from bnmrta.runtime.base import Handler, Message, Performative, TimerHandle, node_of
 from bnmrta.runtime.wire import (
     LIVELINESS_TOPIC,
-    MAC_LEN,
-    MAGIC,
     Rejected,
     Signer,
     Verifier,
     liveliness_message,
-    message_from_dict,
-    roundtrip,
 )
 
 log = logging.getLogger("bnmrta.live")
@@ -217,6 +213,7 @@ class LiveRuntime:
         self._zsubs: dict[str, Any] = {}
         self._nodes: set[str] = set()  # nodes whose addressed messages this process receives
         self._pubs: dict[str, Any] = {}
+        self._keys: dict[tuple[str, str | None], str] = {}
 
         # Presence: node -> boots alive; endpoints whose initial replay has not run yet.
         self._boots: dict[str, set[str]] = {}
@@ -336,8 +333,10 @@ class LiveRuntime:
 
         Broadcasts go to `bnmrta/M/all/<topic>`, addressed messages to
         `bnmrta/M/to/<node>/<topic>`, so a bid reaches only the auctioneer's process. A message
-        to a node hosted by this process (a robot's local bus) never leaves it: it is only
-        JSON round-tripped, so its receiver sees what a remote one would.
+        to a node hosted by this process (a robot's local bus) never leaves it, and local
+        subscribers get the message object itself, as on the simulated runtime: a robot's
+        agents exchange a dozen local messages a second, and encoding each to JSON and back
+        was an eighth of a live robot's CPU.
         """
         if msg.topic == LIVELINESS_TOPIC:
             raise ValueError(f"{LIVELINESS_TOPIC!r} is delivered by the runtime, not published")
@@ -346,13 +345,11 @@ class LiveRuntime:
             msg, msg_id=f"m{next(self._msg_seq)}.{self.node}.{self.boot[:6]}", sent_at=self.now()
         )
         if msg.receiver is not None and node_of(msg.receiver) in self._nodes:
-            here = roundtrip(msg)
             self.local_published += 1
-            self._post(lambda: self._dispatch(here))
+            self._post(lambda: self._dispatch(msg))
             return
-        frame = self._signer.seal(msg)
-        local = message_from_dict(json.loads(frame[len(MAGIC) + MAC_LEN :])["msg"])
-        self._post(lambda: self._dispatch(local))
+        frame = self._signer.seal(msg)  # also checks that the message is JSON
+        self._post(lambda: self._dispatch(msg))
         s = self._session
         if s is None or self._closed:
             log.debug("%s: not connected; %s on %s kept local", self.node,
@@ -451,10 +448,19 @@ class LiveRuntime:
     # --- internals ---------------------------------------------------------------------------
 
     def _key(self, topic: str, receiver: str | None) -> str:
-        _check_name("topic", topic, allow_slash=True)
-        if receiver is None:
-            return f"{self.prefix}/all/{topic}"
-        return f"{self.prefix}/to/{_check_name('receiver node', node_of(receiver))}/{topic}"
+        """The key expression of a message (checked once per topic and receiver, then cached:
+        every frame sent or received asks)."""
+        k = self._keys.get((topic, receiver))
+        if k is None:
+            _check_name("topic", topic, allow_slash=True)
+            if receiver is None:
+                k = f"{self.prefix}/all/{topic}"
+            else:
+                k = f"{self.prefix}/to/{_check_name('receiver node', node_of(receiver))}/{topic}"
+            if len(self._keys) > 4096:
+                self._keys.clear()
+            self._keys[(topic, receiver)] = k
+        return k
 
     def _post(self, fn: Callable[[], None]) -> None:
         with self._cond:
