@@ -3,6 +3,8 @@
     python bench/live.py                       # 6, 20, 50 robot processes, peer mesh
     python bench/live.py --sizes 6 --rounds 50
     python bench/live.py --topology router     # clients through one zenoh router instead
+    python bench/live.py --agents --repeat 3   # the real agents, three missions per size
+    python bench/live.py --agents --topology router
 
 A round is the auction's message pattern: the auctioneer (this process) publishes a CFP, every
 robot process answers a PROPOSE addressed to it, it publishes the ACCEPT, and every robot acks.
@@ -11,7 +13,9 @@ robot stamps `time.time()` on receipt; the processes share one machine, so one c
 time until every bid is in. The same bidder loop then runs on the simulated runtime
 (`bnmrta.runtime.sim`, its default network: 5 ms per hop) with the same team, for comparison:
 simulated latency (what the simulation assumes) and the wall time a simulated round costs.
-This is the transport with a minimal bidder.
+This is the transport with a minimal bidder. Before the rounds, the idle team's CPU is
+measured for `--idle` seconds (the robot processes' user + system time from /proc): what the
+topology itself costs, keep-alives and all.
 
 With `--agents`, the real agents instead: a generated centralized mission with N robots (half
 with a camera, half with an arm, on a grid) and N/2 tasks in two waves, run by
@@ -21,7 +25,9 @@ mission timeline: the announcement until the allocation (every bid in, or the bi
 the exact solver); until every robot has the award (the last robot's first `award_received`
 observation in its KB, which its exchange agent files on receipt: the round latency proper);
 and until the process closed (every robot acknowledged the award, then the new holders the
-execute order).
+execute order). `--topology router` launches the team through a router process
+(`bnmrta router`, every process a client); `--repeat K` runs K generated missions (seeds 1..K)
+per size and pools their processes.
 """
 
 from __future__ import annotations
@@ -169,7 +175,19 @@ def pct(xs: list[float], q: float) -> float:
     return xs[min(len(xs) - 1, round(q * (len(xs) - 1)))] if xs else float("nan")
 
 
-def live_rounds(n: int, rounds: int, warmup: int, topology: str) -> dict[str, Any]:
+def process_cpu(pids: list[int]) -> float:
+    """CPU seconds (user + system) the processes used so far (Linux /proc)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for pid in pids:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rpartition(")")[2].split()
+        total += (int(fields[11]) + int(fields[12])) / tick
+    return total
+
+
+def live_rounds(n: int, rounds: int, warmup: int, topology: str,
+                idle: float = 5.0) -> dict[str, Any]:
     """Start n bidder processes and the auctioneer here; run the rounds; kill everything."""
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"
@@ -203,6 +221,13 @@ def live_rounds(n: int, rounds: int, warmup: int, topology: str) -> dict[str, An
             time.sleep(0.05)
         joined = time.monotonic() - t0
         time.sleep(1.0 + n / 20)  # subscriptions and the gossip mesh settle
+        idle_cores = None
+        if idle > 0 and os.path.exists(f"/proc/{procs[0].pid}/stat"):
+            # what the team costs doing nothing: keep-alives, liveliness, the event loops
+            pids = [p.pid for p in procs]
+            c0, w0 = process_cpu(pids), time.monotonic()
+            time.sleep(idle)
+            idle_cores = (process_cpu(pids) - c0) / (time.monotonic() - w0)
         rt.call_soon(auc.begin)
         if not auc.done.wait(30 + (rounds + warmup) * 2.0):
             raise TimeoutError("rounds did not finish")
@@ -217,7 +242,8 @@ def live_rounds(n: int, rounds: int, warmup: int, topology: str) -> dict[str, An
         rt.close()
         if router is not None:
             router.close()  # type: ignore[no-untyped-call]
-    return {"n": n, "joined_s": joined, "lat": lat, "bids": bids, "lost": lost, "peers": peers}
+    return {"n": n, "joined_s": joined, "lat": lat, "bids": bids, "lost": lost, "peers": peers,
+            "idle_cores": idle_cores}
 
 
 def sim_rounds(n: int, rounds: int, warmup: int) -> dict[str, Any]:
@@ -393,6 +419,8 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=40)
     p.add_argument("--warmup", type=int, default=5)
     p.add_argument("--topology", choices=["mesh", "router"], default="mesh")
+    p.add_argument("--idle", type=float, default=5.0,
+                   help="seconds to measure the idle team's CPU before the rounds (0: skip)")
     p.add_argument("--json", help="also write the raw numbers here")
     p.add_argument("--agents", action="store_true", help="the real agents (see above)")
     p.add_argument("--timeout", type=float, default=150.0, help="wall seconds per mission")
@@ -414,16 +442,18 @@ def main() -> None:
         return
     print(f"topology {args.topology}, {args.rounds} rounds after {args.warmup} warm-up rounds")
     print("| robots | live round median | p90 | max | bids in (median) | lost | joined in "
-          "| sim round (simulated) | sim wall per round |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "| idle CPU of the robot processes | sim round (simulated) | sim wall per round |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for n in [int(x) for x in args.sizes.split(",")]:
-        live = live_rounds(n, args.rounds, args.warmup, args.topology)
+        live = live_rounds(n, args.rounds, args.warmup, args.topology, args.idle)
+        idle = live["idle_cores"]
+        idle_s = "-" if idle is None else f"{idle:.2f} cores"
         sim = sim_rounds(n, args.rounds, args.warmup)
         out.append({"live": live, "sim": sim})
         lat = live["lat"]
         print(f"| {n} | {statistics.median(lat):.1f} ms | {pct(lat, 0.9):.1f} ms "
               f"| {max(lat):.1f} ms | {statistics.median(live['bids']):.1f} ms "
-              f"| {live['lost']} | {live['joined_s']:.1f} s "
+              f"| {live['lost']} | {live['joined_s']:.1f} s | {idle_s} "
               f"| {statistics.median(sim['lat']):.1f} ms | {sim['wall_ms_per_round']:.2f} ms |",
               flush=True)
     if args.json:
