@@ -805,6 +805,21 @@ def _spawn(args: list[str], env: dict[str, str], log_path: Path | None,
 TOPOLOGIES = ("mesh", "router")
 
 
+def _wait_listening(port: int, proc: subprocess.Popen[bytes], timeout: float) -> None:
+    """Until something accepts TCP connections on the loopback `port` (the router `proc`)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+            sock.settimeout(0.5)
+            if sock.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        if proc.poll() is not None:
+            raise RuntimeError(f"the zenoh router exited with code {proc.returncode}")
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"the zenoh router did not listen on port {port} in {timeout:g} s")
+        time.sleep(0.05)
+
+
 def start_team(mission_path: str | Path, report: Path, *, speed: float = 1.0,
                timeout: float | None = None, world_log: Path | None = None,
                start_timeout: float = 120.0, topology: str = "mesh") -> Team:
@@ -829,6 +844,11 @@ def start_team(mission_path: str | Path, report: Path, *, speed: float = 1.0,
     router = None
     if topology == "router":
         router = _spawn(["router", "--listen", endpoint], env, logs / "router.log")
+        try:
+            _wait_listening(port, router, timeout=30.0)  # a client's first connect must succeed
+        except BaseException:
+            router.kill()
+            raise
         wargs = ["world", str(mission_path), "--connect", endpoint, "--mode", "client"]
     else:
         wargs = ["world", str(mission_path), "--listen", endpoint]
