@@ -181,4 +181,9 @@ def test_robot_command_input_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPa
         robot_command(path, "R1", mode="client")
     with pytest.raises(InputError, match="--mode: 'router': use peer or client"):
         robot_command(path, "R1", mode="router")
+    from bnmrta.live_cli import start_team
+
+    with pytest.raises(InputError, match="--topology: 'star': use mesh or router"):
+        start_team(path, tmp_path / "rep", topology="star")
+    assert not (tmp_path / "rep").exists()  # refused before anything was written or started
 
