@@ -17,7 +17,7 @@ import contextlib
 import json
 import sqlite3
 import tempfile
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -312,12 +312,8 @@ class KnowledgeBase:
         self._state_map()[tid] = (status, bool(found))
         return True
 
-    def set_task_holders(self, tid: str, holders: Iterable[str]) -> None:
-        self.db.execute("UPDATE tasks SET holders = ? WHERE id = ?",
-                        (json.dumps(list(holders)), tid))
-
-    def set_holders(self, holders: dict[str, Sequence[str]]) -> None:
-        """`set_task_holders` for a whole allocation in one statement."""
+    def set_holders(self, holders: Mapping[str, Sequence[str]]) -> None:
+        """Record who holds each task (a whole allocation, in one statement)."""
         self.db.executemany("UPDATE tasks SET holders = ? WHERE id = ?",
                             [(json.dumps(list(rs)), tid) for tid, rs in holders.items()])
 

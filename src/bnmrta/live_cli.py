@@ -699,7 +699,8 @@ def router_command(listen: Sequence[str] | None = None, *,
     """
     import zenoh
 
-    cfg = _transport(listen or ["tcp/127.0.0.1:7447"], None, zenoh_config, "peer").to_zenoh()
+    default = None if zenoh_config is not None else ["tcp/127.0.0.1:7447"]  # else the file's
+    cfg = _transport(listen or default, None, zenoh_config, "peer").to_zenoh()
     cfg.insert_json5("mode", '"router"')
     stop = threading.Event()
     _on_signals(stop.set)
@@ -842,21 +843,17 @@ def start_team(mission_path: str | Path, report: Path, *, speed: float = 1.0,
             (kb_dir / f"{r.id}.sqlite{suffix}").unlink(missing_ok=True)
     logs = report / "logs"
     router = None
-    if topology == "router":
-        router = _spawn(["router", "--listen", endpoint], env, logs / "router.log")
-        try:
-            _wait_listening(port, router, timeout=30.0)  # a client's first connect must succeed
-        except BaseException:
-            router.kill()
-            raise
-        wargs = ["world", str(mission_path), "--connect", endpoint, "--mode", "client"]
-    else:
-        wargs = ["world", str(mission_path), "--listen", endpoint]
-    wargs += ["--report", str(report), "--speed", str(speed),
-              "--start-timeout", str(start_timeout)]
-    if timeout is not None:
-        wargs += ["--timeout", str(timeout)]
     try:
+        if topology == "router":
+            router = _spawn(["router", "--listen", endpoint], env, logs / "router.log")
+            _wait_listening(port, router, timeout=30.0)  # a client's first connect must succeed
+            wargs = ["world", str(mission_path), "--connect", endpoint, "--mode", "client"]
+        else:
+            wargs = ["world", str(mission_path), "--listen", endpoint]
+        wargs += ["--report", str(report), "--speed", str(speed),
+                  "--start-timeout", str(start_timeout)]
+        if timeout is not None:
+            wargs += ["--timeout", str(timeout)]
         world = _spawn(wargs, env, world_log)
     except BaseException:
         if router is not None:

@@ -87,7 +87,7 @@ def test_transaction_commits_once_and_rolls_back_on_error(tmp_path: Path) -> Non
     with kb.transaction():
         kb.update_robot("R1", task="T1", set_task=True)
         with kb.transaction():                 # joins the outer one
-            kb.set_task_holders("T1", ["R1"])
+            kb.set_holders({"T1": ["R1"]})
         assert kb.db.in_transaction
     assert not kb.db.in_transaction
     assert kb.robot_record("R1").task == "T1" and kb.task_record("T1").holders == ("R1",)

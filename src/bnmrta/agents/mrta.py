@@ -388,8 +388,7 @@ class AuctioneerAgent(Agent):
                 held = next((t for t, rs in assignments.items() if rid in rs), None)
                 if rid in p["bids"] or held is not None:
                     self.kb.update_robot(rid, task=held, set_task=True)
-            for t, rs in assignments.items():
-                self.kb.set_task_holders(t, rs)
+            self.kb.set_holders(assignments)
         award = {"process": p["pid"], "round": p["round"], "auctioneer": self.robot_id,
                  "assignments": assignments, "bidders": sorted(p["bids"]),
                  "reply_to": self.endpoint}
