@@ -19,8 +19,8 @@ topology itself costs, keep-alives and all.
 
 With `--agents`, the real agents instead: a generated centralized mission with N robots (half
 with a camera, half with an arm, on a grid) and N/2 tasks in two waves, run by
-`bnmrta.live_cli.start_team` (the world and N robot processes, at speed 1) and by
-`bnmrta.mission_runner.run_mission` on the simulated runtime. Per MRTA process, from the
+`bnmrta.mission.team.start_team` (the world and N robot processes, at speed 1) and by
+`bnmrta.mission.run_mission` on the simulated runtime. Per MRTA process, from the
 mission timeline: the announcement until the allocation (every bid in, or the bid timeout, and
 the exact solver); until every robot has the award (the last robot's first `award_received`
 observation in its KB, which its exchange agent files on receipt: the round latency proper);
@@ -337,8 +337,8 @@ def agents_rounds(n: int, timeout: float, topology: str = "mesh", seed: int = 1)
     from pathlib import Path
 
     from bnmrta.io.mission_file import mission_from_document
-    from bnmrta.live_cli import start_team
-    from bnmrta.mission_runner import run_mission
+    from bnmrta.mission.team import start_team
+    from bnmrta.mission import run_mission
 
     doc = agents_mission(n, seed)
     mission = mission_from_document(doc, "bench")

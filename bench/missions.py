@@ -24,7 +24,7 @@ import warnings
 from typing import Any
 
 from bnmrta.core.domain import MapSpec, Mission, Robot, Task, WorldSpec
-from bnmrta.mission_runner import MissionResult, run_mission
+from bnmrta.mission import MissionResult, run_mission
 
 
 def synthetic_mission(n: int, seed: int = 0) -> Mission:

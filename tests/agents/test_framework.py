@@ -8,12 +8,11 @@ import pytest
 
 from bnmrta.agents.framework import Agency, AgencyKind, Agent, AgentState, RobotContext, RobotNode
 from bnmrta.agents.settings import Settings
+from bnmrta.io.tables_file import mission_tables
 from bnmrta.kb import KnowledgeBase
-from bnmrta.rates import mission_tables
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.runtime.sim import SimRuntime
-
-from .conftest import mission
+from tests.mission.conftest import mission
 
 
 class Echo(Agent):

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from tests.conftest import printed_table
-
 from bnmrta.allocation import SOLVERS, AllocationProblem
+from tests.conftest import printed_table
 
 
 def test_rule_counts_by_priority_name() -> None:

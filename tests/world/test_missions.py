@@ -15,10 +15,11 @@ from bnmrta.core.inference import success_rate_matrix
 from bnmrta.core.tables import cost_bin
 from bnmrta.io.mission_file import load_mission
 from bnmrta.io.tables_file import UnnormalisedTablesWarning, load_tables
-from bnmrta.rates import mission_grid, mission_rates, travel_seconds
+from bnmrta.rates import mission_rates
 from bnmrta.world.geometry import contains
-from bnmrta.world.grid import Grid
+from bnmrta.world.grid import Grid, mission_grid
 from bnmrta.world.sim import World
+from bnmrta.world.travel import travel_seconds
 
 from .conftest import FIXTURES, MISSIONS, ROOT, Loop
 
@@ -114,7 +115,7 @@ def test_the_planner_on_the_map_gives_the_read_back_bins() -> None:
     grid = mission_grid(plain)
     for rid, row in m.costs.items():
         for tid, seconds in row.items():
-            planned = travel_seconds(plain, [m.robot(rid)], [m.task(tid)], grid)[0, 0]
+            planned = travel_seconds(plain, grid, [m.robot(rid)], [m.task(tid)])[0, 0]
             assert cost_bin(planned) == cost_bin(seconds), (rid, tid, planned, seconds)
 
 

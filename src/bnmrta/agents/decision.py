@@ -13,14 +13,14 @@ import math
 from typing import Any
 
 from bnmrta.agents.framework import AgencyKind, Agent
-from bnmrta.agents.information import ACK, BID, send_via_exchange
-from bnmrta.agents.knowledge import GridCache, own_rates, task_cost
+from bnmrta.agents.information import send_via_exchange
+from bnmrta.agents.knowledge import known_grid, own_rates, task_cost
 from bnmrta.core.domain import Point, Task
 from bnmrta.core.tables import cost_bin
 from bnmrta.runtime.base import Message, Performative
+from bnmrta.topics import BID, COOP
 from bnmrta.world.grid import PlanningError
-
-COOP = "coop/arrived"
+from bnmrta.world.travel import GridCache
 
 
 def grids(agent: Agent) -> GridCache:
@@ -99,7 +99,7 @@ class PlanningAgent(Agent):
         if not resumed or self.attempt is None:
             task = self.settings.task(tid)
             robot = rec.as_robot()
-            d = task_cost(self.settings.mission, grids(self).grid(self.kb), robot, task)
+            d = task_cost(self.settings.mission, known_grid(self.kb, grids(self)), robot, task)
             self.attempt = {"task": tid, "started": self.now(), "evidence": {
                 "a": robot.other_tasks, "b": robot.type.value, "c": True,
                 "d": d if math.isfinite(d) else None, "e": robot.battery,
@@ -146,7 +146,7 @@ class PlanningAgent(Agent):
         if task is None or msg.content.get("goal") != self.goal:
             return
         rec = self.kb.robot_record(self.robot_id)
-        grid = grids(self).grid(self.kb)
+        grid = known_grid(self.kb, grids(self))
         try:
             self.path = grid.path(rec.position, task.target)
         except PlanningError as e:
@@ -163,7 +163,7 @@ class PlanningAgent(Agent):
     def _map_changed(self, msg: Message) -> None:
         if self.phase != "to_target" or not self.path:
             return
-        grid = grids(self).grid(self.kb)
+        grid = known_grid(self.kb, grids(self))
         if any(not grid.is_free(p) for p in self.path):
             self._request_go()
 
@@ -454,5 +454,5 @@ class ReallocationAgent(Agent):
                     rate=float(rates[0]))
 
 
-__all__ = ["ACK", "CoordinationAgent", "DrivingCPTAgent", "PlanningAgent",
+__all__ = ["CoordinationAgent", "DrivingCPTAgent", "PlanningAgent",
            "ReallocationAgent", "SuccessRateAgent"]

@@ -17,11 +17,7 @@ from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.core.domain import Box
 from bnmrta.kb import TASK_STATUSES
 from bnmrta.runtime.base import Message, Performative
-
-#: The network topics of the MRTA process and the information exchange.
-CFP, BID, AWARD, EXECUTE, ACK, NEED = ("mrta/cfp", "mrta/bid", "mrta/award", "mrta/execute",
-                                        "mrta/ack", "mrta/need")
-POSE, MAP, TASKS = "info/pose", "info/map", "info/tasks"
+from bnmrta.topics import ACK, AWARD, CFP, EXECUTE, MAP, NEED, POSE, TASKS
 
 
 def award_key(content: dict[str, Any], rank: int) -> tuple[int, int]:

@@ -29,22 +29,24 @@ from typing import Any
 import numpy as np
 
 from bnmrta.agents.framework import AgencyKind, Agent
-from bnmrta.agents.information import (
-    ACK,
-    AWARD,
-    BID,
-    CFP,
-    EXECUTE,
-    NEED,
-    fuse_statuses,
-    send_via_exchange,
-)
+from bnmrta.agents.information import fuse_statuses, send_via_exchange
 from bnmrta.allocation import SOLVERS, AllocationProblem
 from bnmrta.core.domain import Mission, Robot, Task
 from bnmrta.runtime.base import Message, Performative
+from bnmrta.topics import (
+    ACK,
+    ALIVE,
+    ANNOUNCE,
+    AWARD,
+    BEAT,
+    BID,
+    CFP,
+    ELECTION,
+    EXECUTE,
+    NEED,
+    RELAY,
+)
 
-BEAT, ELECTION, ALIVE, ANNOUNCE, RELAY = ("coord/beat", "coord/election", "coord/alive",
-                                          "coord/announce", "mrta/relay")
 
 def allocate(mission: Mission, robots: list[Robot], tasks: list[Task],
              rates: np.ndarray[Any, Any]) -> tuple[dict[str, list[str]], dict[str, Any]]:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import yaml
 
+from bnmrta.core.domain import Mission
 from bnmrta.core.tables import TableError, TableSet, expert_tables, thesis_as_run_tables
 from bnmrta.errors import InputError
 from bnmrta.io.files import read_document, write_atomic
@@ -44,6 +45,12 @@ def load_tables(ref: str, *, base_dir: str | Path | None = None) -> TableSet:
         raise InputError(str(p), "normalised", "table files must be normalised; only the "
                                                "named set 'thesis-as-run' may be otherwise")
     return ts
+
+
+def mission_tables(mission: Mission, override: str | None = None) -> TableSet:
+    """The table set a mission names (`cpts:`), or `override`; a file relative to the
+    mission file's folder."""
+    return load_tables(override or mission.cpts, base_dir=mission.extra.get("base_dir"))
 
 
 def _from_file(path: Path, name: str | None = None) -> TableSet:

@@ -23,7 +23,7 @@ import matplotlib.pyplot as plt
 from matplotlib.patches import Rectangle
 
 if TYPE_CHECKING:
-    from bnmrta.mission_runner import MissionResult
+    from bnmrta.mission.result import MissionResult
 
 _COLORS = [f"C{i}" for i in range(10)]
 

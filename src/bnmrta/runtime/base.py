@@ -71,6 +71,14 @@ class TimerHandle(Protocol):
     def cancel(self) -> None: ...
 
 
+class Clock(Protocol):
+    """The part of `Runtime` that only keeps time: what the world and the mission monitor use."""
+
+    def now(self) -> float: ...
+
+    def call_later(self, delay: float, callback: Callable[[], None]) -> TimerHandle: ...
+
+
 Handler = Callable[[Message], None]
 
 

@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from bnmrta.runtime.base import Message, Performative
+from bnmrta.topics import LIVELINESS
 
 log = logging.getLogger("bnmrta.wire")
 
@@ -55,10 +56,11 @@ MAX_FRAME = 1 << 20  # bytes; larger frames are rejected before any parsing
 
 # --- presence (robots appearing and disappearing) -------------------------------------------
 
-LIVELINESS_TOPIC = "liveliness"
-"""Topic on which a runtime delivers synthetic INFORM messages when a process appears or
-disappears. Content: `{"node": str, "alive": bool}`. Sender: `RUNTIME_SENDER`. A subscriber is
-told, on subscribing, of every process alive at that moment, then of every change."""
+LIVELINESS_TOPIC = LIVELINESS
+"""Topic (`bnmrta.topics.LIVELINESS`) on which a runtime delivers synthetic INFORM messages
+when a process appears or disappears. Content: `{"node": str, "alive": bool}`. Sender:
+`RUNTIME_SENDER`. A subscriber is told, on subscribing, of every process alive at that moment,
+then of every change."""
 
 RUNTIME_SENDER = "runtime"
 

@@ -33,13 +33,13 @@ from typing import Any
 
 from bnmrta.core.domain import Box, Point, Robot
 from bnmrta.runtime.base import Message, Performative, Runtime, node_of
-from bnmrta.runtime.wire import LIVELINESS_TOPIC
+from bnmrta.topics import HW_CMD, HW_DONE, HW_STATE, WORLD_NODE
+from bnmrta.topics import LIVELINESS as LIVELINESS_TOPIC
 from bnmrta.world.sim import World
 
 log = logging.getLogger("bnmrta.hardware")
 
-CMD, DONE, STATE = "hw/cmd", "hw/done", "hw/state"
-WORLD_NODE = "world"
+CMD, DONE, STATE = HW_CMD, HW_DONE, HW_STATE
 SERVER = f"{WORLD_NODE}/hardware"
 OPS = ("drive", "stop", "detect_target", "move_target", "scan")
 

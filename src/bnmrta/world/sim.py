@@ -19,16 +19,15 @@ import itertools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from bnmrta.core.domain import Box, Mission, Point, Robot
-from bnmrta.rates import mission_grid
-from bnmrta.runtime.base import TimerHandle
+from bnmrta.runtime.base import Clock, TimerHandle
 from bnmrta.world import faults as _faults
 from bnmrta.world.geometry import contains, segment_hits_box, sensed_part
-from bnmrta.world.grid import Grid, PlanningError
+from bnmrta.world.grid import Grid, PlanningError, mission_grid
 
 #: Table 6.9: P(K=Good | J) of a failed robot's driving (REPRODUCING.md, section 1).
 FAILED_CONDITION = 0.001
@@ -38,14 +37,6 @@ MIN_VOLTAGE = 2.0
 DRIVING, CAMERA, ARM, SENSOR = "driving", "camera", "arm", "sensor"
 
 Done = Callable[[bool], None]
-
-
-class Clock(Protocol):
-    """The part of `bnmrta.runtime.base.Runtime` the world uses: a clock and timers."""
-
-    def now(self) -> float: ...
-
-    def call_later(self, delay: float, callback: Callable[[], None]) -> TimerHandle: ...
 
 
 @dataclass(frozen=True)

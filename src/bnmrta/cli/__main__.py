@@ -1,0 +1,5 @@
+"""`python -m bnmrta.cli ...`, the same as the `bnmrta` command."""
+
+from bnmrta.cli.app import main
+
+main()

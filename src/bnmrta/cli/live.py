@@ -1,0 +1,91 @@
+"""`bnmrta robot`, `world`, `router`, `launch`: a mission as live processes over zenoh.
+
+Thin bodies over `bnmrta.mission` (robot_process, world_process, team): they set up logging,
+print to the terminal and write the report; the mission layer does the rest.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from rich.console import Console
+
+from bnmrta.cli.console import WORLD_TABLE_ROWS, DeferredPrinter, event_printer
+from bnmrta.cli.run import finish_report, print_verdict
+from bnmrta.core.domain import Mission
+from bnmrta.mission.robot_process import HardwareFactory, run_robot
+from bnmrta.mission.team import launch, run_router
+from bnmrta.mission.world_process import WorldProcess, run_world, write_live_summary
+
+
+def log_to_stderr() -> None:
+    """A live process logs what it does, one line each, on stderr (a launched child's log)."""
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+
+
+def robot_command(mission_path: str | Path, robot_id: str, *,
+                  connect: Sequence[str] | None = None, listen: Sequence[str] | None = None,
+                  kb: str | Path | None = None, key_file: str | Path | None = None,
+                  zenoh_config: str | Path | None = None, speed: float = 1.0,
+                  start_timeout: float = 120.0, timeout: float | None = None,
+                  fresh: bool = False, hardware: HardwareFactory | None = None,
+                  mode: str | None = None) -> int:
+    """`bnmrta robot`: 0 when the mission ended, 1 otherwise; InputError on bad input."""
+    log_to_stderr()
+    return run_robot(mission_path, robot_id, connect=connect, listen=listen, kb=kb,
+                     key_file=key_file, zenoh_config=zenoh_config, speed=speed,
+                     start_timeout=start_timeout, timeout=timeout, fresh=fresh,
+                     hardware=hardware, mode=mode)
+
+
+def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = None,
+                  connect: Sequence[str] | None = None, key_file: str | Path | None = None,
+                  zenoh_config: str | Path | None = None, report: str | Path | None = None,
+                  seed: int | None = None, speed: float = 1.0, start_timeout: float = 120.0,
+                  timeout: float | None = None, quiet: bool = False,
+                  mode: str | None = None) -> int:
+    """`bnmrta world`: serve the world, watch the mission, write the report. 0 when the
+    mission succeeded, 1 when it failed or timed out; InputError on bad input."""
+    log_to_stderr()
+    out = Console(highlight=False, quiet=quiet)
+    # no printer when quiet (rich would still render); big rate tables as assignments only
+    printer = None if quiet else DeferredPrinter(
+        event_printer(out, table_rows=WORLD_TABLE_ROWS))
+
+    def header(mission: Mission, wp: WorldProcess) -> None:
+        out.print(f"[bold]{mission.name}[/bold]: {len(mission.robots)} robots, "
+                  f"{len(mission.tasks)} tasks, {mission.system.kind} MRS, live "
+                  f"(speed {speed:g}); waiting for {', '.join(wp.robots)}")
+    try:
+        outcome = run_world(mission_path, listen=listen, connect=connect, key_file=key_file,
+                            zenoh_config=zenoh_config, seed=seed, speed=speed,
+                            start_timeout=start_timeout, timeout=timeout, mode=mode,
+                            on_event=printer, on_begin=header)
+    finally:
+        if printer is not None:
+            printer.close()
+    result = outcome.result
+    print_verdict(out, result)
+    if report is not None:
+        rep = Path(report)
+        write_live_summary(outcome, rep / "live.json")
+        finish_report(out, result, rep)
+    return 0 if result.success else 1
+
+
+def router_command(listen: Sequence[str] | None = None, *,
+                   zenoh_config: str | Path | None = None, timeout: float | None = None) -> int:
+    """`bnmrta router`: a zenoh router until SIGTERM/SIGINT or `timeout` wall seconds."""
+    return run_router(listen, zenoh_config=zenoh_config, timeout=timeout)
+
+
+def launch_command(scenario: str | Path, report: str | Path | None = None, *,
+                   speed: float = 1.0, timeout: float | None = None,
+                   topology: str = "mesh") -> int:
+    """`bnmrta launch`: the whole team as processes on loopback (`bnmrta.mission.team`)."""
+    log_to_stderr()
+    return launch(scenario, report, speed=speed, timeout=timeout, topology=topology)

@@ -1,0 +1,148 @@
+"""A whole mission in simulation: runtime + world + one agent node per robot, run to the end.
+
+`run_mission` builds the simulated runtime (seeded network), the simulated world (which
+schedules the mission's faults) and each robot's node (`assemble_robot`, as a live robot
+process does), then runs the discrete-event loop until every task that can be released has been
+completed, the mission stalls, or its time limit passes. The monitor only watches.
+
+>>> from bnmrta.io.mission_file import load_mission
+>>> result = run_mission(load_mission("missions/ch8_distributed.yaml"), seed=0)
+>>> result.success, result.allocation_sequence()[0]
+(True, {'T1': ('R1',), 'T3': ('R3', 'R4')})
+"""
+
+from __future__ import annotations
+
+import contextlib
+import tempfile
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bnmrta.agents.framework import RobotNode
+from bnmrta.agents.settings import Settings
+from bnmrta.core.domain import Mission
+from bnmrta.core.tables import TableSet
+from bnmrta.io.tables_file import mission_tables
+from bnmrta.kb import KnowledgeBase
+from bnmrta.mission.monitor import EventSink, Monitor
+from bnmrta.mission.node import assemble_robot
+from bnmrta.mission.result import MissionResult, mission_result
+from bnmrta.runtime.sim import SimRuntime
+from bnmrta.world.sim import World
+from bnmrta.world.travel import GridCache
+
+
+@dataclass
+class _Team:
+    nodes: dict[str, RobotNode]
+    kbs: dict[str, KnowledgeBase]
+
+
+def run_mission(mission: Mission, seed: int | None = None, *,
+                tables: TableSet | None = None, kb_dir: str | Path | None = None,
+                on_event: EventSink | None = None,
+                settings: dict[str, float] | None = None,
+                crashes: Sequence[tuple[float, str]] = (),
+                kills: Sequence[tuple[float, str, str]] = (),
+                until: float | None = None, stall_limit: float = 300.0) -> MissionResult:
+    """Simulate a mission to its end. `crashes` (time, robot) kill a robot's computer;
+    `kills` (time, robot, agent) crash one agent (its backup should take over). `kb_dir` keeps
+    the robots' knowledge bases there (else in a temporary folder)."""
+    wall0 = time.perf_counter()
+    seed = mission.seed if seed is None else seed
+    runtime = SimRuntime(mission.network, seed=seed)
+    world = World(mission, runtime, np.random.default_rng(seed))
+    cfg = Settings.from_mission(mission, tables or mission_tables(mission), **(settings or {}))
+    monitor = Monitor(mission, runtime, on_event)
+    with _kb_folder(kb_dir) as (base, kept):
+        team = _assemble_team(mission, runtime, world, cfg, monitor, base)
+        try:
+            _start(team, runtime, monitor)
+            _schedule_crashes(team, runtime, monitor, crashes, kills)
+            stalled = _run(mission, runtime, monitor, until, stall_limit)
+            end = runtime.now()
+            for n in team.nodes.values():
+                n.stop()
+            attempts = [a for kb in team.kbs.values() for a in kb.attempts()]
+        finally:
+            for kb in team.kbs.values():
+                kb.close()
+    st = runtime.stats
+    return mission_result(
+        mission, seed, monitor, world, unfinished="stalled" if stalled else "time limit reached",
+        end_time=end, attempts=attempts,
+        network={"sent": st.sent, "delivered": st.delivered, "dropped": st.dropped,
+                 "duplicated": st.duplicated, "local": st.local},
+        wall_seconds=time.perf_counter() - wall0, events_run=runtime.events_run,
+        kb_dir=base if kept else None)
+
+
+@contextlib.contextmanager
+def _kb_folder(kb_dir: str | Path | None) -> Iterator[tuple[Path, bool]]:
+    """The folder of the robots' KBs and whether it is kept (a simulated fleet's temporary KBs
+    may as well live in memory, /dev/shm)."""
+    if kb_dir is not None:
+        base = Path(kb_dir)
+        base.mkdir(parents=True, exist_ok=True)
+        yield base, True
+        return
+    shm = Path("/dev/shm")
+    with tempfile.TemporaryDirectory(prefix="bnmrta-mission-",
+                                     dir=str(shm) if shm.is_dir() else None) as tmp:
+        yield Path(tmp), False
+
+
+def _assemble_team(mission: Mission, runtime: SimRuntime, world: World, cfg: Settings,
+                   monitor: Monitor, base: Path) -> _Team:
+    grids = GridCache(mission)      # one cache for the whole simulated team
+    team = _Team({}, {})
+    for r in mission.robots:
+        robot = assemble_robot(mission, r.id, runtime, world.hardware(r.id), monitor.emit,
+                               kb_path=base / f"{r.id}.sqlite", settings=cfg, grids=grids,
+                               fresh=True, durable=False)
+        team.nodes[r.id], team.kbs[r.id] = robot.node, robot.kb
+    return team
+
+
+def _start(team: _Team, runtime: SimRuntime, monitor: Monitor) -> None:
+    for n in team.nodes.values():
+        n.start()
+    monitor.schedule_releases()
+
+
+def _schedule_crashes(team: _Team, runtime: SimRuntime, monitor: Monitor,
+                      crashes: Sequence[tuple[float, str]],
+                      kills: Sequence[tuple[float, str, str]]) -> None:
+    for t, rid in crashes:
+        def crash(rid: str = rid) -> None:
+            team.nodes[rid].crash()
+            runtime.set_node_down(rid)
+            monitor.emit("node_crashed", {"t": runtime.now(), "robot": rid})
+        runtime.call_later(t, crash)
+    for t, rid, agent in kills:
+        def kill(rid: str = rid, agent: str = agent) -> None:
+            team.nodes[rid].agent(agent).kill()
+            monitor.emit("agent_killed", {"t": runtime.now(), "robot": rid, "agent": agent})
+        runtime.call_later(t, kill)
+
+
+def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float | None,
+         stall_limit: float) -> bool:
+    """Run the event loop to the end of the mission; True when it stalled."""
+    limit = mission.world.time_limit if until is None else min(mission.world.time_limit, until)
+    stalled = False
+
+    def stop() -> bool:
+        nonlocal stalled
+        if monitor.done:
+            return True
+        if runtime.now() - monitor.last_progress > stall_limit:
+            stalled = True
+            return True
+        return False
+    runtime.run(until=limit, stop=stop)
+    return stalled

@@ -1,0 +1,208 @@
+"""Cost D of the task networks: the seconds a robot needs for a task, from wherever it stands.
+
+One definition serves every caller (`bnmrta rates`, the simulated and the live robots' bids,
+the planning agent's attempt records, the re-allocation check), so the rate a user is shown is
+the rate the robot bids:
+
+    D = (path length to the target [+ the delivery leg]) / speed + work time   (seconds)
+
+* The path length is measured on the robot's grid (8-connected, octile steps; see
+  `bnmrta.world.grid`) from the robot's *continuous* position: the best free lattice corner of
+  the cell it stands in, plus the straight step from the robot to that corner. On a lattice
+  point this is the distance field's value itself.
+* Goals (targets, delivery points) are snapped to their lattice point, as the planner drives to
+  them.
+* A mission's `costs:` give a robot's D while it stands at its start position (Chapter 9's map
+  exists only as a picture, so its start costs are read back from the printed tables); once it
+  has moved, the planner prices its way.
+* An unreachable goal (inside an obstacle, walled off) costs infinity.
+
+`GridCache` keeps one `Grid` per known map so that robots knowing the same obstacles share
+their distance fields (it is only a cache: each robot still plans on what its own KB holds).
+
+Example: a robot 0.5 in off the lattice, 10 in from its target in open space, at 2 in/s.
+
+>>> from bnmrta.core.domain import Mission, Robot, Task
+>>> m = Mission(robots=[Robot(id="R1", skills=["driving"], battery=3.5, position=(0.5, 0.0))],
+...             tasks=[Task(id="T1", skills=["driving"], target=(10.0, 0.0), work_time=1.0)])
+>>> from bnmrta.world.grid import mission_grid
+>>> travel_seconds(m, mission_grid(m), m.robots, m.tasks).tolist()
+[[5.75]]
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bnmrta.core.domain import Box, MapSpec, Mission, Point, Robot, Task
+from bnmrta.world.grid import Grid, PlanningError, mission_grid
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+#: how far (inches) a robot may be from its start position for the mission's `costs:` to hold
+AT_START = 1e-6
+
+
+def start_costs(mission: Mission, robot: Robot) -> dict[str, float]:
+    """The mission's `costs:` row of this robot, or nothing once it left its start position."""
+    row = mission.costs.get(robot.id)
+    if not row:
+        return {}
+    start = next((r.position for r in mission.robots if r.id == robot.id), None)
+    if start is None or math.dist(start, robot.position) > AT_START:
+        return {}
+    return row
+
+
+def corners(grid: Grid, positions: Sequence[Point]) -> tuple[IntArray, IntArray, FloatArray]:
+    """The lattice corners of the cell each position stands in, and the straight step to each.
+
+    Returns index arrays (positions x 4) and the step lengths in inches, infinite for a corner
+    that is off the map or blocked (a position on a lattice line has repeated corners)."""
+    (x0, y0), (x1, y1) = grid.spec.bounds
+    res = grid.spec.resolution
+    pos = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    fx = (np.clip(pos[:, 0], x0, x1) - x0) / res
+    fy = (np.clip(pos[:, 1], y0, y1) - y0) / res
+    i_lo, i_hi = np.floor(fx + 1e-9), np.ceil(fx - 1e-9)
+    j_lo, j_hi = np.floor(fy + 1e-9), np.ceil(fy - 1e-9)
+    ci = np.stack([i_lo, i_lo, i_hi, i_hi], axis=1)
+    cj = np.stack([j_lo, j_hi, j_lo, j_hi], axis=1)
+    step = np.hypot(fx[:, None] - ci, fy[:, None] - cj) * res
+    inside = (ci >= 0) & (ci < grid.nx) & (cj >= 0) & (cj < grid.ny)
+    ii = np.clip(ci, 0, grid.nx - 1).astype(np.intp)
+    jj = np.clip(cj, 0, grid.ny - 1).astype(np.intp)
+    step = np.where(inside & ~grid.blocked[ii, jj], step, math.inf)
+    return ii, jj, step
+
+
+def _field(grid: Grid, goal: Point) -> FloatArray | None:
+    try:
+        return grid.distance_field(goal)
+    except PlanningError:    # a goal inside an obstacle (or off the map)
+        return None
+
+
+def path_lengths(grid: Grid, positions: Sequence[Point], goals: Sequence[Point], *,
+                 fields: NDArray[Any] | None = None) -> FloatArray:
+    """Shortest-path lengths (inches), positions x goals, from continuous positions.
+
+    `fields` may hold the goals' distance fields stacked (goals x nx x ny, inf where a goal is
+    inside an obstacle); without it each goal's field is read from the grid's cache."""
+    ii, jj, step = corners(grid, positions)
+    out = np.full((len(ii), len(goals)), math.inf)
+    for k, goal in enumerate(goals):
+        f = fields[k] if fields is not None else _field(grid, goal)
+        if f is not None:
+            out[:, k] = np.min(f[ii, jj] + step, axis=1)
+    return out
+
+
+def delivery_leg(grid: Grid, task: Task) -> float:
+    """Inches from the task's target to its delivery point (0 without one; inf if cut off)."""
+    if task.deliver_to is None:
+        return 0.0
+    try:
+        return grid.distance(task.target, task.deliver_to)
+    except PlanningError:
+        return math.inf
+
+
+def travel_seconds(mission: Mission, grid: Grid, robots: Sequence[Robot],
+                   tasks: Sequence[Task], *, cache: GridCache | None = None) -> FloatArray:
+    """Cost D in seconds, robots x tasks (the module docstring says how it is measured).
+
+    `cache`, when given, supplies stacked distance fields and delivery legs (same numbers,
+    fewer look-ups when many robots bid on the same goals)."""
+    if not tasks or not robots:
+        return np.zeros((len(robots), len(tasks)))
+    goals = tuple(_goal(t) for t in tasks)
+    fields = cache.fields(grid, goals) if cache is not None else None
+    length = path_lengths(grid, [r.position for r in robots], goals, fields=fields)
+    legs = np.array([cache.leg(grid, t) if cache is not None else delivery_leg(grid, t)
+                     for t in tasks])
+    speed = np.array([r.speed for r in robots])[:, None]
+    work = np.array([t.work_time for t in tasks])[None, :]
+    out = np.asarray((length + legs[None, :]) / speed + work, dtype=np.float64)
+    for i, r in enumerate(robots):
+        fixed = start_costs(mission, r)
+        for k, t in enumerate(tasks):
+            if t.id in fixed:
+                out[i, k] = fixed[t.id]
+    return out
+
+
+def _goal(task: Task) -> Point:
+    return (float(task.target[0]), float(task.target[1]))
+
+
+class GridCache:
+    """Grids by known-map content; the base map is the mission's (known obstacles only)."""
+
+    def __init__(self, mission: Mission) -> None:
+        self.mission = mission
+        base = mission_grid(mission)
+        self.spec: MapSpec = base.spec
+        self._grids: dict[tuple[tuple[float, float, float, float], ...], Grid] = {(): base}
+        self._stacks: dict[tuple[int, tuple[Point, ...]], NDArray[Any]] = {}
+        self._asked: set[tuple[int, tuple[Point, ...]]] = set()
+        self._legs: dict[tuple[int, str], float] = {}
+
+    def grid_of(self, obstacles: Sequence[Box]) -> Grid:
+        """The grid of the base map plus these obstacles."""
+        key = tuple(sorted((b.min[0], b.min[1], b.max[0], b.max[1]) for b in obstacles))
+        g = self._grids.get(key)
+        if g is None:
+            g = Grid(self.spec)
+            g.add_obstacles(obstacles)
+            self._grids[key] = g
+        return g
+
+    def warm(self, obstacles: Sequence[Box], tasks: Sequence[Task]) -> None:
+        """Compute the distance fields to every task's target on this known map ahead of the
+        first announcements (a live robot process, before its mission starts): the fields its
+        bids would compute on demand, without a path search per target while the whole team is
+        bidding at once."""
+        grid = self.grid_of(obstacles)
+        for t in tasks:
+            with contextlib.suppress(PlanningError):   # a target inside an obstacle
+                grid.distance_field(_goal(t))
+
+    def fields(self, grid: Grid, goals: tuple[Point, ...]) -> NDArray[Any] | None:
+        """The distance fields of several goals stacked (goals x nx x ny; inf where a goal is
+        inside an obstacle) once a second caller asks for the same goals, else None.
+
+        Why: in simulation every robot's bid reads the same goals from one shared cache, so one
+        stack serves them all; a live robot process asks once per announcement, and copying
+        every field into a stack would cost more than reading the few cells it needs."""
+        key = (id(grid), goals)
+        st = self._stacks.get(key)
+        if st is None:
+            if key not in self._asked:
+                if len(self._asked) > 64:
+                    self._asked.clear()
+                self._asked.add(key)
+                return None
+            if len(self._stacks) > 8:
+                self._stacks.clear()
+            st = np.full((len(goals), grid.nx, grid.ny), math.inf)
+            for k, goal in enumerate(goals):
+                f = _field(grid, goal)
+                if f is not None:
+                    st[k] = f
+            self._stacks[key] = st
+        return st
+
+    def leg(self, grid: Grid, task: Task) -> float:
+        """`delivery_leg`, cached per grid and task."""
+        key = (id(grid), task.id)
+        if key not in self._legs:
+            self._legs[key] = delivery_leg(grid, task)
+        return self._legs[key]

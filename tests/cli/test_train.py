@@ -1,0 +1,125 @@
+"""`bnmrta train`: records (CSV, Appendix A layout or knowledge base) + mission -> table file."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rich.console import Console
+
+from bnmrta.cli.train import train_command
+from bnmrta.errors import InputError
+from bnmrta.io.tables_file import load_tables
+from bnmrta.learning import Record, append_records, write_records_csv
+from tests.learning.conftest import CH9
+
+APPENDIX = Path(__file__).resolve().parents[2] / "src" / "bnmrta" / "data" / "records" / \
+    "appendix_A.csv"
+
+
+def write_mission(path: Path, cpts: str = "thesis-as-run") -> Path:
+    lines = [f"name: ch9-training\ncpts: {cpts}\nrobots:",
+             "  - {id: R1, skills: [driving, camera, sensor], battery: 3.3, position: [10, 5]}",
+             "tasks:"]
+    for t, (skills, (x, y)) in CH9.items():
+        lines.append(f"  - {{id: {t}, skills: [{', '.join(skills)}], target: [{x}, {y}]}}")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def run(*args: object) -> tuple[int, str]:
+    buf = io.StringIO()
+    con = Console(file=buf, width=120, force_terminal=False)
+    code = train_command(*args, console=con)  # type: ignore[arg-type]
+    return code, buf.getvalue()
+
+
+def test_reproduces_the_thesis_from_the_issue_layout(tmp_path: Path,
+                                                     appendix_records: list[Record]) -> None:
+    recs = tmp_path / "records.csv"
+    write_records_csv(recs, appendix_records)
+    mission = write_mission(tmp_path / "ch9.yaml")
+    out, plot = tmp_path / "trained.yaml", tmp_path / "ll.png"
+    code, text = run(recs, mission, out, "thesis", -55860.0, None, None, plot)
+    assert code == 0
+    assert "augmented 219 records to 9039 (thesis)" in text
+    assert "26 iterations, log-likelihood -55852.49" in text
+    assert "log-likelihood reached -55860" in text
+    trained, ref = load_tables(str(out)), load_tables("thesis-trained")
+    for t in CH9:
+        np.testing.assert_allclose(trained.f_for(t), ref.f_for(t), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(trained.h["*"], ref.h["*"], rtol=0, atol=1e-9)
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_knowledge_base_and_appendix_layout(tmp_path: Path,
+                                            appendix_records: list[Record]) -> None:
+    kb = tmp_path / "robot.sqlite"
+    append_records(kb, appendix_records, source="appendix A")
+    mission = write_mission(tmp_path / "ch9.yaml", cpts="expert")
+    code, text = run(kb, mission, tmp_path / "a.yaml", None, None, None, 3, tmp_path / "p.svg")
+    assert code == 0 and "on 219 records" in text and ": 3 iterations" in text
+    assert (tmp_path / "p.svg").read_text().lstrip().startswith("<?xml")
+    code, text = run(APPENDIX, mission, tmp_path / "b.yaml", None, None, None, 3, None)
+    assert load_tables(str(tmp_path / "a.yaml")).to_dict()["F"] == \
+        load_tables(str(tmp_path / "b.yaml")).to_dict()["F"]
+
+
+def test_records_of_other_tasks_are_skipped(tmp_path: Path) -> None:
+    recs = tmp_path / "r.csv"
+    recs.write_text("task,A,B,C,D,E,H,driving,camera\nT7,0,ST,Y,3,3.3,Y,1,1\n"
+                    "T7,0,ST,Y,30,3.3,N,1,1\nX1,0,ST,Y,3,3.3,Y,1,1\n")
+    mission = write_mission(tmp_path / "m.yaml", cpts="expert")
+    code, text = run(recs, mission, tmp_path / "o.yaml", None, None, 1e-4, None, None)
+    assert code == 0 and "skipped 1 records of tasks not in the mission: X1" in text
+    only_other = tmp_path / "x.csv"
+    only_other.write_text("task,A,B,C,D,E,H\nX1,0,ST,Y,3,3.3,Y\n")
+    with pytest.raises(InputError, match="no records of the mission's tasks"):
+        run(only_other, mission, tmp_path / "o2.yaml", None, None, None, None, None)
+
+
+@pytest.mark.parametrize(("args", "match"), [
+    ({"augment": "more"}, "--augment: unknown preset 'more'"),
+    ({"max_iter": 0}, "--max-iter: must be at least 1"),
+    ({"tol": -1.0}, "--tol: must be a positive"),
+    ({"plot": "ll.gif"}, "must be a .png, .svg or .pdf"),
+])
+def test_bad_options(tmp_path: Path, args: dict[str, object], match: str) -> None:
+    recs = tmp_path / "r.csv"
+    recs.write_text("task,A,B,C,D,E,H,driving,camera\nT7,0,ST,Y,3,3.3,Y,1,1\n")
+    mission = write_mission(tmp_path / "m.yaml", cpts="expert")
+    opts: dict[str, object] = {"augment": None, "until_ll": None, "tol": None, "max_iter": 2,
+                               "plot": None, **args}
+    if opts["plot"]:
+        opts["plot"] = tmp_path / str(opts["plot"])
+    with pytest.raises(InputError, match=match):
+        run(recs, mission, tmp_path / "o.yaml", opts["augment"], opts["until_ll"], opts["tol"],
+            opts["max_iter"], opts["plot"])
+
+
+def test_bad_csv_names_line_and_column_and_writes_nothing(tmp_path: Path) -> None:
+    recs = tmp_path / "r.csv"
+    recs.write_text("task,A,B,C,D,E,H,driving,camera\nT7,0,ST,Y,3,3.3,Y,1,1\n"
+                    "T7,0,ST,Y,3s,3.3,Y,1,1\n")
+    mission = write_mission(tmp_path / "m.yaml", cpts="expert")
+    out = tmp_path / "o.yaml"
+    with pytest.raises(InputError) as e:
+        run(recs, mission, out, None, None, None, 5, None)
+    assert str(e.value) == (f"{recs}: line 3, column D: D (seconds) must be a number or blank, "
+                            "not '3s'")
+    assert not out.exists()
+
+
+def test_the_app_turns_bad_input_into_one_line(tmp_path: Path) -> None:
+    typer_testing = pytest.importorskip("typer.testing")
+    from bnmrta.cli import app
+
+    recs = tmp_path / "r.csv"
+    recs.write_text("task,A,B,C,D,E,H,driving\nT7,0,ST,maybe,3,3.3,Y,1\n")
+    mission = write_mission(tmp_path / "m.yaml", cpts="expert")
+    res = typer_testing.CliRunner().invoke(app, ["train", str(recs), "--mission", str(mission),
+                                                 "--out", str(tmp_path / "o.yaml")])
+    assert res.exit_code == 2
+    assert "line 2, column C" in res.output and "Traceback" not in res.output

@@ -1,0 +1,90 @@
+"""Failures and unknown obstacles in whole missions (Secs. 8.6, 9.4, 9.5 in miniature)."""
+
+from __future__ import annotations
+
+import pytest
+
+from bnmrta.core.domain import Box, Fault, Mission
+from bnmrta.mission import run_mission
+
+from .conftest import mission
+from .test_robustness import assert_invariants
+
+
+def abnormal() -> Mission:
+    """Chapter 8's distributed mission with Robot 6 failing on its way to Task 3 (Sec. 8.6);
+    Tasks 5 and 6 come once Tasks 1 and 2 are done, as Table 8.15 shows."""
+    m = mission("ch8_distributed")
+    tasks = tuple(t.model_copy(update={"release": ("completed:T1", "completed:T2")})
+                  if t.id in ("T5", "T6") else t for t in m.tasks)
+    return m.model_copy(update={"tasks": tasks, "faults": (
+        Fault(at=4.5, kind="robot_failure", robot="R6"),)})
+
+
+def test_robot_6_fails_and_robot_4_takes_over_task_3() -> None:
+    r = run_mission(abnormal())
+    assert_invariants(r)
+    assert r.allocation_sequence() == [
+        {"T1": ("R3",), "T3": ("R6",)},
+        {"T2": ("R1",), "T4": ("R4", "R5")},
+        {"T3": ("R4",)},                                   # Table 8.14 (Rule VI over Task 4)
+        {"T5": ("R1", "R2"), "T6": ("R5",)},               # Table 8.15
+        {"T4": ("R4", "R5")},                              # Table 8.16
+    ]
+    failure = next(p for p in r.processes if "robot failure" in p.reasons)
+    assert failure.t == pytest.approx(4.5 + 0.05, abs=0.3)
+    # the failed robot still bids, with Table 6.9's driving condition
+    assert max(failure.rates[failure.robots.index("R6")]) < 0.05
+    p815 = next(p for p in r.processes if set(p.tasks) == {"T3", "T4", "T5", "T6"})
+    from tests.conftest import printed_table
+    tasks, rows = printed_table("8_15")
+    for rid in ("R1", "R2", "R3", "R5"):           # standing where the text puts them
+        for tid, want in zip(tasks, rows[rid], strict=True):
+            assert p815.rate(rid, tid) == pytest.approx(want, abs=5e-7), (rid, tid)
+    for tid in ("T5", "T6"):                        # Robot 6's own row, away from T3/T4
+        assert p815.rate("R6", tid) == pytest.approx(rows["R6"][tasks.index(tid)], abs=5e-7)
+    assert any(a["robot"] == "R6" and a["task"] == "T3" and not a["success"]
+               for a in r.attempts)
+
+
+def test_unknown_obstacle_is_bumped_into_mapped_and_driven_around() -> None:
+    m = mission("ch8_distributed")
+    wall = Box(min=(13.5, 11.0), max=(16.5, 19.5), known=False)   # across R3's way to T1
+    m = m.model_copy(update={"faults": (Fault(at=1.0, kind="obstacle", obstacle=wall),)})
+    r = run_mission(m)
+    assert_invariants(r)
+    assert any(e["kind"] == "blocked" and e["robot"] == "R3" for e in r.events)
+    assert any(e["kind"] == "obstacle_found" and e["robot"] == "R3" for e in r.events)
+    (t1,) = r.completed["T1"]
+    assert t1 > 7.2                                   # longer than the straight drive
+    pts = [(x, y) for _, rid, x, y in r.trajectory if rid == "R3"]
+    assert not any(13.5 < x < 16.5 and 11.0 < y < 19.5 for x, y in pts)
+
+
+def test_a_degraded_skill_below_the_threshold_triggers_re_allocation() -> None:
+    m = mission("ch8_distributed")
+    m = m.model_copy(update={"faults": (
+        Fault(at=2.0, kind="skill_degradation", robot="R3", skill="camera", condition=0.0),)})
+    r = run_mission(m)
+    assert_invariants(r)
+    re = next(p for p in r.processes if "success rate below threshold" in p.reasons)
+    assert 2.0 < re.t < 3.0
+    assert re.rate("R3", "T1") < 0.05
+    assert re.assignments["T1"] != ("R3",)
+    assert [e["robot"] for e in r.events if e["kind"] == "task_completed"
+            and e["task"] == "T1"] == list(re.assignments["T1"])
+
+
+def test_shipped_abnormal_mission_table_8_14() -> None:
+    r = run_mission(mission("ch8_abnormal"))
+    assert_invariants(r)
+    seq = r.allocation_sequence()
+    assert seq[:2] == [{"T1": ("R3",), "T3": ("R6",)}, {"T2": ("R1",), "T3": ("R4",)}]
+    p = r.processes[1]
+    assert "robot failure" in p.reasons and set(p.tasks) == {"T1", "T2", "T3", "T4"}
+    from tests.conftest import printed_table
+    tasks, rows = printed_table("8_14")
+    for rid in ("R1", "R2", "R3", "R4", "R5"):
+        for tid, want in zip(tasks, rows[rid], strict=True):
+            assert p.rate(rid, tid) == pytest.approx(want, abs=5e-7), (rid, tid)
+    assert all("R6" not in rs for q in r.processes[1:] for rs in q.assignments.values())
