@@ -85,7 +85,15 @@ def _gbar(p_good: FloatArray, g: FloatArray) -> FloatArray:
     p = np.where(states == 0, p_good[..., None, :], 1.0 - p_good[..., None, :])
     conf = p.prod(axis=-1)                                         # (..., 2^k)
     gflat = g.reshape(2, 2**k, 2).transpose(1, 0, 2).reshape(2**k, 4)  # (K..., C*G)
-    out: FloatArray = (conf @ gflat).reshape(*conf.shape[:-1], 2, 2)
+    out: FloatArray = _dot(conf, gflat.T).reshape(*conf.shape[:-1], 2, 2)
+    return out
+
+
+def _dot(x: FloatArray, y: FloatArray) -> FloatArray:
+    """x @ y.T summed element by element, so each robot's number does not depend on how many
+    robots are computed with it (BLAS picks other kernels, and other rounding, by size): a
+    robot's bid equals its row of `bnmrta rates` to the last bit."""
+    out: FloatArray = (x[..., None, :] * y).sum(axis=-1)
     return out
 
 
@@ -145,10 +153,10 @@ def _rates(ev: Evidence, tasks: Sequence[Task], tables: TableSet, d_idx: IntArra
     for (skills, _, _), u in combos.items():
         gbar = _gbar(ev.p_good[:, [col[s] for s in skills]], gs[u])  # (R, C, G)
         h = hs[u]
-        a_yes[u] = (gbar[:, 0, :] @ h[0, :, :, 0].T).T
+        a_yes[u] = _dot(gbar[:, 0, :], h[0, :, :, 0]).T
         hsum = h.sum(axis=-1)                                       # (C, F, G)
-        a_all[u, 0] = (gbar[:, 0, :] @ hsum[0].T).T
-        a_all[u, 1] = (gbar[:, 1, :] @ hsum[1].T).T
+        a_all[u, 0] = _dot(gbar[:, 0, :], hsum[0]).T
+        a_all[u, 1] = _dot(gbar[:, 1, :], hsum[1]).T
     n_e = tables.n_battery_bins
     d_const = bool(np.all(tables.d == tables.d[0, 0]))
     order = np.lexsort((group[:, 1], group[:, 0]))

@@ -1,0 +1,154 @@
+"""Cost D, one definition: what `bnmrta rates` prints is what a robot's success-rate agent bids.
+
+The property test draws random maps (bounds, resolution, obstacles), random robots anywhere on
+them (on or off the lattice, at their start with `costs:` or moved away, some inside an
+obstacle) and random tasks (some delivering, some with a target inside an obstacle), then
+compares `mission_rates` for the team in that state with the bid the real `SuccessRateAgent`
+of each robot sends from its own knowledge base: equal to the last bit.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from bnmrta.agents.decision import SuccessRateAgent
+from bnmrta.agents.framework import RobotContext
+from bnmrta.agents.settings import Settings
+from bnmrta.agents.setups import seed_kb
+from bnmrta.core.domain import Box, MapSpec, Mission, Robot, Task
+from bnmrta.core.tables import expert_tables
+from bnmrta.kb import KnowledgeBase
+from bnmrta.rates import mission_rates
+from bnmrta.runtime.base import Message, Performative
+from bnmrta.runtime.sim import SimRuntime
+from bnmrta.world.grid import Grid, mission_grid
+from bnmrta.world.travel import GridCache, corners, path_lengths, start_costs, travel_seconds
+
+SKILLS = ("driving", "camera", "arm", "sensor")
+
+
+@st.composite
+def scenes(draw: st.DrawFn) -> tuple[Mission, list[Robot]]:
+    """A mission on a random map and the team in a random later state."""
+    res = draw(st.sampled_from([1.0, 0.5, 2.0]))
+    w, h = draw(st.integers(8, 30)) * res, draw(st.integers(8, 30)) * res
+    x0, y0 = draw(st.integers(-10, 10)) * res, draw(st.integers(-10, 10)) * res
+
+    def point() -> tuple[float, float]:
+        return (draw(st.floats(x0, x0 + w, allow_nan=False)),
+                draw(st.floats(y0, y0 + h, allow_nan=False)))
+    boxes = []
+    for _ in range(draw(st.integers(0, 4))):
+        (ax, ay), bw, bh = point(), draw(st.floats(0.5, w / 3)), draw(st.floats(0.5, h / 3))
+        boxes.append(Box(min=(ax, ay), max=(ax + bw, ay + bh)))
+    spec = MapSpec(bounds=((x0, y0), (x0 + w, y0 + h)), resolution=res, obstacles=tuple(boxes))
+    n_r, n_t = draw(st.integers(1, 4)), draw(st.integers(1, 4))
+    robots = [Robot(id=f"R{i + 1}", skills=draw(st.sets(st.sampled_from(SKILLS), min_size=1)),
+                    battery=draw(st.floats(2.1, 4.9)), position=point(),
+                    speed=draw(st.floats(0.5, 4.0)))
+              for i in range(n_r)]
+    tasks = [Task(id=f"T{j + 1}", skills=draw(st.sets(st.sampled_from(SKILLS), min_size=1)),
+                  target=point(), work_time=draw(st.floats(0.0, 10.0)),
+                  deliver_to=point() if draw(st.booleans()) else None)
+             for j in range(n_t)]
+    costs = {r.id: {t.id: draw(st.floats(0.0, 50.0)) for t in tasks if draw(st.booleans())}
+             for r in robots if draw(st.booleans())}
+    mission = Mission(robots=robots, tasks=tasks, map=spec, costs=costs)
+    state = []
+    for r in robots:
+        moved = draw(st.sampled_from(["stays", "nudged", "elsewhere"]))
+        pos = r.position if moved == "stays" else (
+            (r.position[0] + draw(st.floats(-0.5, 0.5)), r.position[1]) if moved == "nudged"
+            else point())
+        state.append(r.model_copy(update={"position": pos,
+                                          "battery": draw(st.floats(2.1, 4.9))}))
+    return mission, state
+
+
+def agent_bid(mission: Mission, robot: Robot, grids: GridCache) -> list[float]:
+    """The bid robot `robot.id`'s success-rate agent sends, from a KB that knows this state."""
+    rt = SimRuntime()
+    kb = KnowledgeBase(robot_id=robot.id, durable=False)
+    try:
+        seed_kb(kb, mission, robot.id)
+        kb.update_robot(robot.id, position=robot.position, battery=robot.battery)
+        cfg = Settings.from_mission(mission, expert_tables())
+        ctx = RobotContext(robot.id, rt, kb, cfg, None, shared={"grids": grids})
+        agent = SuccessRateAgent(ctx)
+        agent.start()
+        sent: list[dict[str, Any]] = []
+        rt.subscribe(f"{robot.id}/exchange", "local/send", lambda m: sent.append(m.content))
+        cfp = {"process": "1:R1", "round": 1, "auctioneer": "R1",
+               "tasks": [t.id for t in mission.tasks]}
+        rt.publish(Message(Performative.INFORM, f"{robot.id}/drive", "local/bid/compute",
+                           {"cfp": cfp, "reply_to": "R1/task_allocation"},
+                           receiver=f"{robot.id}/success_rate"))
+        rt.run(until=0.01)
+        (bid,) = sent[0]["content"]["bids"]
+        return [float(x) for x in bid["rates"]]
+    finally:
+        kb.close()
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenes())
+def test_rates_equal_what_each_robot_bids(scene: tuple[Mission, list[Robot]]) -> None:
+    """60 random scenes; equality is exact, so any second definition of D would show."""
+    mission, state = scene
+    table = mission_rates(mission, mission.tasks, tables=expert_tables(), robots=state)
+    grids = GridCache(mission)          # shared like a simulated team's, so stacks are used
+    for i, robot in enumerate(state):
+        assert agent_bid(mission, robot, grids) == table.rates[i].tolist()
+        assert agent_bid(mission, robot, grids) == table.rates[i].tolist()   # stacked fields
+
+
+def test_off_lattice_costs_take_the_best_corner_plus_the_straight_step() -> None:
+    grid = Grid(MapSpec(bounds=((0.0, 0.0), (10.0, 10.0))))
+    # (2.25, 3.5): corners (2,3), (2,4), (3,3), (3,4); to (2,3) the field is 0
+    lengths = path_lengths(grid, [(2.25, 3.5), (2.0, 3.0)], [(2.0, 3.0), (9.0, 3.0)])
+    assert lengths[0, 0] == pytest.approx(math.hypot(0.25, 0.5))
+    assert lengths[0, 1] == pytest.approx(6.0 + math.hypot(0.75, 0.5))
+    assert lengths[1].tolist() == [0.0, 7.0]
+    ii, jj, step = corners(grid, [(2.0, 3.0)])
+    assert set(zip(ii[0].tolist(), jj[0].tolist(), strict=True)) == {(2, 3)}
+    assert step[0].tolist() == [0.0] * 4
+
+
+def test_blocked_corners_and_unreachable_goals() -> None:
+    spec = MapSpec(bounds=((0.0, 0.0), (10.0, 10.0)),
+                   obstacles=(Box(min=(2.5, 2.5), max=(3.5, 3.5)),
+                              Box(min=(6.5, -1.0), max=(7.5, 11.0))))
+    grid = Grid(spec)
+    # the corner (3, 3) is blocked: the robot at (2.9, 2.9) goes via another corner
+    d = path_lengths(grid, [(2.9, 2.9)], [(0.0, 0.0)])[0, 0]
+    assert d == pytest.approx(min(2 * math.sqrt(2) + math.hypot(0.9, 0.9),
+                                  3 + math.sqrt(2) + math.hypot(0.1, 0.9)))
+    # a goal inside an obstacle, and one behind a wall: infinite
+    assert path_lengths(grid, [(0.0, 0.0)], [(3.0, 3.0), (9.0, 5.0)]).tolist() == \
+        [[math.inf, math.inf]]
+
+
+def test_start_costs_hold_only_at_the_start() -> None:
+    r = Robot(id="R1", skills=["driving"], battery=3.5, position=(0.0, 0.0))
+    t = Task(id="T1", skills=["driving"], target=(4.0, 0.0), work_time=1.0)
+    m = Mission(robots=[r], tasks=[t], costs={"R1": {"T1": 30.0}})
+    grid = mission_grid(m)
+    assert start_costs(m, r) == {"T1": 30.0}
+    assert travel_seconds(m, grid, [r], [t]).tolist() == [[30.0]]
+    moved = r.model_copy(update={"position": (1.0, 0.0)})
+    assert start_costs(m, moved) == {}
+    assert travel_seconds(m, grid, [moved], [t]).tolist() == [[3.0 / 2.0 + 1.0]]
+
+
+def test_the_delivery_leg_is_added() -> None:
+    r = Robot(id="R1", skills=["driving", "arm"], battery=3.5, position=(0.0, 0.0))
+    t = Task(id="T1", skills=["arm"], target=(4.0, 0.0), deliver_to=(4.0, 3.0))
+    m = Mission(robots=[r], tasks=[t])
+    assert travel_seconds(m, mission_grid(m), [r], [t]).tolist() == [[(4.0 + 3.0) / 2.0]]
+    np.testing.assert_array_equal(travel_seconds(m, mission_grid(m), [], [t]), np.zeros((0, 1)))
