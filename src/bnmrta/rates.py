@@ -15,9 +15,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from bnmrta.core.domain import Mission, Robot, Task
 from bnmrta.core.inference import success_rate_matrix
 from bnmrta.core.tables import FloatArray, TableSet
+from bnmrta.evaluation.policies import robot_rates
 from bnmrta.io.tables_file import mission_tables
 from bnmrta.world.grid import Grid, mission_grid
 from bnmrta.world.travel import travel_seconds
@@ -43,10 +46,16 @@ def mission_rates(mission: Mission, tasks: Sequence[Task] | None = None, *,
     """Success rates of `tasks` (default: those released at the start) for the team.
 
     `robots` prices the team in another state than the mission's start (moved, drained, a
-    skill degraded): the same robots with other poses, batteries or conditions."""
+    skill degraded): the same robots with other poses, batteries or conditions. The rates are
+    the mission's rate model's (`rates:`, the networks unless it says otherwise), as its robots
+    would bid."""
     offered = tuple(mission.released_at_start if tasks is None else tasks)
     team = tuple(mission.robots if robots is None else robots)
     ts = tables or mission_tables(mission)
     travel = travel_seconds(mission, grid or mission_grid(mission), team, offered)
-    rates = success_rate_matrix(team, offered, ts, travel)
+    if mission.rates == "networks":
+        rates = success_rate_matrix(team, offered, ts, travel)
+    else:
+        rates = np.array([robot_rates(mission, r, offered, travel[i], ts)
+                          for i, r in enumerate(team)]).reshape(len(team), len(offered))
     return RateTable(tuple(r.id for r in team), tuple(t.id for t in offered), rates, travel)

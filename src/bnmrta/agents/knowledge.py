@@ -11,8 +11,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from bnmrta.core.domain import Mission, Robot, Task
-from bnmrta.core.inference import success_rate_matrix
 from bnmrta.core.tables import FloatArray, TableSet
+from bnmrta.evaluation.policies import robot_rates
 from bnmrta.kb import KnowledgeBase
 from bnmrta.world.grid import Grid
 from bnmrta.world.travel import GridCache, travel_seconds
@@ -30,8 +30,9 @@ def task_cost(mission: Mission, grid: Grid, robot: Robot, task: Task) -> float:
 
 def own_rates(kb: KnowledgeBase, robot_id: str, tasks: Sequence[Task], mission: Mission,
               tables: TableSet, grids: GridCache) -> tuple[Robot, FloatArray, FloatArray]:
-    """The robot's success rate and cost D for each task, from what its KB knows now."""
+    """The robot's success rate (under the mission's rate model, `rates:`) and cost D for each
+    task, from what its KB knows now."""
     robot = kb.robot(robot_id)
     travel = travel_seconds(mission, known_grid(kb, grids), [robot], list(tasks), cache=grids)
-    rates = success_rate_matrix([robot], list(tasks), tables, travel)[0]
+    rates = robot_rates(mission, robot, tasks, travel[0], tables)
     return robot, rates, travel[0]

@@ -11,9 +11,9 @@ One process (Sec. 6.6, Chapter 8):
    proposes them. Bids that are not in by `bid_timeout` are missing: a missing robot keeps the
    task it holds (it may only be out of touch) unless it has been silent past the liveness
    timeout, when its task is offered again.
-4. Selection with the exact allocator (`bnmrta.allocation`), then award: the whole allocation
-   goes to every bidder and is retried until acknowledged; only then are the new holders told to
-   execute, so a task is never driven to by its old and new holder at once.
+4. Selection with the mission's allocator (`allocation:`, exact by default), then award: the
+   whole allocation goes to every bidder and is retried until acknowledged; only then are the
+   new holders told to execute, so a task is never driven to by its old and new holder at once.
 
 Set-ups (Figs. 7.2-7.8): centralized, a fixed auctioneer on the controller; decentralized, the
 team leaders relay announcements, bids and awards for their teams (`TeamLeaderAgent`) and the
@@ -30,8 +30,10 @@ import numpy as np
 
 from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.agents.information import fuse_statuses, send_via_exchange
-from bnmrta.allocation import SOLVERS, AllocationProblem
-from bnmrta.core.domain import Mission, Robot, Task
+from bnmrta.allocation import Allocation, AllocationProblem
+from bnmrta.allocation.result import make_allocation
+from bnmrta.core.domain import ALLOCATORS, Mission, Robot, Task
+from bnmrta.evaluation.policies import allocator
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.topics import (
     ACK,
@@ -50,14 +52,30 @@ from bnmrta.topics import (
 
 def allocate(mission: Mission, robots: list[Robot], tasks: list[Task],
              rates: np.ndarray[Any, Any]) -> tuple[dict[str, list[str]], dict[str, Any]]:
-    """Rules I-VI on a rate table with the exact allocator; the assignments and its report."""
+    """Rules I-VI on a rate table with the mission's allocator (`allocation:`, exact unless it
+    says otherwise); the assignments and its report. A plug-in's answer is checked against
+    Rules I-III before anyone is told."""
     m = mission.model_copy(update={"robots": tuple(robots)})
     problem = AllocationProblem.from_mission(m, tasks, rates, [r.id for r in robots])
+    solve = allocator(mission.allocation)
     t0 = time.perf_counter()
-    result = SOLVERS["exact"](problem)
+    result = solve(problem, seed=mission.seed, time_limit=None)
+    if mission.allocation not in ALLOCATORS:
+        result = _checked(problem, result, mission.allocation)
     info = {"solver": result.solver, "optimal": result.optimal,
             "objective": result.objective, "seconds": time.perf_counter() - t0}
     return {t: list(rs) for t, rs in result.assignments.items()}, info
+
+
+def _checked(problem: AllocationProblem, result: object, name: str) -> Allocation:
+    """A plug-in allocator's result rebuilt from its assignments (which checks Rules I-III)."""
+    if not isinstance(result, Allocation):
+        raise ValueError(f"allocator {name!r} must return an Allocation, not {result!r}")
+    index = {t: i for i, t in enumerate(problem.tasks)}
+    robot = {r: i for i, r in enumerate(problem.robots)}
+    teams = {index[t]: tuple(robot[r] for r in rs) for t, rs in result.assignments.items()}
+    return make_allocation(problem, teams, solver=result.solver, optimal=result.optimal,
+                           status=result.status, seconds=result.seconds, gap=result.gap)
 
 
 class SelectionAgent(Agent):
@@ -228,7 +246,7 @@ class SelectionAgent(Agent):
 
 
 class AuctioneerAgent(Agent):
-    """Collects success rates and allocates tasks with the exact allocator (task_allocation)."""
+    """Collects success rates and allocates tasks with the mission's allocator (task_allocation)."""
 
     name = "task_allocation"
     agency = AgencyKind.DECISION

@@ -23,6 +23,24 @@ BUILTIN_SKILLS: tuple[str, ...] = ("driving", "camera", "arm", "sensor")
 _ID = r"^[A-Za-z_][A-Za-z0-9_.\-]*$"
 _SKILL = r"^[a-z][a-z0-9_\-]*$"
 
+#: The Selection Stage's shipped allocators (`allocation:`); the names `bnmrta.allocation.SOLVERS`
+#: implements them under.
+ALLOCATORS: tuple[str, ...] = ("exact", "ga", "greedy", "auction", "cbba")
+#: The shipped rate models (`rates:`): the task networks with the mission's table set, a
+#: travel-cost-only score (a cost-based dispatcher) and a random score (docs/evaluation.md).
+RATE_MODELS: tuple[str, ...] = ("networks", "cost", "random")
+#: A researcher's own allocator or rate model: `package.module:function`.
+PLUGIN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z_][A-Za-z0-9_]*")
+
+
+def check_policy_name(value: str, shipped: tuple[str, ...], what: str) -> str:
+    """A shipped name or a plug-in's `module:function` (whether it imports is checked where
+    plug-ins are loaded, `bnmrta.evaluation.policies`)."""
+    if value in shipped or PLUGIN.fullmatch(value):
+        return value
+    raise ValueError(f"unknown {what} {value!r}: choose {', '.join(shipped)} or give a plug-in "
+                     f"as module:function")
+
 
 class Frozen(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -317,6 +335,10 @@ class Mission(Frozen):
     robots: tuple[Robot, ...]
     tasks: tuple[Task, ...]
     cpts: str = "expert"
+    #: the Selection Stage's allocator (`ALLOCATORS` or a plug-in `module:function`)
+    allocation: str = "exact"
+    #: the model the robots compute their bids with (`RATE_MODELS` or a plug-in)
+    rates: str = "networks"
     skills: tuple[str, ...] | None = None
     map: MapSpec | None = None
     #: Travel seconds per robot and task from the robot's *start position*, overriding the
@@ -333,6 +355,16 @@ class Mission(Frozen):
     @classmethod
     def _sys(cls, v: Any) -> Any:
         return _system(v)
+
+    @field_validator("allocation")
+    @classmethod
+    def _allocation(cls, v: str) -> str:
+        return check_policy_name(v, ALLOCATORS, "allocator")
+
+    @field_validator("rates")
+    @classmethod
+    def _rates(cls, v: str) -> str:
+        return check_policy_name(v, RATE_MODELS, "rate model")
 
     @model_validator(mode="after")
     def _consistent(self) -> Mission:

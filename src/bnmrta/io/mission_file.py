@@ -10,6 +10,7 @@ from pydantic import ValidationError
 
 from bnmrta.core.domain import Mission
 from bnmrta.errors import InputError
+from bnmrta.evaluation.policies import check_policies
 from bnmrta.io.files import read_document
 
 
@@ -42,9 +43,11 @@ def mission_from_document(doc: Any, source: str) -> Mission:
 
 
 def load_mission(path: str | Path) -> Mission:
-    """Read and validate a mission file; errors name the file and the field."""
+    """Read and validate a mission file; errors name the file and the field (a plug-in
+    allocator or rate model that cannot be imported included)."""
     p = Path(path)
     mission = mission_from_document(read_document(p), str(p))
+    check_policies(mission, str(p))
     extra = dict(mission.extra)
     extra.setdefault("base_dir", str(p.resolve().parent))
     return mission.model_copy(update={"extra": extra})
