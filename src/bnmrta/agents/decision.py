@@ -362,9 +362,11 @@ class SuccessRateAgent(Agent):
         rec = self.kb.robot_record(self.robot_id)
         states = self.kb.task_states()
         statuses = {t: [states[t][0], states[t][1]] for t in tids if states[t][0] != "released"}
+        carrying = getattr(self.ctx.hardware, "carrying", None)
         bid = {"robot": self.robot_id, "tasks": tids, "rates": [float(x) for x in rates],
                "robot_state": robot.model_dump(mode="json"), "holding": rec.task,
-               "statuses": statuses}
+               "carrying": rec.task if rec.task and callable(carrying) and carrying()
+               else None, "statuses": statuses}
         send_via_exchange(self, Performative.PROPOSE, BID,
                           {"process": cfp["process"], "bids": [bid]},
                           str(msg.content["reply_to"]))

@@ -23,7 +23,9 @@ elected (bully algorithm on the robot order) and re-elected when it falls silent
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -51,12 +53,19 @@ from bnmrta.topics import (
 
 
 def allocate(mission: Mission, robots: list[Robot], tasks: list[Task],
-             rates: np.ndarray[Any, Any]) -> tuple[dict[str, list[str]], dict[str, Any]]:
+             rates: np.ndarray[Any, Any], carried: Mapping[str, str] | None = None
+             ) -> tuple[dict[str, list[str]], dict[str, Any]]:
     """Rules I-VI on a rate table with the mission's allocator (`allocation:`, exact unless it
     says otherwise); the assignments and its report. A plug-in's answer is checked against
-    Rules I-III before anyone is told."""
+    Rules I-III before anyone is told.
+
+    `carried` maps a robot to the task whose target it is carrying: that pair is the only one
+    open to either (a target set down on the way is lost to whoever goes to the task's point
+    to pick it up), so the carrier keeps its task while its rate stays above the threshold."""
     m = mission.model_copy(update={"robots": tuple(robots)})
     problem = AllocationProblem.from_mission(m, tasks, rates, [r.id for r in robots])
+    if carried:
+        problem = _carriers_only(problem, carried)
     solve = allocator(mission.allocation)
     t0 = time.perf_counter()
     result = solve(problem, seed=mission.seed, time_limit=None)
@@ -65,6 +74,20 @@ def allocate(mission: Mission, robots: list[Robot], tasks: list[Task],
     info = {"solver": result.solver, "optimal": result.optimal,
             "objective": result.objective, "seconds": time.perf_counter() - t0}
     return {t: list(rs) for t, rs in result.assignments.items()}, info
+
+
+def _carriers_only(problem: AllocationProblem, carried: Mapping[str, str]) -> AllocationProblem:
+    """The problem with each carried task open to its carrier only, and the carrier to it only."""
+    allowed = np.ones((problem.n_robots, problem.n_tasks), dtype=np.bool_) \
+        if problem.allowed is None else problem.allowed.copy()
+    for rid, tid in carried.items():
+        if rid in problem.robots and tid in problem.tasks:
+            r, t = problem.robots.index(rid), problem.tasks.index(tid)
+            keep = allowed[r, t]
+            allowed[:, t] = False
+            allowed[r, :] = False
+            allowed[r, t] = keep
+    return dataclasses.replace(problem, allowed=allowed)
 
 
 def _checked(problem: AllocationProblem, result: object, name: str) -> Allocation:
@@ -392,7 +415,9 @@ class AuctioneerAgent(Agent):
             for j, t in enumerate(offered):
                 rates[i, j] = float(row.get(t, 0.0))
         if tasks and robots:
-            assignments, info = allocate(mission, robots, tasks, rates)
+            carried = {r: str(p["bids"][r]["carrying"]) for r in bidders
+                       if p["bids"][r].get("carrying")}
+            assignments, info = allocate(mission, robots, tasks, rates, carried)
         else:
             assignments, info = {}, {"solver": "none", "optimal": True, "objective": 0.0,
                                      "seconds": 0.0}

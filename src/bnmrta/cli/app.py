@@ -150,6 +150,24 @@ def run(
     raise typer.Exit(code)
 
 
+@app.command()
+def generate(
+    family: Annotated[str, typer.Argument(help="Mission family: search_rescue or warehouse.")],
+    seed: Annotated[int, typer.Option(help="Seed: the same seed and parameters give the same "
+                                           "mission.")] = 0,
+    param: Annotated[list[str] | None, typer.Option("--param", help="A family parameter, "
+                                                    "name=value (repeatable; "
+                                                    "docs/evaluation.md lists them).")] = None,
+    out_path: Annotated[Path, typer.Option("--out", help="Mission file to write.")]
+    = Path("mission.yaml"),
+) -> None:
+    """Write a random mission of a family as a mission file."""
+    from bnmrta.cli.generate import generate_command
+
+    code = guarded(lambda: generate_command(family, seed, param or [], out_path))
+    raise typer.Exit(code)
+
+
 Endpoints = Annotated[list[str] | None, typer.Option(help="zenoh endpoint, e.g. "
                                                         "tcp/127.0.0.1:7447 (repeatable).")]
 Mode = Annotated[str | None, typer.Option(help="zenoh mode: peer (default) or client (through "

@@ -1,0 +1,153 @@
+"""Mission families and `bnmrta generate`: missions of a kind, a function of seed and
+parameters, written as readable mission files that load and run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from bnmrta.agents.mrta import allocate
+from bnmrta.cli.app import app
+from bnmrta.core.domain import Mission
+from bnmrta.errors import InputError
+from bnmrta.evaluation.families import FAMILIES, generate, mission_yaml
+from bnmrta.io.mission_file import load_mission, mission_from_document
+from bnmrta.mission.simulate import run_mission
+from bnmrta.world.grid import mission_grid
+from bnmrta.world.travel import travel_seconds
+
+
+def _same(a: Mission, b: Mission) -> bool:
+    return a.model_dump(exclude={"extra"}) == b.model_dump(exclude={"extra"})
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_a_mission_is_a_function_of_family_seed_and_parameters(family: str) -> None:
+    assert _same(generate(family, 11), generate(family, 11))
+    assert not _same(generate(family, 11), generate(family, 12))
+    assert not _same(generate(family, 11), generate(family, 11, {"robots": 7}))
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_file_reads_back_as_the_same_mission(family: str, seed: int) -> None:
+    m = generate(family, seed)
+    text = mission_yaml(m, "a comment")
+    assert text.startswith("# a comment\n")
+    back = mission_from_document(yaml.safe_load(text), "generated")
+    assert _same(m, back)
+    # readable: one line per robot and task
+    assert sum(ln.startswith("  - {id: R") for ln in text.splitlines()) == len(m.robots)
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_every_task_can_be_reached_from_every_start(family: str) -> None:
+    for seed in range(5):
+        m = generate(family, seed)
+        assert np.all(np.isfinite(travel_seconds(m, mission_grid(m), m.robots, m.tasks)))
+
+
+def test_search_and_rescue_is_chapter_nine_shaped() -> None:
+    m = generate("search_rescue", 4)
+    assert len(m.robots) == 6 and len(m.tasks) == 7          # 3 sites, 3 deliveries, gather
+    assert [t.id for t in m.tasks] == ["detect1", "deliver1", "detect2", "deliver2",
+                                       "detect3", "deliver3", "gather"]
+    assert [str(t.robots) for t in m.tasks][-1] == "all:camera"
+    assert sum("camera" in r.skills for r in m.robots) == 3
+    assert m.map is not None
+    assert sum(not b.known for b in m.map.obstacles) == 1
+    big = generate("search_rescue", 4, {"robots": 10, "sites": 5, "camera_share": 0.3,
+                                        "gather": False, "obstacles": 0})
+    assert len(big.robots) == 10 and len(big.tasks) == 10
+    assert sum("camera" in r.skills for r in big.robots) == 3
+    assert big.map is not None and big.map.obstacles == ()
+
+
+def test_fault_rates_set_how_many_faults_arrive() -> None:
+    calm = generate("search_rescue", 0, {"failure_rate": 0, "degradation_rate": 0,
+                                         "obstacle_rate": 0})
+    assert calm.faults == ()
+    # 6 robots, 5 degradations per robot per minute over 120 s: Poisson mean 60, sd ~7.7
+    busy = [generate("search_rescue", s, {"degradation_rate": 5.0, "failure_rate": 0,
+                                          "obstacle_rate": 0}) for s in range(10)]
+    counts = [len(m.faults) for m in busy]
+    assert all(f.kind == "skill_degradation" and 0.1 <= (f.condition or 0) <= 0.6
+               for m in busy for f in m.faults)
+    assert abs(np.mean(counts) - 60.0) < 4 * np.sqrt(60.0 / len(counts))
+
+
+def test_warehouse_orders_arrive_over_the_window() -> None:
+    m = generate("warehouse", 5, {"orders": 8, "at_start": 0.25, "window": 30})
+    orders = [t for t in m.tasks if t.id.startswith("order")]
+    assert len(orders) == 8 and all(t.deliver_to is not None for t in orders)
+    assert sum(t.at_start for t in orders) == 2
+    late = [float(t.release[0][2:]) for t in orders if not t.at_start]
+    assert all(1.0 <= t <= 30.0 for t in late)
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_generated_missions_run_to_success(family: str) -> None:
+    """Seeds 1-3 of both families complete every task (the warehouse's before the carry rule
+    below livelocked: a carried order re-awarded to another robot, which found no target)."""
+    for seed in (1, 2, 3):
+        r = run_mission(generate(family, seed))
+        assert r.success and r.violations == [], (seed, r.verdict)
+
+
+def test_a_carried_task_stays_with_its_carrier() -> None:
+    """R1 carries T1's target; without the rule the allocator moves R1 to the high-priority
+    T2 (its best rate) and gives T1 to R2, who would find nothing at T1's point."""
+    m = Mission.model_validate({
+        "robots": [{"id": f"R{i}", "skills": ["driving", "arm"], "battery": 3.3,
+                    "position": [0, 0]} for i in (1, 2)],
+        "tasks": [{"id": "T1", "skills": ["driving", "arm"], "target": [5, 0],
+                   "deliver_to": [9, 9], "priority": "low"},
+                  {"id": "T2", "skills": ["driving", "arm"], "target": [8, 0],
+                   "priority": "high"}]})
+    rates = np.array([[0.5, 0.9], [0.6, 0.3]])
+    free, _ = allocate(m, list(m.robots), list(m.tasks), rates)
+    assert free == {"T1": ["R2"], "T2": ["R1"]}
+    kept, _ = allocate(m, list(m.robots), list(m.tasks), rates, {"R1": "T1"})
+    assert kept == {"T1": ["R1"], "T2": ["R2"]}
+
+
+def test_generate_writes_a_mission_that_runs(tmp_path: Path) -> None:
+    out = tmp_path / "m.yaml"
+    res = CliRunner().invoke(app, ["generate", "warehouse", "--seed", "3", "--param",
+                                   "robots=5", "--param", "orders=4", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    text = out.read_text()
+    assert text.startswith("# Generated by: bnmrta generate warehouse --seed 3 --param "
+                           "robots=5 --param orders=4\n")
+    m = load_mission(out)
+    assert _same(m, generate("warehouse", 3, {"robots": 5, "orders": 4}))
+    assert run_mission(m).success
+
+
+@pytest.mark.parametrize(("args", "says"), [
+    (["nowhere"], "error: FAMILY: unknown family 'nowhere' (known: search_rescue, warehouse)"),
+    (["warehouse", "--param", "robots=0"], "error: --param: robots: must be at least 1, not 0"),
+    (["warehouse", "--param", "colour=red"], "error: --param: colour: family warehouse has no "
+                                             "parameter 'colour'"),
+    (["warehouse", "--param", "robots"], "error: --param: give parameters as name=value"),
+    (["search_rescue", "--param", "system=ring"], "error: --param: system: must be "
+                                                  "distributed or centralized"),
+])
+def test_bad_input_is_one_line_exit_two_and_nothing_written(tmp_path: Path, args: list[str],
+                                                            says: str) -> None:
+    out = tmp_path / "m.yaml"
+    res = CliRunner().invoke(app, ["generate", *args, "--out", str(out)])
+    assert res.exit_code == 2
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith(says), res.output
+    assert not out.exists()
+
+
+def test_unknown_parameter_names_the_field_it_came_from() -> None:
+    with pytest.raises(InputError) as e:
+        FAMILIES["warehouse"].resolve({"orders": "many"}, "c.yaml", "families[0].params")
+    assert str(e.value) == "c.yaml: families[0].params.orders: must be an integer, not 'many'"
