@@ -53,3 +53,9 @@ def broken(problem: AllocationProblem, *, seed: int | None = None,
     alloc = solve(problem)
     return Allocation(**{**alloc.__dict__, "assignments": {
         t: (problem.robots[0],) for t in problem.tasks}})
+
+
+def explode(problem: AllocationProblem, *, seed: int | None = None,
+            time_limit: float | None = None) -> Allocation:
+    """An allocator with a bug: every mission run with it fails with this error."""
+    raise RuntimeError("the plug-in allocator exploded")

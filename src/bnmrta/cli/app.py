@@ -168,6 +168,22 @@ def generate(
     raise typer.Exit(code)
 
 
+@app.command()
+def evaluate(
+    campaign: Annotated[Path, typer.Argument(help="Campaign file (YAML).")],
+    out: Annotated[Path, typer.Option("--out", help="Results folder (a rerun resumes it).")],
+    scheduler: Annotated[str | None, typer.Option(help="Address of a running Dask scheduler, "
+                                                       "e.g. tcp://127.0.0.1:8786 (default: a "
+                                                       "local cluster).")] = None,
+    workers: Annotated[int | None, typer.Option(help="Worker processes of the local cluster "
+                                                     "(default: one per core).")] = None,
+) -> None:
+    """Run a campaign of generated missions under several policies, on Dask."""
+    from bnmrta.cli.evaluate import evaluate_command
+
+    raise typer.Exit(guarded(lambda: evaluate_command(campaign, out, scheduler, workers)))
+
+
 Endpoints = Annotated[list[str] | None, typer.Option(help="zenoh endpoint, e.g. "
                                                         "tcp/127.0.0.1:7447 (repeatable).")]
 Mode = Annotated[str | None, typer.Option(help="zenoh mode: peer (default) or client (through "

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import functools
 import importlib
+import os
+import sys
 import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -119,8 +121,12 @@ assert all(name in SOLVERS for name in ALLOCATORS)
 
 
 def load_plugin(spec: str) -> Callable[..., object]:
-    """The callable `package.module:function` names; ValueError saying why it cannot be had."""
+    """The callable `package.module:function` names (a module installed or in the current
+    folder); ValueError saying why it cannot be had."""
     module, _, attr = spec.partition(":")
+    here = os.getcwd()
+    if here not in sys.path:
+        sys.path.append(here)
     try:
         mod = importlib.import_module(module)
     except Exception as e:     # an import error, or the plug-in's own module failing

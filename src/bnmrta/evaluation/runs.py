@@ -1,0 +1,178 @@
+"""One unit of a campaign: one generated mission run under every policy, as table rows.
+
+This is what a campaign worker executes. The mission is generated once from the unit's family,
+parameters and seed; each policy runs it with the same seed (so the same world: common random
+numbers), its own allocator and rate model and its table set. A policy whose run raises is a row
+with the error, never a missing row. Rows are plain dicts (`MISSION_COLUMNS`, `ATTEMPT_COLUMNS`)
+that `bnmrta.evaluation.results` writes as Parquet.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+import traceback
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from bnmrta.core.domain import Mission
+from bnmrta.core.tables import TableSet
+from bnmrta.evaluation.campaign import PolicySpec, Unit, unit_mission
+from bnmrta.mission.result import MissionResult, MrtaProcess
+from bnmrta.mission.simulate import run_mission
+
+#: One row per mission and policy.
+MISSION_COLUMNS: tuple[str, ...] = (
+    "campaign", "cell", "family", "params", "seed", "policy", "allocation", "rates", "tables",
+    "success", "verdict", "tasks", "released", "completed", "end_time", "makespan",
+    "distance", "mrta_processes", "reallocations", "task_failures", "robot_failures",
+    "attempts", "events", "wall_seconds", "error")
+#: One row per attempt a robot made at a task.
+ATTEMPT_COLUMNS: tuple[str, ...] = (
+    "campaign", "cell", "family", "seed", "policy", "rates", "tables", "robot", "task",
+    "skills_needed", "started", "ended", "predicted", "p_success", "a", "b", "d", "e",
+    "skills", "conditions", "outcome", "cause")
+
+
+@dataclass(frozen=True)
+class UnitResult:
+    """The rows of one unit (only the policies it was asked to run)."""
+
+    missions: list[dict[str, Any]]
+    attempts: list[dict[str, Any]]
+
+
+def run_unit(unit: Unit, policies: Sequence[PolicySpec], tables: Mapping[str, TableSet],
+             table_refs: Sequence[str], campaign: str, world: Mapping[str, Any],
+             stall_limit: float = 120.0) -> UnitResult:
+    """Run the unit's mission under each policy (`table_refs[i]` keys policy i's table set)."""
+    warnings.simplefilter("ignore")
+    missions: list[dict[str, Any]] = []
+    attempts: list[dict[str, Any]] = []
+    try:
+        mission: Mission | None = unit_mission(unit, world)
+        failed_to_make = ""
+    except Exception:          # a generator bug is a recorded error, not a lost unit
+        mission, failed_to_make = None, traceback.format_exc(limit=4)
+    for policy, ref in zip(policies, table_refs, strict=True):
+        base = base_row(unit, policy, campaign)
+        t0 = time.perf_counter()
+        if mission is None:
+            missions.append(error_row(base, failed_to_make, time.perf_counter() - t0))
+            continue
+        m = mission.model_copy(update={"allocation": policy.allocation,
+                                       "rates": policy.rates, "cpts": ref})
+        try:
+            result = run_mission(m, m.seed, tables=tables[ref], stall_limit=stall_limit)
+        except Exception:
+            missions.append(error_row(base, traceback.format_exc(limit=6),
+                                       time.perf_counter() - t0))
+            continue
+        missions.append({**base, **mission_metrics(result), "error": None})
+        attempts += [{**_attempt_base(base), **a} for a in attempt_rows(result)]
+    return UnitResult(missions, attempts)
+
+
+def base_row(unit: Unit, policy: PolicySpec, campaign: str) -> dict[str, Any]:
+    return {"campaign": campaign, "cell": unit.cell.key, "family": unit.cell.family,
+            "params": json.dumps(dict(unit.cell.params), sort_keys=True), "seed": unit.seed,
+            "policy": policy.id, "allocation": policy.allocation, "rates": policy.rates,
+            "tables": policy.tables}
+
+
+def _attempt_base(base: Mapping[str, Any]) -> dict[str, Any]:
+    keep = ("campaign", "cell", "family", "seed", "policy", "rates", "tables")
+    return {k: base[k] for k in keep}
+
+
+def error_row(base: dict[str, Any], error: str, wall: float) -> dict[str, Any]:
+    row: dict[str, Any] = {c: None for c in MISSION_COLUMNS}
+    row.update(base)
+    row.update({"success": False, "verdict": "error", "wall_seconds": wall, "error": error})
+    return row
+
+
+def mission_metrics(r: MissionResult) -> dict[str, Any]:
+    """What missions.parquet keeps of a run (besides who ran it)."""
+    return {
+        "success": bool(r.success), "verdict": r.verdict, "tasks": len(r.mission.tasks),
+        "released": len(r.released), "completed": len(r.completed),
+        "end_time": float(r.end_time), "makespan": float(r.end_time) if r.success else None,
+        "distance": distance_driven(r), "mrta_processes": len(r.processes),
+        "reallocations": reallocations(r.processes),
+        "task_failures": sum(1 for a in r.attempts if not a["success"]),
+        "robot_failures": sum(1 for e in r.events if e["kind"] == "robot_failure"),
+        "attempts": len(r.attempts), "events": int(r.events_run),
+        "wall_seconds": float(r.wall_seconds)}
+
+
+def distance_driven(r: MissionResult) -> float:
+    """Inches driven by the whole team (the world's true trajectories)."""
+    last: dict[str, tuple[float, float]] = {}
+    total = 0.0
+    for _, rid, x, y in r.trajectory:
+        if rid in last:
+            total += math.dist(last[rid], (x, y))
+        last[rid] = (x, y)
+    return total
+
+
+def reallocations(processes: Sequence[MrtaProcess]) -> int:
+    """Tasks taken from the team that held them and given to another team."""
+    held: dict[str, tuple[str, ...]] = {}
+    n = 0
+    for p in processes:
+        for t, rs in p.new_assignments().items():
+            if held.get(t) and held[t] != rs:
+                n += 1
+        held = dict(p.assignments)
+    return n
+
+
+def award_rate(processes: Sequence[MrtaProcess], robot: str, task: str,
+               started: float) -> float | None:
+    """The rate `robot` was awarded `task` with: its bid in the last process before `started`
+    that gave it the task (None when no process priced the pair)."""
+    for p in reversed(processes):
+        if p.t <= started + 1e-9 and robot in p.assignments.get(task, ()) \
+                and robot in p.robots and task in p.tasks:
+            return p.rate(robot, task)
+    return None
+
+
+def attempt_rows(r: MissionResult) -> list[dict[str, Any]]:
+    """One row per attempt: what the robot knew at the award and what happened."""
+    out = []
+    for a in r.attempts:
+        ev = a["evidence"]
+        rate = ev.get("rate")
+        if rate is None:
+            rate = award_rate(r.processes, str(a["robot"]), str(a["task"]),
+                              float(a["started"]))
+        task = r.mission.task(str(a["task"]))
+        d = ev.get("d")
+        out.append({
+            "robot": str(a["robot"]), "task": task.id,
+            "skills_needed": json.dumps(list(task.skills)),
+            "started": float(a["started"]), "ended": float(a["ended"]),
+            "predicted": None if rate is None else float(rate),
+            "p_success": None if ev.get("p_success") is None else float(ev["p_success"]),
+            "a": int(ev.get("a", 0)), "b": str(ev.get("b", "ST")),
+            "d": None if d is None else float(d), "e": float(ev["e"]),
+            "skills": json.dumps(ev.get("skills", {}), sort_keys=True),
+            "conditions": json.dumps(ev.get("conditions", {}), sort_keys=True),
+            "outcome": bool(a["success"]),
+            "cause": None if a["success"] else _cause(a)})
+    return out
+
+
+def _cause(attempt: Mapping[str, Any]) -> str | None:
+    """Why an attempt failed, as far as the record says."""
+    for key in ("cause", "failure", "reason"):
+        v = attempt.get(key) or attempt["evidence"].get(key)
+        if v:
+            return str(v)
+    return None
