@@ -12,7 +12,14 @@ import re
 from enum import StrEnum
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    field_validator,
+    model_validator,
+)
 
 Point = tuple[float, float]
 
@@ -263,14 +270,142 @@ class NetworkSpec(Frozen):
     duplicate: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
 
 
-class WorldSpec(Frozen):
-    """Simulated-world parameters that are not per robot."""
+WorldModel = Literal["nominal", "uncertain", "truth"]
 
+
+def skill_value(values: dict[str, float], skill: str, default: float) -> float:
+    """`values[skill]`, else `values["*"]`, else `default`.
+
+    >>> skill_value({"*": 0.1, "driving": 0.2}, "camera", 0.5)
+    0.1
+    """
+    return values.get(skill, values.get("*", default))
+
+
+def _skill_keys(v: dict[str, float]) -> dict[str, float]:
+    for key in v:
+        if key != "*" and re.fullmatch(_SKILL, key) is None:
+            raise ValueError(f"{key!r} is neither a skill name nor '*'")
+    return v
+
+
+Probability = Annotated[float, Field(ge=0.0, le=1.0)]
+Rate = Annotated[float, Field(ge=0.0)]
+#: A probability per skill name; the key ``*`` holds the value of every skill not named.
+SkillValues = Annotated[dict[str, Probability], AfterValidator(_skill_keys)]
+SkillRates = Annotated[dict[str, Rate], AfterValidator(_skill_keys)]
+
+
+class StallRate(Frozen):
+    """The hazard per inch driven that the drive stalls for good, by driving condition."""
+
+    good: Rate = 0.0002
+    bad: Rate = 0.005
+
+
+class DetectionRate(Frozen):
+    """The rate per second of looking at which the camera spots a target that is there:
+    P(detect within t) = 1 - exp(-rate * t), by camera condition."""
+
+    good: Rate = 1.0
+    bad: Rate = 0.2
+
+
+class UseFailure(Frozen):
+    """P(one use of a skill fails), per skill, in each condition (uncertain world)."""
+
+    good: SkillValues = Field(default_factory=lambda: {"*": 0.02})
+    bad: SkillValues = Field(default_factory=lambda: {"*": 0.3})
+
+
+class ConditionSpec(Frozen):
+    """The hidden skill conditions of the uncertain world: drawn once per mission per robot
+    and skill (Bad with probability `p_bad`), each use then failing as `use_failure` says."""
+
+    p_bad: SkillValues = Field(default_factory=lambda: {"*": 0.1, "driving": 0.2})
+    use_failure: UseFailure = UseFailure()
+
+
+class BatterySpec(Frozen):
+    """How the uncertain world drains batteries and browns robots out (volts, seconds).
+
+    Besides each robot's `battery_drain` per inch driven: `work_drain` volts per second of
+    work (looking with the camera, carrying with the arm) and `use_drain` volts per use of a
+    skill. Below `brownout_voltage` a robot browns out (fails) at a rate per second that grows
+    linearly from 0 to `brownout_rate` at `min_voltage`; at `min_voltage` it fails.
+    """
+
+    work_drain: Rate = 0.002
+    use_drain: SkillRates = Field(
+        default_factory=lambda: {"*": 0.0, "arm": 0.01, "camera": 0.002})
+    brownout_voltage: Annotated[float, Field(gt=0.0)] = 2.5
+    brownout_rate: Rate = 0.05
+    min_voltage: Annotated[float, Field(gt=0.0)] = 2.0
+
+    @model_validator(mode="after")
+    def _levels(self) -> BatterySpec:
+        if self.brownout_voltage < self.min_voltage:
+            raise ValueError("brownout_voltage must not be below min_voltage")
+        return self
+
+
+class FaultRates(Frozen):
+    """Faults that arrive at random (Poisson processes, per second of mission time)."""
+
+    robot_failure: Rate = 1e-4          # per robot
+    skill_degradation: Rate = 2e-4      # per robot and skill: the condition becomes Bad
+    obstacle: Rate = 0.0                # per mission: a box at a random free place
+    obstacle_size: tuple[Annotated[float, Field(gt=0.0)],
+                         Annotated[float, Field(gt=0.0)]] = (3.0, 3.0)
+
+
+class EstimatorSpec(Frozen):
+    """How robots estimate their own skill conditions from what they observe.
+
+    `enabled` None: on in the uncertain world, off otherwise (the nominal world's self-test
+    reports conditions). `target_prior` is the P(target present) a robot assumes when a look
+    finds nothing; `report_step` the change of an estimate worth filing in the KB.
+    """
+
+    enabled: bool | None = None
+    target_prior: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5
+    report_step: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.01
+
+
+class WorldSpec(Frozen):
+    """Simulated-world parameters that are not per robot (docs/world.md).
+
+    `model` says how outcomes arise: ``nominal`` (the thesis's nearly deterministic world, the
+    default), ``uncertain`` (hidden conditions, per-use failures, stalls, battery brown-outs,
+    looking that takes time, random faults; the fields below) or ``truth`` (each attempt's
+    outcome drawn from the table set `truth_cpts` used as the generative model).
+    """
+
+    model: WorldModel = "nominal"
     detect_probability: Annotated[float, Field(ge=0.0, le=1.0)] = 1.0
     detect_time: Annotated[float, Field(ge=0.0)] = 3.0
     tick: Annotated[float, Field(gt=0.0)] = 0.25
     bid_timeout: Annotated[float, Field(gt=0.0)] = 1.0
     time_limit: Annotated[float, Field(gt=0.0)] = 3600.0
+    conditions: ConditionSpec = ConditionSpec()
+    stall: StallRate = StallRate()
+    detection_rate: DetectionRate = DetectionRate()
+    battery: BatterySpec = BatterySpec()
+    fault_rates: FaultRates = FaultRates()
+    estimator: EstimatorSpec = EstimatorSpec()
+    truth_cpts: str | None = None
+
+    @model_validator(mode="after")
+    def _truth(self) -> WorldSpec:
+        if self.model == "truth" and not self.truth_cpts:
+            raise ValueError("world model 'truth' needs truth_cpts (a table set name or file)")
+        return self
+
+    @property
+    def estimating(self) -> bool:
+        """Whether robots estimate their conditions from observations."""
+        return self.model == "uncertain" if self.estimator.enabled is None \
+            else self.estimator.enabled
 
 
 SystemKind = Literal["centralized", "decentralized", "distributed"]

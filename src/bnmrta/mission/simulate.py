@@ -20,8 +20,6 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from bnmrta.agents.framework import RobotNode
 from bnmrta.agents.settings import Settings
 from bnmrta.core.domain import Mission
@@ -55,7 +53,7 @@ def run_mission(mission: Mission, seed: int | None = None, *,
     wall0 = time.perf_counter()
     seed = mission.seed if seed is None else seed
     runtime = SimRuntime(mission.network, seed=seed)
-    world = World(mission, runtime, np.random.default_rng(seed))
+    world = World(mission, runtime, seed)
     cfg = Settings.from_mission(mission, tables or mission_tables(mission), **(settings or {}))
     monitor = Monitor(mission, runtime, on_event)
     with _kb_folder(kb_dir) as (base, kept):

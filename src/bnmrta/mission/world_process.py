@@ -19,8 +19,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from bnmrta.core.domain import Mission
 from bnmrta.io.files import write_atomic
 from bnmrta.mission.monitor import EventSink, Monitor
@@ -152,7 +150,7 @@ class WorldProcess:
             self._start_timer.cancel()
         self.rt.set_clock(time.time() + START_LEAD)
         clock = MissionClock(self.rt)
-        self.world = World(self.mission, clock, np.random.default_rng(self.seed))
+        self.world = World(self.mission, clock, self.seed)
         self.server = HardwareServer(self.rt, self.world)
         self.monitor = Monitor(self.mission, clock, self.on_event)
         for ev in self.extra_events:

@@ -71,7 +71,7 @@ class RemoteHardware:
         self._state: dict[str, Any] = {
             "pose": [float(robot.position[0]), float(robot.position[1])],
             "battery": robot.battery, "alive": not robot.failed, "carrying": None,
-            "conditions": {}, "scan": [],
+            "conditions": {}, "diagnostics": {}, "scan": [],
         }
         self.states_received = 0
         rt.subscribe(self.endpoint, STATE, self._on_state)
@@ -108,6 +108,10 @@ class RemoteHardware:
     def skill_condition(self, skill: str) -> float | None:
         c = self._state["conditions"].get(skill)
         return None if c is None else float(c)
+
+    def diagnostics(self) -> dict[str, Any]:
+        """The body's device counters as last reported (`World.diagnostics`)."""
+        return dict(self._state.get("diagnostics", {}))
 
     def carrying(self) -> str | None:
         c = self._state["carrying"]
@@ -179,7 +183,8 @@ class HardwareServer:
             "battery": r.battery,
             "alive": r.alive,
             "carrying": m.carrying if m is not None else None,
-            "conditions": {s: self.world.condition_of(rid, s) for s in r.spec.skills},
+            "conditions": {s: self.world.self_test(rid, s) for s in r.spec.skills},
+            "diagnostics": self.world.diagnostics(rid),
             "scan": self._scans.get(rid, []),
         }
 

@@ -8,9 +8,16 @@ the `known: false` ones robots have to sense, and those that appear later), and 
 
 Time is the runtime's: motion advances in ticks of `mission.world.tick` seconds scheduled with
 `call_later`, so a discrete-event runtime runs it as fast as the CPU allows and a wall-clock one
-in real time. Every random draw (detection, degraded skills) comes from one seeded generator in
-event order, so a run is a function of the mission and its seed. Callbacks are never called from
-inside the call that was given them: they are always scheduled (at delay 0 when immediate).
+in real time. Callbacks are never called from inside the call that was given them: they are
+always scheduled (at delay 0 when immediate).
+
+How outcomes arise is `mission.world.model` (docs/world.md). The nominal world (the thesis's)
+draws its few random numbers (detection, degraded skills) from one seeded generator in event
+order. The uncertain world adds hidden skill conditions, per-use failures, stalls, looking that
+takes time, battery brown-outs and random faults (`bnmrta.world.uncertainty`,
+`bnmrta.world.faults`), every mechanism on its own stream derived from the seed
+(`bnmrta.world.streams`), so two policies run on one mission see the same world. Either way a
+run is a function of the mission and its seed.
 """
 
 from __future__ import annotations
@@ -28,6 +35,8 @@ from bnmrta.runtime.base import Clock, TimerHandle
 from bnmrta.world import faults as _faults
 from bnmrta.world.geometry import contains, segment_hits_box, sensed_part
 from bnmrta.world.grid import Grid, PlanningError, mission_grid
+from bnmrta.world.streams import Streams
+from bnmrta.world.uncertainty import Uncertainty
 
 #: Table 6.9: P(K=Good | J) of a failed robot's driving (REPRODUCING.md, section 1).
 FAILED_CONDITION = 0.001
@@ -56,6 +65,7 @@ class WorldEvent:
     Kinds: robot_failure, skill_degradation, obstacle_appeared, obstacle_sensed, blocked,
     skill_malfunction, target_found, target_not_found, target_picked, target_moved,
     target_dropped, refused (a call the robot cannot do: failed, lacks the skill, not at src).
+    A robot_failure's `reason` says why: fault (scripted), random, battery, brownout, stall.
     """
 
     t: float
@@ -109,6 +119,9 @@ class _Detection:
     on_done: Done
     timer: TimerHandle | None = None
     active: bool = True
+    started: float = 0.0
+    spotted_after: float | None = None   # uncertain world: seconds until a target is seen
+    malfunction: bool = False
 
 
 @dataclass
@@ -123,6 +136,9 @@ class RobotState:
     odometer: float = 0.0
     motion: _Motion | None = None
     detections: list[_Detection] = field(default_factory=list)
+    uses: dict[str, int] = field(default_factory=dict)     # per skill
+    faults: dict[str, int] = field(default_factory=dict)   # failed uses per skill
+    brownout: TimerHandle | None = None
 
 
 def _advance(p: Point, waypoints: Sequence[Point], budget: float
@@ -145,19 +161,27 @@ def _advance(p: Point, waypoints: Sequence[Point], budget: float
 class World:
     """The true state of a simulated mission.
 
-    `runtime` needs only `now()` and `call_later()`; `rng` defaults to one seeded with
-    `mission.seed`. `reach` (inches) is how close a robot must be to a point to see or grab the
-    target there, and how close a target must be to the point looked at.
+    `runtime` needs only `now()` and `call_later()`. `rng` is the run's seed (`mission.seed`
+    when None) or, for the nominal world only, a generator of its own; the uncertain world's
+    streams come from the seed (`seed`, else the integer `rng`, else `mission.seed`).
+    `reach` (inches) is how close a robot must be to a point to see or grab the target there,
+    and how close a target must be to the point looked at.
     """
 
     def __init__(self, mission: Mission, runtime: Clock,
-                 rng: np.random.Generator | int | None = None, *, reach: float = 3.0) -> None:
+                 rng: np.random.Generator | int | None = None, *, reach: float = 3.0,
+                 seed: int | None = None) -> None:
         self.mission = mission
         self.clock = runtime
         self.rng = (rng if isinstance(rng, np.random.Generator)
                     else np.random.default_rng(mission.seed if rng is None else rng))
         self.reach = reach
         self.spec = mission.world
+        if seed is None:
+            seed = rng if isinstance(rng, int) else mission.seed
+        self.streams = Streams(seed)
+        self.uncertain = (Uncertainty(mission, self.streams)
+                          if self.spec.model == "uncertain" else None)
         self.trajectory: list[TrajectoryPoint] = []
         self.events: list[WorldEvent] = []
         self.robots: dict[str, RobotState] = {
@@ -178,6 +202,10 @@ class World:
         for rid, r in self.robots.items():
             self._log_pose(rid, r.position)
         _faults.schedule(self, mission)
+        if self.uncertain is not None:
+            _faults.schedule_random(self, mission)
+            for rid in self.robots:
+                self._voltage_changed(rid)
 
     # ------------------------------------------------------------------ queries
     def now(self) -> float:
@@ -200,21 +228,47 @@ class World:
     def condition_of(self, robot_id: str, skill: str) -> float | None:
         """The true P(K=Good) of a skill, or None while it is nominal (the table's prior holds).
 
-        A failed robot's driving is Table 6.9's 0.001; a skill_degradation fault sets its own
-        value; a condition the mission file gave (`skill_condition`) is reported as such.
+        A failed robot's driving is Table 6.9's 0.001. In the nominal world a skill_degradation
+        fault sets its own value and a condition the mission file gave (`skill_condition`) is
+        reported as such; in the uncertain world the hidden condition is 1.0 (Good) or 0.0 (Bad).
         """
         r = self.robots[robot_id]
         if skill == DRIVING and not r.alive:
             return FAILED_CONDITION
+        if self.uncertain is not None:
+            return 1.0 if self.uncertain.is_good(robot_id, skill) else 0.0
         if skill in r.degraded:
             return r.degraded[skill]
         return r.spec.skill_condition.get(skill)
+
+    def self_test(self, robot_id: str, skill: str) -> float | None:
+        """What the robot's self-test of a skill reports (`Hardware.skill_condition`).
+
+        The nominal world's self-test reports the true condition (`condition_of`), as the
+        thesis's robots did; the uncertain world's robots have none and must estimate their
+        conditions from what they observe (docs/world.md), so it reports nothing, except a
+        failed robot's driving (it knows it cannot move).
+        """
+        if self.uncertain is None:
+            return self.condition_of(robot_id, skill)
+        if skill == DRIVING and not self.robots[robot_id].alive:
+            return FAILED_CONDITION
+        return None
+
+    def diagnostics(self, robot_id: str) -> dict[str, Any]:
+        """The robot's own counters: uses and failed uses per skill, inches driven. A failed
+        use is one the device reported (a motor, camera, servo or sensor error)."""
+        r = self.robots[robot_id]
+        return {"uses": dict(r.uses), "faults": dict(r.faults), "odometer": r.odometer}
 
     def robot_view(self, robot_id: str) -> Robot:
         """The robot as the task networks should see it now: pose, battery, failure, conditions."""
         r = self.robots[robot_id]
         cond = dict(r.spec.skill_condition)
         cond.update(r.degraded)
+        if self.uncertain is not None:
+            cond = {s: c for s in r.spec.skills
+                    if (c := self.condition_of(robot_id, s)) is not None}
         return r.spec.model_copy(update={
             "position": r.position, "battery": max(r.battery, 1e-6),
             "failed": not r.alive, "skill_condition": cond})
@@ -248,14 +302,25 @@ class World:
         if not r.alive:
             return
         r.alive = False
+        if r.brownout is not None:
+            r.brownout.cancel()
+            r.brownout = None
         self._log("robot_failure", robot_id, reason=reason, x=r.position[0], y=r.position[1])
         if r.motion is not None:
             self._finish(robot_id, r.motion, False)
         for d in list(r.detections):
             self._end_detection(robot_id, d, False)
 
-    def degrade_skill(self, robot_id: str, skill: str, condition: float) -> None:
-        """From now on the skill works on each use with probability `condition`."""
+    def degrade_skill(self, robot_id: str, skill: str, condition: float,
+                      source: str = "fault") -> None:
+        """Nominal world: from now on the skill works on each use with probability `condition`.
+        Uncertain world: the skill's hidden condition is Good afterwards with probability
+        `condition` (0: Bad), its uses failing as that condition does."""
+        if self.uncertain is not None:
+            good = self.uncertain.degrade(robot_id, skill, condition)
+            self._log("skill_degradation", robot_id, skill=skill, condition=condition,
+                      state="good" if good else "bad", source=source)
+            return
         self.robots[robot_id].degraded[skill] = condition
         self._log("skill_degradation", robot_id, skill=skill, condition=condition)
 
@@ -295,7 +360,7 @@ class World:
             self._finish(robot_id, m, False, refused="no driving skill")
         elif not self._works(robot_id, DRIVING):
             self._finish(robot_id, m, False)
-        else:
+        elif m.active:
             self._plan_step(robot_id, m)
 
     def _steps(self, start: Point, waypoints: Sequence[Point]) -> list[Point]:
@@ -331,7 +396,14 @@ class World:
         so it stops on a waypoint (a free lattice point of a planned path), not inside a cell
         the planner has blocked."""
         r = self.robots[robot_id]
-        pts, rest, length = _advance(r.position, m.waypoints, r.spec.speed * self.spec.tick)
+        budget = r.spec.speed * self.spec.tick
+        if self.uncertain is not None and m.waypoints:   # end the step where it would stall
+            to_stall = self.uncertain.inches_to_stall(robot_id)
+            if to_stall <= 1e-9:
+                self.fail_robot(robot_id, reason="stall")
+                return
+            budget = min(budget, to_stall)
+        pts, rest, length = _advance(r.position, m.waypoints, budget)
         if length <= 1e-12:
             self._finish(robot_id, m, True)
             return
@@ -367,9 +439,15 @@ class World:
                           y=r.position[1])
                 self._finish(robot_id, m, False)
                 return
-        self._moved(robot_id, m.step[-1], m.step_len)
+        self._moved(robot_id, m.step[-1], m.step_len, carrying=m.carrying is not None)
         m.waypoints = m.rest
-        if r.battery < MIN_VOLTAGE:
+        if self.uncertain is not None:
+            if self.uncertain.drove(robot_id, m.step_len):
+                self.fail_robot(robot_id, reason="stall")
+                return
+            if not self._voltage_changed(robot_id):
+                return
+        elif r.battery < MIN_VOLTAGE:
             self.fail_robot(robot_id, reason="battery")
             return
         if m.blocked_by is not None:
@@ -384,11 +462,13 @@ class World:
             return
         self._plan_step(robot_id, m)
 
-    def _moved(self, robot_id: str, p: Point, length: float) -> None:
+    def _moved(self, robot_id: str, p: Point, length: float, carrying: bool = False) -> None:
         r = self.robots[robot_id]
         r.position = p
         r.odometer += length
         r.battery -= r.spec.battery_drain * length
+        if carrying and self.uncertain is not None:     # the arm works while it carries
+            r.battery -= self.spec.battery.work_drain * length / r.spec.speed
         self._log_pose(robot_id, p)
 
     def _settle(self, robot_id: str, m: _Motion) -> None:
@@ -399,7 +479,16 @@ class World:
             return
         pts, _, length = _advance(r.position, m.step[1:],
                                   min(elapsed * r.spec.speed, m.step_len))
-        self._moved(robot_id, pts[-1], length)
+        self._moved(robot_id, pts[-1], length, carrying=m.carrying is not None)
+        if self.uncertain is not None:     # what the part step cost shows at once, not inside
+            stalled = self.uncertain.drove(robot_id, length)
+            self.clock.call_later(0.0, lambda: self._after_part_step(robot_id, stalled))
+
+    def _after_part_step(self, robot_id: str, stalled: bool) -> None:
+        if stalled:
+            self.fail_robot(robot_id, reason="stall")
+        else:
+            self._voltage_changed(robot_id)
 
     def _replan(self, robot_id: str, m: _Motion) -> bool:
         """Carrying on the robot's own map: scan, and re-route when the map has changed."""
@@ -474,17 +563,32 @@ class World:
             self._map_version[robot_id] = self._map_version.get(robot_id, 0) + 1
 
     def detect(self, robot_id: str, point: Point, on_done: Done) -> None:
-        """`Hardware.detect_target`: the answer comes `detect_time` seconds later."""
+        """`Hardware.detect_target`: the robot looks for `detect_time` seconds.
+
+        Nominal world: the answer comes `detect_time` seconds later. Uncertain world: the look
+        is one use of the camera (a failed use ends it at once, no picture); a present target
+        within reach is spotted after the look time drawn for the camera's condition, and the
+        answer comes then, or after `detect_time` when nothing was spotted."""
         r = self.robots[robot_id]
-        d = _Detection(point=(float(point[0]), float(point[1])), on_done=on_done)
+        d = _Detection(point=(float(point[0]), float(point[1])), on_done=on_done,
+                       started=self.clock.now())
         if not r.alive or CAMERA not in r.spec.skills:
             self._log("refused", robot_id, call="detect_target",
                       reason="robot failed" if not r.alive else "no camera skill")
             self._later(on_done, False)
             return
         r.detections.append(d)
-        d.timer = self.clock.call_later(self.spec.detect_time,
-                                        lambda: self._end_detection(robot_id, d, None))
+        delay = self.spec.detect_time
+        if self.uncertain is not None:
+            d.spotted_after = self.uncertain.look_time(robot_id)
+            d.malfunction = not self._works(robot_id, CAMERA)
+            visible = (self.target_near(d.point) is not None
+                       and math.dist(r.position, d.point) <= self.reach + 1e-9)
+            if d.malfunction:
+                delay = 0.0
+            elif visible and d.spotted_after <= delay:
+                delay = d.spotted_after
+        d.timer = self.clock.call_later(delay, lambda: self._end_detection(robot_id, d, None))
 
     def _end_detection(self, robot_id: str, d: _Detection, forced: bool | None) -> None:
         if not d.active:
@@ -492,6 +596,10 @@ class World:
         d.active = False
         r = self.robots[robot_id]
         r.detections.remove(d)
+        looked = self.clock.now() - d.started
+        if self.uncertain is not None and looked > 0.0:     # looking is work
+            r.battery -= self.spec.battery.work_drain * looked
+            self._check_voltage_soon(robot_id)
         if forced is not None:
             if d.timer is not None:
                 d.timer.cancel()
@@ -499,19 +607,27 @@ class World:
             return
         target = self.target_near(d.point)
         found, why = False, "absent"
-        if math.dist(r.position, d.point) > self.reach + 1e-9:
+        if self.uncertain is not None and d.malfunction:
+            why = "camera malfunction"
+        elif math.dist(r.position, d.point) > self.reach + 1e-9:
             why = "out of reach"
         elif target is not None:
-            if not self._works(robot_id, CAMERA):
+            if self.uncertain is not None:
+                spotted = d.spotted_after is not None and d.spotted_after <= looked + 1e-9
+                found, why = spotted, "found" if spotted else "missed"
+            elif not self._works(robot_id, CAMERA):
                 why = "camera malfunction"
             elif self.rng.random() < self.spec.detect_probability:
                 found = True
             else:
                 why = "missed"
+        extra = {"looked": looked} if self.uncertain is not None else {}
         if found and target is not None:
-            self._log("target_found", robot_id, target=target.id, x=d.point[0], y=d.point[1])
+            self._log("target_found", robot_id, target=target.id, x=d.point[0], y=d.point[1],
+                      **extra)
         else:
-            self._log("target_not_found", robot_id, x=d.point[0], y=d.point[1], reason=why)
+            self._log("target_not_found", robot_id, x=d.point[0], y=d.point[1], reason=why,
+                      **extra)
         self._later(d.on_done, found)
 
     # ------------------------------------------------------------------ the arm
@@ -549,12 +665,55 @@ class World:
 
     # ------------------------------------------------------------------ helpers
     def _works(self, robot_id: str, skill: str) -> bool:
-        """A degraded skill works on each use with probability equal to its condition."""
-        c = self.robots[robot_id].degraded.get(skill)
-        if c is None or self.rng.random() < c:
+        """One use of a skill: whether it works. Nominal world: a degraded skill works with
+        probability equal to its condition, others always. Uncertain world: it fails with the
+        probability of its hidden condition, and takes its volts."""
+        r = self.robots[robot_id]
+        r.uses[skill] = r.uses.get(skill, 0) + 1
+        if self.uncertain is not None:
+            ok = self.uncertain.use(robot_id, skill)
+            drain = self.uncertain.use_drain(skill)
+            if drain > 0.0:
+                r.battery -= drain
+                self._check_voltage_soon(robot_id)
+        else:
+            c = r.degraded.get(skill)
+            ok = c is None or self.rng.random() < c
+        if ok:
             return True
+        r.faults[skill] = r.faults.get(skill, 0) + 1
         self._log("skill_malfunction", robot_id, skill=skill)
         return False
+
+    def _check_voltage_soon(self, robot_id: str) -> None:
+        """`_voltage_changed` at once but not inside the call under way (a use, a look)."""
+        def check() -> None:
+            self._voltage_changed(robot_id)
+        self.clock.call_later(0.0, check)
+
+    def _voltage_changed(self, robot_id: str) -> bool:
+        """Uncertain world, after the robot's battery changed: at the minimum voltage it fails;
+        below the brown-out level its brown-out clock runs at the new rate. True while alive."""
+        r = self.robots[robot_id]
+        if self.uncertain is None or not r.alive:
+            return r.alive
+        if r.brownout is not None:
+            r.brownout.cancel()
+            r.brownout = None
+        if r.battery <= self.spec.battery.min_voltage:
+            self.fail_robot(robot_id, reason="battery")
+            return False
+        delay = self.uncertain.voltage_changed(robot_id, r.battery, self.clock.now())
+        if delay <= 0.0:
+            self.fail_robot(robot_id, reason="brownout")
+            return False
+        if math.isfinite(delay):
+            r.brownout = self.clock.call_later(delay, lambda: self._brownout(robot_id))
+        return True
+
+    def _brownout(self, robot_id: str) -> None:
+        self.robots[robot_id].brownout = None
+        self.fail_robot(robot_id, reason="brownout")
 
     def _later(self, on_done: Done, value: bool) -> None:
         self.clock.call_later(0.0, lambda: on_done(value))
@@ -602,8 +761,13 @@ class SimHardware:
         self.world.move_target(self.robot_id, src, dst, on_done, waypoints)
 
     def skill_condition(self, skill: str) -> float | None:
-        """The robot's self-test of a skill (`World.condition_of`): None while nominal."""
-        return self.world.condition_of(self.robot_id, skill)
+        """The robot's self-test of a skill (`World.self_test`): None while nominal, and in the
+        uncertain world, where robots have no self-test."""
+        return self.world.self_test(self.robot_id, skill)
+
+    def diagnostics(self) -> dict[str, Any]:
+        """The robot's device counters (`World.diagnostics`): uses, failed uses, odometer."""
+        return self.world.diagnostics(self.robot_id)
 
     def carrying(self) -> str | None:
         m = self.world.robots[self.robot_id].motion
