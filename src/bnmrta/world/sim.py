@@ -66,6 +66,8 @@ class WorldEvent:
     skill_malfunction, target_found, target_not_found, target_picked, target_moved,
     target_dropped, refused (a call the robot cannot do: failed, lacks the skill, not at src).
     A robot_failure's `reason` says why: fault (scripted), random, battery, brownout, stall.
+    The uncertain world also logs each robot's hidden_conditions at the start (the truth a
+    report compares the robots' estimates with) and numbers a skill_malfunction's `use`.
     """
 
     t: float
@@ -203,6 +205,10 @@ class World:
             self._log_pose(rid, r.position)
         _faults.schedule(self, mission)
         if self.uncertain is not None:
+            for rid, r in self.robots.items():
+                self._log("hidden_conditions", rid, conditions={
+                    s: "good" if self.uncertain.is_good(rid, s) else "bad"
+                    for s in r.spec.skills})
             _faults.schedule_random(self, mission)
             for rid in self.robots:
                 self._voltage_changed(rid)
@@ -682,7 +688,10 @@ class World:
         if ok:
             return True
         r.faults[skill] = r.faults.get(skill, 0) + 1
-        self._log("skill_malfunction", robot_id, skill=skill)
+        if self.uncertain is not None:
+            self._log("skill_malfunction", robot_id, skill=skill, use=r.uses[skill])
+        else:
+            self._log("skill_malfunction", robot_id, skill=skill)
         return False
 
     def _check_voltage_soon(self, robot_id: str) -> None:
