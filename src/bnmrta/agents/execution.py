@@ -10,10 +10,14 @@ from __future__ import annotations
 
 from typing import Any
 
+from bnmrta.agents.estimation import ConditionEstimate, prior_conditions, skill_models
 from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.core.domain import Box, Point
 from bnmrta.runtime.base import Message
 from bnmrta.world.hardware import Hardware
+
+#: The KB meta key of a robot's condition estimate (kept so a backup agent carries on).
+ESTIMATE_KEY = "condition/estimate"
 
 
 def _hw(agent: Agent) -> Hardware:
@@ -111,12 +115,16 @@ class CameraAgent(Agent):
         hw = _hw(self)
         point = _points([msg.content["point"]])[0]
         task = str(msg.content["task"])
+        t0 = self.now()
 
         def done(seen: bool) -> None:
             # the "photo": what the camera pipeline reported at that point
             self.kb.store_observation(self.now(), "photo", task,
                                       {"point": list(point), "target_visible": seen})
             self.local("camera/photo", {"task": task}, to="target_detection")
+            if self.settings.mission.world.estimating:   # how long it took is evidence
+                self.local("condition/look", {"seconds": self.now() - t0, "found": seen},
+                           to="condition")
         hw.detect_target(point, done)
 
 
@@ -150,7 +158,17 @@ class SensorAgent(Agent):
 
 
 class ConditionAgent(Agent):
-    """Checks the robot's driving (and other skills' self-tests) and files the result."""
+    """Judges the robot's failure and its skills' conditions and files them in the KB.
+
+    Failure is `Hardware.alive()`. Conditions come from the hardware's self-test where it has
+    one (the nominal world's reports the truth, as the thesis's robots did) and, where the world
+    gives robots none (`world.estimating`), from the robot's own observations: its device
+    counters (uses and failed uses of each skill, inches driven without a stall,
+    `Hardware.diagnostics`) and the camera's looks, through the posterior of
+    `bnmrta.agents.estimation.ConditionEstimate`. An estimate is filed as the skill's
+    P(K=Good|J), the evidence of the robot's bids, once it moved `estimator.report_step` away
+    from what the KB holds (the prior until then).
+    """
 
     name = "condition"
     agency = AgencyKind.EXECUTION
@@ -158,8 +176,77 @@ class ConditionAgent(Agent):
     crucial = True
 
     def setup(self) -> None:
+        self.estimate: ConditionEstimate | None = None
+        self._seen: dict[str, Any] = {}
+        if self.settings.mission.world.estimating:
+            self.estimate = self._estimator()
+            self.on_local("condition/look", self._look)
         self.every(self.settings.condition_period, self.check, first=0.0)
         self.on_local("drive/idle", lambda m: self.check())
+
+    def _estimator(self) -> ConditionEstimate:
+        """A fresh estimate from the priors, or the one a previous instance saved in the KB."""
+        spec = self.settings.mission.world
+        robot = self.settings.mission.robot(self.robot_id)
+        skills = tuple(s for s in robot.skills if s not in robot.failed_skills)
+        est = ConditionEstimate(
+            prior_conditions(self.settings.tables, skills, robot.skill_condition),
+            skill_models(spec, skills), degradation_rate=spec.fault_rates.skill_degradation,
+            target_prior=spec.estimator.target_prior, start=self.now())
+        saved = self.kb.get_meta(ESTIMATE_KEY)
+        if saved:
+            est.restore(saved["estimate"])
+            self._seen = dict(saved["seen"])
+        return est
+
+    def _save(self) -> None:
+        assert self.estimate is not None
+        self.kb.set_meta(ESTIMATE_KEY, {"estimate": self.estimate.to_json(), "seen": self._seen})
+
+    def _look(self, msg: Message) -> None:
+        if self.estimate is None:
+            return
+        self.estimate.predict(self.now())
+        self.estimate.look(float(msg.content["seconds"]), bool(msg.content["found"]))
+        self._save()
+        self.check()
+
+    def _observe(self, hw: Hardware) -> None:
+        """Feed the device counters that moved since the last check to the estimate."""
+        est = self.estimate
+        assert est is not None
+        est.predict(self.now())
+        probe = getattr(hw, "diagnostics", None)
+        diag: dict[str, Any] = probe() if callable(probe) else {}
+        uses, faults = diag.get("uses", {}), diag.get("faults", {})
+        seen_uses, seen_faults = self._seen.get("uses", {}), self._seen.get("faults", {})
+        moved = False
+        for s in est.logit:
+            du = int(uses.get(s, 0)) - int(seen_uses.get(s, 0))
+            df = int(faults.get(s, 0)) - int(seen_faults.get(s, 0))
+            if du > 0 or df > 0:
+                est.uses(s, worked=max(du - df, 0), failed=max(df, 0))
+                moved = True
+        odometer = float(diag.get("odometer", 0.0))
+        driven = odometer - float(self._seen.get("odometer", 0.0))
+        if driven > 0.0:
+            est.driven(driven)
+            moved = True
+        if moved:
+            self._seen = {"uses": dict(uses), "faults": dict(faults), "odometer": odometer}
+            self._save()
+
+    def _estimated(self, conditions: dict[str, float]) -> dict[str, float]:
+        """The estimates that moved `report_step` away from what the KB holds."""
+        est = self.estimate
+        assert est is not None
+        step = self.settings.mission.world.estimator.report_step
+        out = {}
+        for s in est.logit:
+            p = est.p_good(s)
+            if abs(p - conditions.get(s, est.priors[s])) >= step:
+                out[s] = p
+        return out
 
     def check(self) -> None:
         hw = _hw(self)
@@ -167,6 +254,9 @@ class ConditionAgent(Agent):
         failed = not hw.alive()
         probe = getattr(hw, "skill_condition", None)
         conditions = dict(rec.conditions)
+        if self.estimate is not None and not failed:
+            self._observe(hw)
+            conditions.update(self._estimated(conditions))
         if callable(probe) and not failed:
             for s in rec.spec.skills:
                 c = probe(s)
