@@ -24,6 +24,7 @@ elected (bully algorithm on the robot order) and re-elected when it falls silent
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -336,54 +337,94 @@ class AuctioneerAgent(Agent):
 
     # ------------------------------------------------------------------ selection
     def _select(self) -> None:
-        p = self.proc
-        if p is None or p["phase"] != "bidding":
+        """Selection and award: allocate the released offered tasks among the bidders."""
+        p = self._process_to_select()
+        if p is None:
             return
-        p["phase"] = "award"
-        if self.kb.get_meta("coordinator") != self.robot_id:
-            self.emit("process_aborted", process=p["pid"], reason="no longer auctioneer")
-            self._close()
-            return
-        mission = self.settings.mission
-        merged: dict[str, Any] = {}
-        for bid in p["bids"].values():
-            merged.update(bid.get("statuses", {}))
-        if fuse_statuses(self, merged):
-            # completions the auctioneer had missed: its task list may release tasks now
-            self.local("tasks/fuse", {"statuses": merged, "evaluate": True}, to="task_list")
-        offered = [t for t in p["offered"] if self.kb.task_record(t).status == "released"]
+        self._fuse_bid_statuses(p)
+        released = [t for t in p["offered"] if self.kb.task_record(t).status == "released"]
         order = self.kb.robot_ids()
-        bidders = [r for r in order if r in p["bids"]]
         missing = [r for r in order if r not in p["bids"]]
-        kept: dict[str, list[str]] = {}
         now = self.now()
-        for rid in missing:
-            rec = self.kb.robot_record(rid)
-            if rec.task and rec.task in offered and not self._silent(rid, now) \
-                    and not rec.failed:
-                holders = [h for h in self.kb.task_record(rec.task).holders or (rid,)]
-                kept[rec.task] = holders
-        offered = [t for t in offered if t not in kept]
+        kept = self._kept_by_missing(missing, released, now)
+        offered = [t for t in released if t not in kept]
         busy = {r for rs in kept.values() for r in rs}
-        bidders = [r for r in bidders if r not in busy]
-        robots = [Robot.model_validate(p["bids"][r]["robot_state"]) for r in bidders]
-        tasks = [self.settings.task(t) for t in offered]
-        rates = np.zeros((len(bidders), len(tasks)))
-        for i, rid in enumerate(bidders):
-            row = dict(zip(p["bids"][rid]["tasks"], p["bids"][rid]["rates"], strict=True))
-            for j, t in enumerate(offered):
-                rates[i, j] = float(row.get(t, 0.0))
-        if tasks and robots:
-            assignments, info = allocate(mission, robots, tasks, rates)
-        else:
-            assignments, info = {}, {"solver": "none", "optimal": True, "objective": 0.0,
-                                     "seconds": 0.0}
+        bidders = [r for r in order if r in p["bids"] and r not in busy]
+        rates = self._bid_table(p, bidders, offered)
+        assignments, info = self._allocate_bids(p, bidders, offered, rates)
         assignments.update(kept)
         p["assignments"] = assignments
         # a bid lost on the way may be why a task stayed unallocated: ask again soon
         reachable = [r for r in missing if not self._silent(r, now)]
         p["retry_missing"] = bool(reachable and any(t not in assignments for t in offered))
         p["bidders"] = bidders + sorted(busy & set(p["bids"]))
+        self._store_allocation(p, order, assignments, now)
+
+        def report() -> None:
+            self.emit("allocation", process=p["pid"], round=p["round"], reasons=p["reasons"],
+                      tasks=offered, robots=bidders, rates=rates.tolist(),
+                      assignments=assignments, missing=missing, kept=kept,
+                      announced_at=p["t"], **info)
+        self._award(p, assignments, report)
+
+    def _process_to_select(self) -> dict[str, Any] | None:
+        """The open process if its bidding is to close now (it moves to "award"), else None;
+        an auctioneer that lost its role meanwhile aborts the process."""
+        p = self.proc
+        if p is None or p["phase"] != "bidding":
+            return None
+        p["phase"] = "award"
+        if self.kb.get_meta("coordinator") != self.robot_id:
+            self.emit("process_aborted", process=p["pid"], reason="no longer auctioneer")
+            self._close()
+            return None
+        return p
+
+    def _fuse_bid_statuses(self, p: dict[str, Any]) -> None:
+        """Merge the task statuses the bidders reported into the auctioneer's knowledge."""
+        merged: dict[str, Any] = {}
+        for bid in p["bids"].values():
+            merged.update(bid.get("statuses", {}))
+        if fuse_statuses(self, merged):
+            # completions the auctioneer had missed: its task list may release tasks now
+            self.local("tasks/fuse", {"statuses": merged, "evaluate": True}, to="task_list")
+
+    def _kept_by_missing(self, missing: list[str], offered: list[str],
+                         now: float) -> dict[str, list[str]]:
+        """Offered tasks held by a robot whose bid is missing but which is not silent past the
+        liveness timeout: it may only be out of touch, so its task (with its co-holders) stays."""
+        kept: dict[str, list[str]] = {}
+        for rid in missing:
+            rec = self.kb.robot_record(rid)
+            if rec.task and rec.task in offered and not self._silent(rid, now) \
+                    and not rec.failed:
+                holders = [h for h in self.kb.task_record(rec.task).holders or (rid,)]
+                kept[rec.task] = holders
+        return kept
+
+    def _bid_table(self, p: dict[str, Any], bidders: list[str],
+                   offered: list[str]) -> np.ndarray[Any, Any]:
+        """The bidders x offered tasks rate matrix; a task a robot did not bid on is 0."""
+        rates = np.zeros((len(bidders), len(offered)))
+        for i, rid in enumerate(bidders):
+            row = dict(zip(p["bids"][rid]["tasks"], p["bids"][rid]["rates"], strict=True))
+            for j, t in enumerate(offered):
+                rates[i, j] = float(row.get(t, 0.0))
+        return rates
+
+    def _allocate_bids(self, p: dict[str, Any], bidders: list[str], offered: list[str],
+                       rates: np.ndarray[Any, Any]
+                       ) -> tuple[dict[str, list[str]], dict[str, Any]]:
+        """Rules I-VI on the bid table, from the robot states the bids carried."""
+        robots = [Robot.model_validate(p["bids"][r]["robot_state"]) for r in bidders]
+        tasks = [self.settings.task(t) for t in offered]
+        if tasks and robots:
+            return allocate(self.settings.mission, robots, tasks, rates)
+        return {}, {"solver": "none", "optimal": True, "objective": 0.0, "seconds": 0.0}
+
+    def _store_allocation(self, p: dict[str, Any], order: list[str],
+                          assignments: dict[str, list[str]], now: float) -> None:
+        """Record the allocation, each bidder's or holder's new task and the task holders."""
         with self.kb.transaction():
             self.kb.store_allocation(p["pid"], now, "; ".join(p["reasons"]), assignments)
             for rid in order:
@@ -391,16 +432,13 @@ class AuctioneerAgent(Agent):
                 if rid in p["bids"] or held is not None:
                     self.kb.update_robot(rid, task=held, set_task=True)
             self.kb.set_holders(assignments)
-        award = {"process": p["pid"], "round": p["round"], "auctioneer": self.robot_id,
-                 "assignments": assignments, "bidders": sorted(p["bids"]),
-                 "reply_to": self.endpoint}
-        p["award"] = award
 
-        def report() -> None:
-            self.emit("allocation", process=p["pid"], round=p["round"], reasons=p["reasons"],
-                      tasks=offered, robots=bidders, rates=rates.tolist(),
-                      assignments=assignments, missing=missing, kept=kept,
-                      announced_at=p["t"], **info)
+    def _award(self, p: dict[str, Any], assignments: dict[str, list[str]],
+               report: Callable[[], None]) -> None:
+        """Send the award and report the allocation, the award first when anyone awaits it."""
+        p["award"] = {"process": p["pid"], "round": p["round"], "auctioneer": self.robot_id,
+                      "assignments": assignments, "bidders": sorted(p["bids"]),
+                      "reply_to": self.endpoint}
         if self._targets("award"):
             # the award goes out first: reporting the allocation (its whole rate table) costs
             # this process and the mission monitor CPU the team's award round should not wait on

@@ -68,7 +68,8 @@ from scipy.sparse.csgraph import (
     connected_components,
 )
 
-from bnmrta.allocation import auction, greedy
+from bnmrta.allocation.auction import solve as auction_solve
+from bnmrta.allocation.greedy import solve as greedy_solve
 from bnmrta.allocation.problem import AllocationProblem
 from bnmrta.allocation.result import Allocation, exact_value, make_allocation, rank_key
 
@@ -169,21 +170,62 @@ class TeamCertificate:
     unique: bool = True
 
 
-def _potentials(problem: AllocationProblem, teams: Teams, count_tasks: list[int],
-                cands: dict[int, NDArray[np.int64]], wts: dict[int, NDArray[np.int64]],
-                keep: dict[int, NDArray[np.bool_]], pool: NDArray[np.int64],
-                node: NDArray[np.int64]) -> NDArray[np.int64]:
+@dataclass(frozen=True)
+class _Exchanges:
+    """The robots that may trade places in the count tasks of `teams`, and what each trade is
+    worth: the data of the exchange graph that `certify_teams` searches.
+
+    `pool` are the robots outside every fixed (`all:`) team, `node[r]` is robot r's index in
+    `pool` (-1 outside it; node `len(pool)` is the source), `holds[r]` whether r is in a team,
+    and `cands[t]`, `wts[t]` the pool robots eligible for task t with their Eq. 6.8 weights.
+    """
+
+    count_tasks: list[int]
+    pool: NDArray[np.int64]
+    node: NDArray[np.int64]
+    holds: NDArray[np.bool_]
+    cands: dict[int, NDArray[np.int64]]
+    wts: dict[int, NDArray[np.int64]]
+
+    @property
+    def n(self) -> int:
+        return len(self.pool)
+
+
+def _exchanges(problem: AllocationProblem, teams: Teams, count_tasks: list[int]) -> _Exchanges:
+    """Collect the candidates and integer weights of every count task of `teams`."""
+    n_r = problem.n_robots
+    in_pool = np.ones(n_r, dtype=np.bool_)
+    for t, team in teams.items():
+        if problem.fixed_team[t] is not None:
+            in_pool[list(team)] = False
+    pool = np.flatnonzero(in_pool)
+    node = np.full(n_r, -1, dtype=np.int64)
+    node[pool] = np.arange(len(pool))
+    holds = np.zeros(n_r, dtype=np.bool_)
+    cands: dict[int, NDArray[np.int64]] = {}
+    wts: dict[int, NDArray[np.int64]] = {}
+    for t in count_tasks:
+        cand = pool[problem.eligible[pool, t]]
+        cands[t] = cand
+        wts[t] = problem.q[cand, t].astype(np.int64) * (problem.lcm // problem.team_size[t])
+        holds[list(teams[t])] = True
+    return _Exchanges(count_tasks, pool, node, holds, cands, wts)
+
+
+def _potentials(problem: AllocationProblem, teams: Teams, ex: _Exchanges,
+                keep: dict[int, NDArray[np.bool_]]) -> NDArray[np.int64]:
     """u = minus the shortest distances from a source joined to every robot by length 0."""
-    n = len(pool)
+    n = ex.n
     src: list[NDArray[np.int64]] = []
     dst: list[NDArray[np.int64]] = []
     lens: list[NDArray[np.int64]] = []
-    for t in count_tasks:
-        cand, w_c = cands[t][keep[t]], wts[t][keep[t]]
+    for t in ex.count_tasks:
+        cand, w_c = ex.cands[t][keep[t]], ex.wts[t][keep[t]]
         for a in teams[t]:
             other = cand != a
-            src.append(np.full(int(other.sum()), node[a], dtype=np.int64))
-            dst.append(node[cand[other]])
+            src.append(np.full(int(other.sum()), ex.node[a], dtype=np.int64))
+            dst.append(ex.node[cand[other]])
             lens.append(problem.weight(a, t) - w_c[other])
     s = np.concatenate([*src, np.full(n, n, dtype=np.int64)])
     d = np.concatenate([*dst, np.arange(n, dtype=np.int64)])
@@ -197,7 +239,7 @@ def _potentials(problem: AllocationProblem, teams: Teams, count_tasks: list[int]
     except NegativeCycleError:
         raise RuntimeError("internal error: teams are not optimal for their task set") from None
     u = np.zeros(problem.n_robots, dtype=np.int64)
-    u[pool] = np.rint(-dist[:n]).astype(np.int64)
+    u[ex.pool] = np.rint(-dist[:n]).astype(np.int64)
     return u
 
 
@@ -215,84 +257,109 @@ def certify_teams(problem: AllocationProblem, teams: Teams) -> TeamCertificate:
     count_tasks = [t for t in sorted(teams) if problem.fixed_team[t] is None]
     if not count_tasks:
         return TeamCertificate()
-    n_r = problem.n_robots
-    in_pool = np.ones(n_r, dtype=np.bool_)
-    for t, team in teams.items():
-        if problem.fixed_team[t] is not None:
-            in_pool[list(team)] = False
-    pool = np.flatnonzero(in_pool)
-    n = len(pool)
-    node = np.full(n_r, -1, dtype=np.int64)
-    node[pool] = np.arange(n)
-    holds = np.zeros(n_r, dtype=np.bool_)
-    cands: dict[int, NDArray[np.int64]] = {}
-    wts: dict[int, NDArray[np.int64]] = {}
-    for t in count_tasks:
-        cand = pool[problem.eligible[pool, t]]
-        cands[t] = cand
-        wts[t] = problem.q[cand, t].astype(np.int64) * (problem.lcm // problem.team_size[t])
-        holds[list(teams[t])] = True
-    # Shortest paths on a sparse exchange graph first (each task's best few candidates), then
-    # the exact check on every pair; violated pairs join the graph and the paths are redone.
-    # Any potentials that pass the check are a certificate, however they were found.
+    ex = _exchanges(problem, teams, count_tasks)
+    u, v = _dual_certificate(problem, teams, ex)
+    pots = {int(r): int(u[r]) for r in ex.pool}
+    return TeamCertificate(potentials=pots, task_potentials=v,
+                           unique=_no_other_optimum(teams, ex, u, v))
+
+
+def _dual_certificate(problem: AllocationProblem, teams: Teams,
+                      ex: _Exchanges) -> tuple[NDArray[np.int64], dict[int, int]]:
+    """Robot and task potentials that satisfy every dual constraint, checked in integers.
+
+    Shortest paths on a sparse exchange graph first (each task's best few candidates), then
+    the exact check on every pair; violated pairs join the graph and the paths are redone.
+    Any potentials that pass the check are a certificate, however they were found.
+    """
+    keep = _sparse_candidates(teams, ex)
+    for _ in range(MAX_ROUNDS):
+        u = _potentials(problem, teams, ex, keep)
+        if (u[ex.pool] < 0).any() or (u[ex.pool[~ex.holds[ex.pool]]] != 0).any():
+            raise RuntimeError("internal error: team certificate failed (robot potentials)")
+        v: dict[int, int] = {}
+        violated = False
+        for t in ex.count_tasks:
+            v[t] = _task_potential(problem, t, teams[t], u)
+            violated |= _admit_violations(ex, keep, t, u, v[t])
+        if not violated:
+            return u, v
+    raise RuntimeError("internal error: team certificate did not converge")
+
+
+def _sparse_candidates(teams: Teams, ex: _Exchanges) -> dict[int, NDArray[np.bool_]]:
+    """Per task, the candidates of the first graph: the best few and the current holders."""
     keep: dict[int, NDArray[np.bool_]] = {}
-    for t in count_tasks:
-        k = keep[t] = np.zeros(len(cands[t]), dtype=np.bool_)
+    for t in ex.count_tasks:
+        k = keep[t] = np.zeros(len(ex.cands[t]), dtype=np.bool_)
         if len(k) > SPARSE_CANDIDATES:
-            k[np.argpartition(-wts[t], SPARSE_CANDIDATES)[:SPARSE_CANDIDATES]] = True
+            k[np.argpartition(-ex.wts[t], SPARSE_CANDIDATES)[:SPARSE_CANDIDATES]] = True
         else:
             k[:] = True
-        k |= np.isin(cands[t], teams[t])  # co-holders' 2-cycles make v_t consistent
-    u = np.zeros(n_r, dtype=np.int64)
-    v: dict[int, int] = {}
-    for _ in range(MAX_ROUNDS):
-        u = _potentials(problem, teams, count_tasks, cands, wts, keep, pool, node)
-        if (u[pool] < 0).any() or (u[pool[~holds[pool]]] != 0).any():
-            raise RuntimeError("internal error: team certificate failed (robot potentials)")
-        violated = False
-        for t in count_tasks:
-            vals = {problem.weight(a, t) - int(u[a]) for a in teams[t]}
-            if len(vals) != 1:
-                raise RuntimeError("internal error: team certificate failed (task potential)")
-            v[t] = vals.pop()
-            bad = u[cands[t]] + v[t] - wts[t] < 0
-            if bad.any():
-                if keep[t][bad].all():
-                    raise RuntimeError("internal error: team certificate failed (duals)")
-                keep[t] |= bad
-                violated = True
-        if not violated:
-            break
-    else:
-        raise RuntimeError("internal error: team certificate did not converge")
+        k |= np.isin(ex.cands[t], teams[t])  # co-holders' 2-cycles make v_t consistent
+    return keep
+
+
+def _task_potential(problem: AllocationProblem, t: int, team: tuple[int, ...],
+                    u: NDArray[np.int64]) -> int:
+    """v_t: the one value w[a, t] - u_a shared by every holder a of t (tight on chosen pairs)."""
+    vals = {problem.weight(a, t) - int(u[a]) for a in team}
+    if len(vals) != 1:
+        raise RuntimeError("internal error: team certificate failed (task potential)")
+    return vals.pop()
+
+
+def _admit_violations(ex: _Exchanges, keep: dict[int, NDArray[np.bool_]], t: int,
+                      u: NDArray[np.int64], v_t: int) -> bool:
+    """Add task t's pairs that break u_r + v_t >= w[r, t] to the graph; True if there were any."""
+    bad = u[ex.cands[t]] + v_t - ex.wts[t] < 0
+    if not bad.any():
+        return False
+    if keep[t][bad].all():
+        raise RuntimeError("internal error: team certificate failed (duals)")
+    keep[t] |= bad
+    return True
+
+
+def _tight_exchanges(teams: Teams, ex: _Exchanges, u: NDArray[np.int64],
+                     v: dict[int, int]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Edges holder -> outsider of zero slack: the trades that keep Eq. 6.8 unchanged."""
     ts: list[NDArray[np.int64]] = []
     td: list[NDArray[np.int64]] = []
-    for t in count_tasks:
-        slack = u[cands[t]] + v[t] - wts[t]
-        tight = cands[t][(slack == 0) & ~np.isin(cands[t], teams[t])]
+    for t in ex.count_tasks:
+        slack = u[ex.cands[t]] + v[t] - ex.wts[t]
+        tight = ex.cands[t][(slack == 0) & ~np.isin(ex.cands[t], teams[t])]
         for a in teams[t]:
-            ts.append(np.full(len(tight), node[a], dtype=np.int64))
-            td.append(node[tight])
+            ts.append(np.full(len(tight), ex.node[a], dtype=np.int64))
+            td.append(ex.node[tight])
     e_s = np.concatenate(ts) if ts else np.zeros(0, dtype=np.int64)
     e_d = np.concatenate(td) if td else np.zeros(0, dtype=np.int64)
-    pots = {int(r): int(u[r]) for r in pool}
+    return e_s, e_d
+
+
+def _no_other_optimum(teams: Teams, ex: _Exchanges, u: NDArray[np.int64],
+                      v: dict[int, int]) -> bool:
+    """True iff the tight graph has no cycle and no path from a zero-potential holder to an
+    idle robot: then no other teams reach the same Eq. 6.8."""
+    e_s, e_d = _tight_exchanges(teams, ex, u, v)
     if len(e_s) == 0:
-        return TeamCertificate(potentials=pots, task_potentials=v, unique=True)
+        return True
+    n, pool, node, holds = ex.n, ex.pool, ex.node, ex.holds
     tight_graph = sparse.csr_matrix((np.ones(len(e_s)), (e_s, e_d)), shape=(n + 1, n + 1))
     n_comp, _ = connected_components(tight_graph, directed=True, connection="strong")
-    unique = n_comp == n + 1
-    if unique:
-        starts = node[pool[holds[pool] & (u[pool] == 0)]]
-        if len(starts):
-            links = sparse.csr_matrix(
-                (np.ones(len(e_s) + len(starts)),
-                 (np.concatenate([e_s, np.full(len(starts), n)]),
-                  np.concatenate([e_d, starts]))), shape=(n + 1, n + 1))
-            reach = breadth_first_order(links, n, directed=True, return_predecessors=False)
-            idle = np.zeros(n + 1, dtype=np.bool_)
-            idle[node[pool[~holds[pool]]]] = True
-            unique = not idle[reach].any()
-    return TeamCertificate(potentials=pots, task_potentials=v, unique=unique)
+    if n_comp != n + 1:
+        return False
+    starts = node[pool[holds[pool] & (u[pool] == 0)]]
+    if not len(starts):
+        return True
+    links = sparse.csr_matrix(
+        (np.ones(len(e_s) + len(starts)),
+         (np.concatenate([e_s, np.full(len(starts), n)]),
+          np.concatenate([e_d, starts]))), shape=(n + 1, n + 1))
+    reach = breadth_first_order(links, n, directed=True, return_predecessors=False)
+    idle = np.zeros(n + 1, dtype=np.bool_)
+    idle[node[pool[~holds[pool]]]] = True
+    return not idle[reach].any()
 
 
 # --------------------------------------------------------------------------- the MILP model
@@ -747,8 +814,8 @@ def solve(problem: AllocationProblem, *, seed: int | None = None,
         teams, status = _solve(problem, deadline)
     except _TimeUp as stop:
         teams = stop.teams
-        for baseline in (greedy, auction):  # never return less than the cheap baselines
-            fallback = baseline.solve(problem).teams
+        for baseline in (greedy_solve, auction_solve):  # never less than the cheap baselines
+            fallback = baseline(problem).teams
             if rank_key(problem, fallback) > rank_key(problem, teams):
                 teams = fallback
         gap = None

@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from bnmrta.allocation import greedy
 from bnmrta.allocation._common import Clock, best_team
+from bnmrta.allocation.greedy import solve as greedy_solve
 from bnmrta.allocation.problem import AllocationProblem
 from bnmrta.allocation.result import Allocation, make_allocation
 
@@ -126,7 +126,7 @@ def solve(problem: AllocationProblem, *, seed: int | None = 0,
     rng = np.random.default_rng(seed)
     dec = _Decoder(problem)
     n_r = problem.n_robots
-    pop = [dec.genes(greedy.solve(problem).teams)]
+    pop = [dec.genes(greedy_solve(problem).teams)]
     while len(pop) < population:
         made = len(pop) <= CONSTRUCTED and not clock.expired()
         pop.append(dec.repair(dec.constructed(rng) if made else dec.random(rng)))

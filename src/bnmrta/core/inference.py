@@ -127,14 +127,34 @@ def _rates(ev: Evidence, tasks: Sequence[Task], tables: TableSet, d_idx: IntArra
     out = np.zeros((n_r, n_t))
     if n_t == 0 or n_r == 0:
         return out
-    pc = tables.c[ev.a, ev.b]                                      # (R, C)
-    col = {s: j for j, s in enumerate(ev.skills)}
+    groups = _group_tasks(tasks, tables)
+    terms = _robot_terms(ev, groups, n_r)
+    order, keys, bounds = _blocks(groups.group)
+    out[:, order] = _sorted_rates(ev, tables, terms, groups.fs, d_idx[:, order], keys, bounds)
+    return out
+
+
+@dataclass(frozen=True)
+class _TaskGroups:
+    """Tasks grouped by what their rates share: `group[t]` = (u, f), u indexing the distinct
+    (skills, G, H) combinations (`skills`, `gs`, `hs`) and f the distinct F tables (`fs`)."""
+
+    skills: list[tuple[str, ...]]
+    gs: list[FloatArray]
+    hs: list[FloatArray]
+    fs: list[FloatArray]
+    group: IntArray
+
+
+def _group_tasks(tasks: Sequence[Task], tables: TableSet) -> _TaskGroups:
+    """Number the distinct (skills, G, H) combinations and F tables, by object identity."""
     combos: dict[tuple[tuple[str, ...], int, int], int] = {}
     fids: dict[int, int] = {}
+    skills: list[tuple[str, ...]] = []
     gs: list[FloatArray] = []
     hs: list[FloatArray] = []
     fs: list[FloatArray] = []
-    group = np.empty((n_t, 2), dtype=np.int64)
+    group = np.empty((len(tasks), 2), dtype=np.int64)
     for t, task in enumerate(tasks):
         g = tables.g_for(task.id, len(task.skills))
         h = tables.h_for(task.id)
@@ -142,51 +162,83 @@ def _rates(ev: Evidence, tasks: Sequence[Task], tables: TableSet, d_idx: IntArra
         key = (task.skills, id(g), id(h))
         if key not in combos:
             combos[key] = len(combos)
+            skills.append(task.skills)
             gs.append(g)
             hs.append(h)
         if id(f) not in fids:
             fids[id(f)] = len(fids)
             fs.append(f)
         group[t] = combos[key], fids[id(f)]
-    a_yes = np.empty((len(combos), 2, n_r))                         # [u, F, r]
-    a_all = np.empty((len(combos), 2, 2, n_r))                      # [u, C, F, r]
-    for (skills, _, _), u in combos.items():
-        gbar = _gbar(ev.p_good[:, [col[s] for s in skills]], gs[u])  # (R, C, G)
-        h = hs[u]
+    return _TaskGroups(skills, gs, hs, fs, group)
+
+
+def _robot_terms(ev: Evidence, groups: _TaskGroups,
+                 n_r: int) -> tuple[FloatArray, FloatArray]:
+    """Per combination u and robot r, gbar folded with H: the F-weighted sums' coefficients.
+
+    a_yes[u, F, r] = sum_G gbar(C=Y, G) P(H=Y|C=Y,F,G) and
+    a_all[u, C, F, r] = sum_G gbar(C, G) sum_H P(H|C,F,G).
+    """
+    col = {s: j for j, s in enumerate(ev.skills)}
+    n_u = len(groups.skills)
+    a_yes = np.empty((n_u, 2, n_r))                                 # [u, F, r]
+    a_all = np.empty((n_u, 2, 2, n_r))                              # [u, C, F, r]
+    for u, skills in enumerate(groups.skills):
+        gbar = _gbar(ev.p_good[:, [col[s] for s in skills]], groups.gs[u])  # (R, C, G)
+        h = groups.hs[u]
         a_yes[u] = _dot(gbar[:, 0, :], h[0, :, :, 0]).T
         hsum = h.sum(axis=-1)                                       # (C, F, G)
         a_all[u, 0] = _dot(gbar[:, 0, :], hsum[0]).T
         a_all[u, 1] = _dot(gbar[:, 1, :], hsum[1]).T
-    n_e = tables.n_battery_bins
-    d_const = bool(np.all(tables.d == tables.d[0, 0]))
+    return a_yes, a_all
+
+
+def _blocks(group: IntArray) -> tuple[IntArray, IntArray, IntArray]:
+    """The task order that makes equal groups contiguous, the groups in that order, and the
+    block boundaries (block i is columns bounds[i]:bounds[i + 1] of the sorted tasks)."""
     order = np.lexsort((group[:, 1], group[:, 0]))
     keys = group[order]
     cuts = np.flatnonzero(np.any(np.diff(keys, axis=0) != 0, axis=1)) + 1
-    bounds = np.concatenate(([0], cuts, [n_t]))
-    d_sorted = d_idx[:, order]
-    out_sorted = np.empty((n_r, n_t))
+    bounds = np.concatenate(([0], cuts, [len(group)]))
+    return order, keys, bounds
+
+
+def _sorted_rates(ev: Evidence, tables: TableSet, terms: tuple[FloatArray, FloatArray],
+                  fs: list[FloatArray], d_sorted: IntArray, keys: IntArray,
+                  bounds: IntArray) -> FloatArray:
+    """num / den for the tasks in sorted order, one block of shared tables at a time."""
+    a_yes, a_all = terms
+    pc = tables.c[ev.a, ev.b]                                      # (R, C)
+    d_const = bool(np.all(tables.d == tables.d[0, 0]))
     e_col = ev.e[:, None]
+    out_sorted = np.empty(d_sorted.shape)
     for lo, hi in itertools.pairwise(bounds.tolist()):
         u, fi = int(keys[lo, 0]), int(keys[lo, 1])
         d = d_sorted[:, lo:hi]
-        flat = d * n_e + e_col
         f_tab = fs[fi].reshape(-1, 2)
-        f_yes = np.take(f_tab[:, 0], flat)
-        f_no = np.take(f_tab[:, 1], flat)
-        ay, aa = a_yes[u], a_all[u]
-        inner_yes = f_yes * ay[0, :, None] + f_no * ay[1, :, None]
-        all_yes = f_yes * aa[0, 0, :, None] + f_no * aa[0, 1, :, None]
-        all_no = f_yes * aa[1, 0, :, None] + f_no * aa[1, 1, :, None]
-        if d_const:
-            w_yes: FloatArray | float = pc[:, 0, None] * tables.d[0, 0]
-            w_no: FloatArray | float = pc[:, 1, None] * tables.d[0, 0]
-        else:
-            w_yes = pc[:, 0, None] * np.take(tables.d[0], d)
-            w_no = pc[:, 1, None] * np.take(tables.d[1], d)
-        num = w_yes * inner_yes
-        den = w_yes * all_yes + w_no * all_no
-        block = np.zeros_like(num)
-        np.divide(num, den, out=block, where=den > 0)
-        out_sorted[:, lo:hi] = block
-    out[:, order] = out_sorted
-    return out
+        flat = d * tables.n_battery_bins + e_col
+        f_yes, f_no = np.take(f_tab[:, 0], flat), np.take(f_tab[:, 1], flat)
+        w_yes, w_no = _c_weights(pc, tables.d, d, d_const)
+        out_sorted[:, lo:hi] = _ratio(w_yes, w_no, f_yes, f_no, a_yes[u], a_all[u])
+    return out_sorted
+
+
+def _c_weights(pc: FloatArray, d_table: FloatArray, d: IntArray,
+               d_const: bool) -> tuple[FloatArray | float, FloatArray | float]:
+    """P(C|A,B) P(D|C) for C = Yes and No; P(D|C) is not looked up when it is constant."""
+    if d_const:
+        return pc[:, 0, None] * d_table[0, 0], pc[:, 1, None] * d_table[0, 0]
+    return pc[:, 0, None] * np.take(d_table[0], d), pc[:, 1, None] * np.take(d_table[1], d)
+
+
+def _ratio(w_yes: FloatArray | float, w_no: FloatArray | float, f_yes: FloatArray,
+           f_no: FloatArray, ay: FloatArray, aa: FloatArray) -> FloatArray:
+    """num / den of one block of tasks (0 where den is 0)."""
+    inner_yes = f_yes * ay[0, :, None] + f_no * ay[1, :, None]
+    all_yes = f_yes * aa[0, 0, :, None] + f_no * aa[0, 1, :, None]
+    all_no = f_yes * aa[1, 0, :, None] + f_no * aa[1, 1, :, None]
+    num = w_yes * inner_yes
+    den = w_yes * all_yes + w_no * all_no
+    block = np.zeros_like(num)
+    np.divide(num, den, out=block, where=den > 0)
+    return block
