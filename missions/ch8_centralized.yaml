@@ -3,7 +3,7 @@
 # Thesis Chapter 8 (Tables 8.1 and 8.2). Positions in inches, speeds in inches per second.
 name: ch8-centralized
 threshold: 0.05
-cpts: thesis-as-run   # the tables the thesis's code ran with (REPRODUCING.md section 1)
+cpts: thesis-as-run   # the tables the thesis's code ran with (docs/reproducing.md §2.2)
 map:
   bounds: [[-30, -30], [30, 30]]   # a known open area
 system: {kind: centralized, controller: R1}

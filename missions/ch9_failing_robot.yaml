@@ -2,7 +2,7 @@
 # One failing robot (Sec. 9.4): Robot 2 fails on its way to Task 3, after the first allocation.
 name: ch9-failing-robot
 threshold: 0.05
-cpts: thesis-as-run   # the tables the thesis's code ran with (REPRODUCING.md section 1)
+cpts: thesis-as-run   # the tables the thesis's code ran with (docs/reproducing.md §2.2)
 system: distributed   # Sec. 9.2.2
 seed: 9
 map:

@@ -2,7 +2,7 @@
 # No accident (Sec. 9.3): Table 9.3 is the first MRTA process.
 name: ch9-search-and-rescue
 threshold: 0.05
-cpts: thesis-as-run   # the tables the thesis's code ran with (REPRODUCING.md section 1)
+cpts: thesis-as-run   # the tables the thesis's code ran with (docs/reproducing.md §2.2)
 system: distributed   # Sec. 9.2.2
 seed: 9
 map:

@@ -3,7 +3,7 @@
 # only with their IR range sensors, and the longer route makes Robot 3 take Task 3 over (Table 9.9).
 name: ch9-unknown-obstacle
 threshold: 0.05
-cpts: thesis-as-run   # the tables the thesis's code ran with (REPRODUCING.md section 1)
+cpts: thesis-as-run   # the tables the thesis's code ran with (docs/reproducing.md §2.2)
 system: distributed   # Sec. 9.2.2
 seed: 9
 map:

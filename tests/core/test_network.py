@@ -165,7 +165,7 @@ def test_joint_query_basics() -> None:
     by_name = joint_query(net, net.evidence_states(), {"C": "Yes", "H": "Yes"})
     assert by_name == posterior_success(net)
     assert joint_query(net, ev, {"A": 1}) == 0.0 and joint_query(net, ev, {"A": 0}) == 1.0
-    # The closed form of REPRODUCING.md section 1 with a normalised H (Den = 1): ST, A=0,
+    # The closed form of docs/reproducing.md §2.1 with a normalised H (Den = 1): ST, A=0,
     # driving 0.8 and camera 0.9 good, cost bin 3-6 s at 3-4 V.
     pc, f, g = 0.9, 0.9, 0.9 * 0.8 * 0.9 + 0.001 * (0.8 * 0.1 + 0.2 * 0.9) + 1e-4 * 0.2 * 0.1
     expected = pc * (0.9 * f * g + 0.01 * f * (1 - g) + 0.01 * (1 - f) * g
@@ -217,7 +217,7 @@ def test_oracle_reproduces_printed_chapter8_tables(table: str, mission: str) -> 
 
 
 def test_priors_cancel_out_of_the_success_rate() -> None:
-    """Sec. REPRODUCING 1: P(A), P(B), P(E), P(J) change nothing; the team only sets priors."""
+    """P(A), P(B), P(E), P(J) change nothing; the team only sets priors (reproducing.md §2.7)."""
     m = _mission("ch8_centralized")
     ts = thesis_as_run_tables()
     task, robot = m.task("T1"), m.robot("R2")

@@ -54,7 +54,7 @@ def test_table_b1_rows(thesis_records: list[Record], appendix_records: list[Reco
 
 def test_literal_table_b2_gives_6609(appendix_records: list[Record],
                                      ch9_tasks: list[Task]) -> None:
-    """One copy of each Fact 1 row, as Table B.2 shows, gives 6609 rows (REPRODUCING.md)."""
+    """One copy of each Fact 1 row, as Table B.2 shows, gives 6609 rows (reproducing.md §4.2)."""
     assert len(augment(appendix_records, skills(ch9_tasks), Augmentation())) == 6609
 
 

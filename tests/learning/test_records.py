@@ -115,6 +115,7 @@ def test_appendix_a_converter(appendix_records: list[Record]) -> None:
     assert set(t2.skills) == {"driving", "arm", "sensor"}
     t7 = next(r for r in recs if r.task == "T7")
     assert set(t7.skills) == {"driving", "camera"}
-    assert sum(r.h is False for r in recs) == 46  # awk -F, '$8=="N"' appendix_A.csv
+    # awk -F, '$8=="N"' src/bnmrta/data/records/appendix_A.csv | wc -l
+    assert sum(r.h is False for r in recs) == 46
     assert load_records("appendix-A") == recs
     assert read_appendix_a(task_format="Task{n}")[0].task == "Task1"

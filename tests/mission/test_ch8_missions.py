@@ -75,7 +75,7 @@ def test_centralized_and_decentralized_follow_sec_8_3_and_8_4(name: str,
         {"T5": ("R2", "R6"), "T6": ("R3",)},
     ]
     assert assert_rates(offering(r, {"T1", "T3"}), tables[0]) == 12
-    # Tables 8.7/8.10 print Robot 2 as if it stood at (0,-10) (REPRODUCING.md section 1)
+    # Tables 8.7/8.10 print Robot 2 as if it stood at (0,-10) (docs/reproducing.md §2.8)
     assert assert_rates(offering(r, {"T5", "T6"}), tables[1], {("R2", "*")}) == 10
 
 

@@ -1,6 +1,6 @@
 """The exact Selection Stage: the proven best allocation under Rules I-VI and Eq. 6.8.
 
-Order (REPRODUCING.md section 2, docs/allocation.md): Rule VI (allocated tasks per priority,
+Order (docs/reproducing.md §3.2, docs/allocation.md): Rule VI (allocated tasks per priority,
 highest first), Rule IV (allocated tasks), Rule V (assigned robots), Eq. 6.8, then the robot-order
 tie-break of `result.tie_vector`. Everything is compared in integers: Eq. 6.8 is
 

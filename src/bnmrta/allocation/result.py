@@ -9,7 +9,7 @@ from typing import Any
 from bnmrta.allocation.problem import AllocationProblem
 from bnmrta.core.domain import Priority
 
-#: The lexicographic order of REPRODUCING.md section 2, as a comparable tuple: allocated tasks per
+#: The lexicographic order of docs/reproducing.md §3.2, as a comparable tuple: allocated tasks per
 #: priority (highest first, Rule VI), allocated tasks (Rule IV), assigned robots (Rule V), Eq. 6.8
 #: on the integer grid, then the tie-break vector (larger is better, see `tie_vector`).
 RankKey = tuple[tuple[int, ...], int, int, int, tuple[int, ...]]

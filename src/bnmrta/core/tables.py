@@ -326,7 +326,7 @@ def expert_tables() -> TableSet:
 
 def thesis_as_run_tables() -> TableSet:
     """The H table the thesis's own code used: P(H=No | C=Yes, F=Yes, G=No) and
-    P(H=No | C=Yes, F=No, G=Yes) are 0.09 instead of 0.99 (REPRODUCING.md, section 1).
+    P(H=No | C=Yes, F=No, G=Yes) are 0.09 instead of 0.99 (docs/reproducing.md §2.2).
     Its rows do not sum to one; it exists only to reproduce Chapters 8-9 digit for digit."""
     base = expert_tables()
     h = base.h["*"].copy()

@@ -18,7 +18,7 @@ The 219 records of Appendix A are too few to train on, so the thesis adds rows i
 
 The thesis does not print how often each row is repeated; the multiplicities that reproduce its
 9039 records and its Appendix C exactly are Fact 1 rows twice in the 3-skill tasks and five times
-in the 2-skill task (`THESIS`, REPRODUCING.md section 3). Table B.2 shows one copy only.
+in the 2-skill task (`THESIS`, docs/reproducing.md §4.2). Table B.2 shows one copy only.
 """
 
 from __future__ import annotations

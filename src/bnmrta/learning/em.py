@@ -19,7 +19,7 @@ Which tables are learned, and which tasks share one, is `Sharing`; the default i
 (F per task, G shared by the tasks with the same number of skills, H shared by all tasks; C, D and
 the skill conditions fixed).
 
-The log-likelihood is the thesis's (REPRODUCING.md section 3): the natural log of each record's
+The log-likelihood is the thesis's (docs/reproducing.md §4.6): the natural log of each record's
 probability under the network, omitting the constant log P(E) of an observed E and log P(D | C)
 of an observed D with observed C. Root nodes A, B, E and the skills J_i have prior tables
 (`Priors`, Tables 6.1, 6.2, 6.5, 6.7, 6.12, 6.15); they change the learned tables only through

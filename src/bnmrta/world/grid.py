@@ -1,7 +1,7 @@
 """Shortest collision-free paths on an 8-connected occupancy grid.
 
 Straight steps cost one cell, diagonal steps sqrt(2) cells, so in open space the path length is
-the octile distance (REPRODUCING.md, section 1: Euclidean distance breaks the thesis's numbers).
+the octile distance (docs/reproducing.md §2.3: Euclidean distance breaks the thesis's numbers).
 A diagonal step may not cut the corner of an obstacle. One Dijkstra run from a goal gives the
 distance from every cell, so a task's cost for a whole team costs one search
 (scipy.sparse.csgraph's compiled Dijkstra on the grid graph).

@@ -29,7 +29,7 @@ from bnmrta.world import faults as _faults
 from bnmrta.world.geometry import contains, segment_hits_box, sensed_part
 from bnmrta.world.grid import Grid, PlanningError, mission_grid
 
-#: Table 6.9: P(K=Good | J) of a failed robot's driving (REPRODUCING.md, section 1).
+#: Table 6.9: P(K=Good | J) of a failed robot's driving (docs/reproducing.md §2.6).
 FAILED_CONDITION = 0.001
 #: Table 6.5: the minimum working voltage; a robot whose battery falls below it fails.
 MIN_VOLTAGE = 2.0
