@@ -48,6 +48,15 @@ class AllocationProblem:
     `fixed_team[t]` is None for a count task, or the robot indices an `all:SKILL` task must take
     together (then `team_size[t] == len(fixed_team[t])`; an empty team can never be staffed).
     `priority[t]` is a rank, 0 the highest (Rule VI).
+
+    Three robots, a high-priority SR task and a medium-priority task for two robots; Robot 3's
+    0.04 is below the threshold, so it may not take T2:
+
+    >>> p = AllocationProblem.build(["R1", "R2", "R3"], ["T1", "T2"],
+    ...                             [[0.9, 0.8], [0.85, 0.1], [0.6, 0.04]],
+    ...                             teams=[1, 2], priorities=[0, 1])
+    >>> p.team_size, p.eligible.tolist()
+    ((1, 2), [[True, True], [True, True], [True, False]])
     """
 
     robots: tuple[str, ...]
@@ -155,6 +164,17 @@ class AllocationProblem:
 
         Failed robots take nothing; `all:SKILL` takes every working robot with the skill among
         the rows. Tasks in progress are simply offered again (Sec. 9.5).
+
+        >>> from bnmrta.core.domain import Mission, Robot, Task
+        >>> cam = ("driving", "camera")
+        >>> m = Mission(robots=[Robot(id="R1", skills=cam, battery=3.3, position=(0, 0)),
+        ...                     Robot(id="R2", skills=cam, battery=3.3, position=(0, 0),
+        ...                           failed=True),
+        ...                     Robot(id="R3", skills=cam, battery=3.3, position=(0, 0))],
+        ...             tasks=[Task(id="T7", robots="all:camera", skills=cam, target=(1, 1))])
+        >>> p = AllocationProblem.from_mission(m, m.tasks, [[0.5], [0.6], [0.7]])
+        >>> [[p.robots[r] for r in team] for team in p.fixed_team if team is not None]
+        [['R1', 'R3']]
         """
         ids = tuple(robot_ids) if robot_ids is not None else tuple(r.id for r in mission.robots)
         known = {r.id for r in mission.robots}
@@ -184,7 +204,13 @@ class AllocationProblem:
                       threshold: float = DEFAULT_THRESHOLD,
                       decimals: int = DEFAULT_DECIMALS) -> AllocationProblem:
         """A rate table laid out like the thesis's (`robot,T1,T3,...`); tasks not named in
-        `teams` are SR, tasks not in `priorities` get rank 0."""
+        `teams` are SR, tasks not in `priorities` get rank 0.
+
+        >>> p = AllocationProblem.from_csv_text("robot,T1,T4\\nR1,0.6,0.5\\nR2,0.7,0.4\\n",
+        ...                                     teams={"T4": 2})
+        >>> p.robots, p.tasks, p.team_size, p.priority
+        (('R1', 'R2'), ('T1', 'T4'), (1, 2), (0, 0))
+        """
         robots, tasks, rates = read_rates_csv(text)
         team_map = dict(teams or {})
         prio_map = dict(priorities or {})
@@ -309,7 +335,12 @@ def _check_ids(kind: str, ids: Sequence[str]) -> None:
 
 
 def read_rates_csv(text: str) -> tuple[tuple[str, ...], tuple[str, ...], FloatMatrix]:
-    """Parse a thesis-style rate table: header `robot,T1,T3,...`, one row per robot."""
+    """Parse a thesis-style rate table: header `robot,T1,T3,...`, one row per robot.
+
+    >>> robots, tasks, rates = read_rates_csv("robot,T1,T3\\nR1,0.669572,0.01\\n")
+    >>> robots, tasks, rates.tolist()
+    (('R1',), ('T1', 'T3'), [[0.669572, 0.01]])
+    """
     rows = [row for row in csv.reader(io.StringIO(text)) if row and any(c.strip() for c in row)]
     if not rows:
         raise ValueError("rate table is empty")

@@ -24,6 +24,18 @@ class Allocation:
     `robots_assigned` Rule V's. `optimal` is true only when the solver proved that no allocation
     is better under the whole order, tie-break included; otherwise `gap` bounds how much Eq. 6.8
     could still improve (None when not even the rule counts are proven).
+
+    >>> from bnmrta.allocation import AllocationProblem, solve
+    >>> p = AllocationProblem.build(["R1", "R2", "R3"], ["T1", "T2"],
+    ...                             [[0.9, 0.8], [0.85, 0.1], [0.6, 0.04]],
+    ...                             teams=[1, 2], priorities=[0, 1])
+    >>> a = solve(p)
+    >>> a.assignments, round(a.objective, 6)
+    ({'T1': ('R3',), 'T2': ('R1', 'R2')}, 1.05)
+    >>> a.tasks_by_priority, a.tasks_allocated, a.robots_assigned, a.unassigned_robots
+    ({0: 1, 1: 1}, 2, 3, ())
+    >>> a.to_json_dict()["rules"]["VI_tasks_by_priority"]   # the `bnmrta allocate --json` names
+    {'high': 1, 'medium': 1}
     """
 
     assignments: dict[str, tuple[str, ...]]

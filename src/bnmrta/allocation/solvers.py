@@ -35,7 +35,24 @@ solve_exact = exact_solve
 
 def solve(problem: AllocationProblem, solver: str = "exact", *, seed: int | None = 0,
           time_limit: float | None = None) -> Allocation:
-    """Run the named solver (see `SOLVERS`)."""
+    """Run the named solver (see `SOLVERS`).
+
+    Greedy gives each task to its best robot in turn; the exact solver finds the better
+    swap (Eq. 6.8: 0.8 + 0.85 against 0.9 + 0.1):
+
+    >>> p = AllocationProblem.build(["R1", "R2"], ["T1", "T2"], [[0.9, 0.8], [0.85, 0.1]])
+    >>> SOLVERS["greedy"](p).assignments
+    {'T1': ('R1',), 'T2': ('R2',)}
+    >>> best = solve(p)
+    >>> best.assignments, round(best.objective, 6), best.optimal
+    ({'T1': ('R2',), 'T2': ('R1',)}, 1.65, True)
+    >>> SOLVERS["exact"](p).assignments == best.assignments     # the default solver
+    True
+    >>> solve(p, "simplex")
+    Traceback (most recent call last):
+    ...
+    ValueError: unknown solver 'simplex'; choose one of exact, ga, greedy, auction, cbba, brute
+    """
     if solver not in SOLVERS:
         raise ValueError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
     return SOLVERS[solver](problem, seed=seed, time_limit=time_limit)

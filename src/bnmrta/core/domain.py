@@ -52,7 +52,15 @@ _PRIORITY_RANK = {Priority.HIGH: 0, Priority.MEDIUM: 1, Priority.LOW: 2}
 
 
 class Robot(Frozen):
-    """One robot as the task networks see it (evidence for nodes A, B, D, E and the skills)."""
+    """One robot as the task networks see it (evidence for nodes A, B, D, E and the skills).
+
+    >>> r = Robot(id="R1", skills=("driving", "camera"), battery=3.3, position=(0, -10))
+    >>> r.type, r.a_state, r.speed, r.working
+    (<RobotType.ST: 'ST'>, 0, 2.0, True)
+    >>> Robot(id="R2", skills=("driving",), battery=3.1, position=(0, 0),
+    ...       failed=True).skill_failed("driving")
+    True
+    """
 
     id: Annotated[str, Field(pattern=_ID)]
     type: RobotType = RobotType.ST
@@ -144,7 +152,16 @@ def parse_team_size(value: Any) -> TeamSize:
 
 
 class Task(Frozen):
-    """One task of a mission (Tables 8.1 and 9.1)."""
+    """One task of a mission (Tables 8.1 and 9.1).
+
+    `robots` is a count or ``"all:SKILL"`` (every working robot with the skill):
+
+    >>> t = Task(id="T4", robots=2, skills=("driving", "arm"), target=(-20, 0))
+    >>> t.is_multi, t.priority.rank, t.at_start
+    (True, 1, True)
+    >>> Task(id="T2", skills=("driving",), target=(0, 0), release="found:T1").release_dependencies()
+    ('T1',)
+    """
 
     id: Annotated[str, Field(pattern=_ID)]
     robots: TeamSize = TeamSize(count=1)
@@ -310,7 +327,18 @@ def _system(v: Any) -> Any:
 
 
 class Mission(Frozen):
-    """A team, its tasks and the rules: everything the MRTA process needs to start."""
+    """A team, its tasks and the rules: everything the MRTA process needs to start.
+
+    The whole mission is checked at once, so a task can only name robots and skills it has:
+
+    >>> m = Mission(robots=[Robot(id="R1", skills=("driving",), battery=3.3, position=(0, 0))],
+    ...             tasks=[Task(id="T1", skills=("driving",), target=(6, 8)),
+    ...                    Task(id="T2", skills=("driving",), target=(0, 5), release="t=4")])
+    >>> [t.id for t in m.released_at_start], m.threshold, m.cpts
+    (['T1'], 0.05, 'expert')
+    >>> m.robot("R1").battery
+    3.3
+    """
 
     name: str = "mission"
     threshold: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.05

@@ -99,7 +99,21 @@ def _dot(x: FloatArray, y: FloatArray) -> FloatArray:
 
 def success_rate_matrix(robots: Sequence[Robot], tasks: Sequence[Task], tables: TableSet,
                         travel_seconds: FloatArray) -> FloatArray:
-    """The R x T matrix of success rates; `travel_seconds[r, t]` is robot r's cost for task t."""
+    """The R x T matrix of success rates; `travel_seconds[r, t]` is robot r's cost for task t.
+
+    An infinite cost (no path) gives 0. A robot without the camera is nearly useless for a
+    camera task; a two-robot task is rated per robot:
+
+    >>> from bnmrta.core.tables import expert_tables
+    >>> r1 = Robot(id="R1", skills=("driving", "camera"), battery=3.3, position=(0, 0))
+    >>> r2 = Robot(id="R2", skills=("driving",), battery=3.3, position=(10, 0))
+    >>> tasks = [Task(id="T1", skills=("driving", "camera"), target=(10, 10)),
+    ...          Task(id="T2", robots=2, skills=("driving",), target=(0, 10))]
+    >>> rates = success_rate_matrix([r1, r2], tasks, expert_tables(),
+    ...                             np.array([[4.0, 8.0], [4.0, np.inf]]))
+    >>> rates.round(6).tolist()
+    [[0.476047, 0.499008], [0.009301, 0.0]]
+    """
     travel = np.asarray(travel_seconds, dtype=np.float64)
     if travel.shape != (len(robots), len(tasks)):
         raise ValueError(f"travel_seconds has shape {travel.shape}, expected "

@@ -224,6 +224,17 @@ def build_task_network(task: Task, robot: Robot, tables: TableSet, team: Sequenc
     cancel out of the success rate; they matter only to the exported network's marginals.
     `travel_seconds` (the pair's cost) sets the evidence on D; without it, or when it is
     infinite (no path), D is left unobserved.
+
+    >>> from bnmrta.core.tables import expert_tables
+    >>> robot = Robot(id="R1", skills=("driving", "camera"), battery=3.3, position=(0, 0))
+    >>> task = Task(id="T1", skills=("driving", "camera"), target=(10, 10))
+    >>> net = build_task_network(task, robot, expert_tables(), [robot], 4.0)
+    >>> net.names
+    ('A', 'B', 'C', 'D', 'E', 'F', 'J', 'K', 'L', 'M', 'G', 'H')
+    >>> net.evidence_states()
+    {'A': 'n0', 'B': 'ST', 'E': 'v3_4', 'D': 't3_6s', 'J': 'Yes', 'L': 'Yes'}
+    >>> round(posterior_success(net), 6)     # the same as success_rate_matrix
+    0.476047
     """
     team = list(team)
     n = len(team)

@@ -49,14 +49,22 @@ class TableError(ValueError):
 
 def cost_bin(seconds: float | FloatArray, width: float = COST_BIN_WIDTH,
              n_bins: int = N_COST_BINS) -> NDArray[np.int64]:
-    """Table 6.4's bins: index = min(floor(t / width), n_bins - 1)."""
+    """Table 6.4's bins: index = min(floor(t / width), n_bins - 1).
+
+    >>> cost_bin(np.array([0.0, 2.99, 3.0, 19.14, 60.0])).tolist()
+    [0, 0, 1, 6, 14]
+    """
     t = np.asarray(seconds, dtype=np.float64)
     return np.minimum(np.floor(np.maximum(t, 0.0) / width), n_bins - 1).astype(np.int64)
 
 
 def battery_bin(volts: float | FloatArray,
                 edges: tuple[float, ...] = BATTERY_EDGES) -> NDArray[np.int64]:
-    """Table 6.5's bins (2-3 V, 3-4 V, 4-5 V); values outside are put in the nearest bin."""
+    """Table 6.5's bins (2-3 V, 3-4 V, 4-5 V); values outside are put in the nearest bin.
+
+    >>> battery_bin(np.array([2.4, 3.3, 4.1, 6.0])).tolist()
+    [0, 1, 2, 2]
+    """
     v = np.asarray(volts, dtype=np.float64)
     idx = np.searchsorted(np.asarray(edges[1:-1]), v, side="right")
     return np.clip(idx, 0, len(edges) - 2).astype(np.int64)
@@ -94,7 +102,21 @@ def binary(p_yes: Any) -> FloatArray:
 
 @dataclass(frozen=True)
 class TableSet:
-    """All CPTs the task networks need, validated on construction."""
+    """All CPTs the task networks need, validated on construction.
+
+    A table is looked up by the task's scope; a row that does not sum to one is refused with
+    the set, node and row named:
+
+    >>> ts = expert_tables()
+    >>> ts.f_for("T1").shape, float(ts.f_for("T1")[0, 2, 0]), ts.g_for("T1", 2).shape
+    ((15, 3, 2), 0.999, (2, 2, 2, 2))
+    >>> bad = ts.h["*"].copy()
+    >>> bad[0, 0, 0] = [0.9, 0.2]
+    >>> ts.with_tables(h={"*": bad})
+    Traceback (most recent call last):
+    ...
+    bnmrta.core.tables.TableError: table set 'expert', node H[*], row [0, 0, 0]: sums to 1.1, not 1
+    """
 
     name: str
     c: FloatArray
@@ -302,7 +324,12 @@ def _expert_f() -> FloatArray:
 
 
 def expert_tables() -> TableSet:
-    """The expert tables of Chapter 6 (Tables 6.3-6.17), normalised."""
+    """The expert tables of Chapter 6 (Tables 6.3-6.17), normalised.
+
+    >>> ts = expert_tables()
+    >>> ts.name, ts.normalised, float(ts.c[1, 1, 0]), float(ts.h_for("T1")[0, 0, 0, 0])
+    ('expert', True, 0.7, 0.9)
+    """
     c_yes = np.array([[0.9, 0.9], [0.1, 0.7], [0.01, 0.5], [0.001, 0.3]])
     h_yes = np.full((2, 2, 2), 0.001)
     h_yes[0, 0, 0] = 0.9
@@ -327,7 +354,12 @@ def expert_tables() -> TableSet:
 def thesis_as_run_tables() -> TableSet:
     """The H table the thesis's own code used: P(H=No | C=Yes, F=Yes, G=No) and
     P(H=No | C=Yes, F=No, G=Yes) are 0.09 instead of 0.99 (docs/reproducing.md §2.2).
-    Its rows do not sum to one; it exists only to reproduce Chapters 8-9 digit for digit."""
+    Its rows do not sum to one; it exists only to reproduce Chapters 8-9 digit for digit.
+
+    >>> ts = thesis_as_run_tables()
+    >>> ts.normalised, ts.h["*"][0, 0, 1].tolist()
+    (False, [0.01, 0.09])
+    """
     base = expert_tables()
     h = base.h["*"].copy()
     h[0, 0, 1, 1] = 0.09

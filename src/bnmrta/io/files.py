@@ -37,7 +37,14 @@ def read_document(path: str | Path) -> Any:
 
 
 def write_atomic(path: str | Path, data: str | bytes) -> None:
-    """Write via a temporary file in the same folder and rename: never a half-written file."""
+    """Write via a temporary file in the same folder and rename: never a half-written file.
+
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     write_atomic(Path(d) / "new" / "m.yaml", "robots: [R1, R2]  # a comment")
+    ...     print(read_document(Path(d) / "new" / "m.yaml"))
+    {'robots': ['R1', 'R2']}
+    """
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=p.parent)

@@ -42,7 +42,19 @@ def mission_from_document(doc: Any, source: str) -> Mission:
 
 
 def load_mission(path: str | Path) -> Mission:
-    """Read and validate a mission file; errors name the file and the field."""
+    """Read and validate a mission file; errors name the file and the field.
+
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     path = Path(d) / "m.yaml"
+    ...     _ = path.write_text("robots:\\n"
+    ...                         "  - {id: R1, skills: [driving], battery: 3.3, position: [0, 0]}\\n"
+    ...                         "tasks:\\n"
+    ...                         "  - {id: T1, skills: [driving], target: [6, 8]}\\n")
+    ...     m = load_mission(path)
+    >>> m.robot("R1").battery, m.task("T1").target, m.cpts
+    (3.3, (6.0, 8.0), 'expert')
+    """
     p = Path(path)
     mission = mission_from_document(read_document(p), str(p))
     extra = dict(mission.extra)

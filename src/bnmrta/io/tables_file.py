@@ -22,7 +22,14 @@ class UnnormalisedTablesWarning(UserWarning):
 
 
 def load_tables(ref: str, *, base_dir: str | Path | None = None) -> TableSet:
-    """A named table set, or a table file (a path, relative to `base_dir` when given)."""
+    """A named table set, or a table file (a path, relative to `base_dir` when given).
+
+    >>> load_tables("expert").normalised
+    True
+    >>> trained = load_tables("thesis-trained")          # Tables 10.1-10.10
+    >>> trained.name, trained.normalised, float(trained.f_for("T1")[0, 0, 0])
+    ('thesis-trained', True, 0.9999990811)
+    """
     if ref == "expert":
         return expert_tables()
     if ref == "thesis-as-run":

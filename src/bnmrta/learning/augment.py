@@ -90,6 +90,23 @@ def augment(records: Iterable[Record], tasks: Mapping[str, Sequence[str]],
     `tasks` maps each task id to the skills it needs (the facts enumerate them); records of
     tasks not in it are kept unchanged at the end. Costs are binned as Table 6.4 (`bin_width`
     seconds, `n_bins` bins, the last open-ended).
+
+    A success at 7 s (bin 2) implies successes in bins 1 and 0 (Assumption 1):
+
+    >>> s3 = ("driving", "camera", "sensor")
+    >>> r = Record(task="T1", c=True, d=7.0, e=3.3, h=True, skills=dict.fromkeys(s3, True))
+    >>> rows = augment([r], {"T1": s3}, Augmentation(fact1=False, fact2=False))
+    >>> [(x.d, x.e, x.h) for x in rows]
+    [(7.0, 3.3, True), (5.0, 3.3, True), (2.0, 3.3, True)]
+
+    The thesis's preset on Appendix A (docs/reproducing.md §4.2):
+
+    >>> from bnmrta.learning.records import read_appendix_a
+    >>> a3 = ("driving", "arm", "sensor")
+    >>> ch9 = {"T1": s3, "T2": a3, "T3": s3, "T4": a3, "T5": s3, "T6": a3,
+    ...        "T7": ("driving", "camera")}
+    >>> len(augment(read_appendix_a(), ch9, THESIS))
+    9039
     """
     recs = list(records)
     by_task: dict[str, list[Record]] = {t: [] for t in tasks}

@@ -519,6 +519,22 @@ class EMLearner:
     the tables before the update): `until_ll` stops once it is >= until_ll, `tol` once its
     relative improvement over the previous one is < tol, and `max_iter` caps the updates. The
     thesis's -55860 threshold thus stops after 26 updates (the 26th E-step sees -55856.85).
+
+    Four episodes of one task at 3-6 s and 3.3 V, one of them failed; `fit` returns the
+    learner, and the learned P(F=Yes | 3-6 s, 3-4 V) moves from the expert 0.9 towards them:
+
+    >>> sk = {"driving": True, "camera": True}
+    >>> done = Record(task="T1", c=True, d=4.0, e=3.3, h=True, skills=sk)
+    >>> failed = Record(task="T1", c=True, d=4.0, e=3.3, h=False, skills=sk)
+    >>> em = EMLearner("expert", tol=None, max_iter=5)
+    >>> em.fit([done, done, done, failed], {"T1": ("driving", "camera")}) is em
+    True
+    >>> em.n_iter_, em.stop_reason_, em.n_records_, em.n_patterns_
+    (5, 'max_iter', 4, 2)
+    >>> round(em.log_likelihood_[0], 6), round(em.log_likelihood_[-1], 6)
+    (-11.410618, -11.005605)
+    >>> round(float(em.tables_.f["T1"][1, 1, 0]), 6), em.tables_.name
+    (0.979101, 'trained')
     """
 
     def __init__(self, init: TableSet | str = "expert", *, sharing: Sharing | None = None,

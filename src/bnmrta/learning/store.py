@@ -103,7 +103,16 @@ def _row(r: Record, source: str | None) -> tuple[Any, ...]:
 
 def append_records(db_path: str | Path, records: Iterable[Record],
                    source: str | None = None) -> int:
-    """Append records in one transaction (all or none); creates the file. Returns the count."""
+    """Append records in one transaction (all or none); creates the file. Returns the count.
+
+    >>> import tempfile
+    >>> r = Record(task="T1", c=True, d=4.0, e=3.3, h=True, skills={"driving": True})
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     kb = Path(d) / "kb.sqlite"
+    ...     print(append_records(kb, [r, r], source="example"), count_records(kb),
+    ...           read_records(kb) == [r, r], load_records(kb)[0].d)
+    2 2 True 4.0
+    """
     p = Path(db_path)
     rows = [_row(r, source) for r in records]
     p.parent.mkdir(parents=True, exist_ok=True)
