@@ -14,15 +14,15 @@ from types import ModuleType
 
 import numpy as np
 import pytest
-from tests.conftest import MISSIONS, ROOT, printed_table
-from tests.core.test_rates_thesis import CASES, _mission
 
 from bnmrta.core.domain import Mission, Robot, Task
 from bnmrta.core.inference import success_rate_matrix
 from bnmrta.core.tables import battery_bin, expert_tables, thesis_as_run_tables
 from bnmrta.io.mission_file import load_mission
-from bnmrta.io.tables_file import load_tables
-from bnmrta.rates import mission_rates, mission_tables
+from bnmrta.io.tables_file import load_tables, mission_tables
+from bnmrta.rates import mission_rates
+from tests.conftest import MISSIONS, ROOT, printed_table
+from tests.test_rates_thesis import CASES, _mission
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
