@@ -8,7 +8,7 @@ completed, the mission stalls, or its time limit passes. The monitor only watche
 >>> from bnmrta.io.mission_file import load_mission
 >>> result = run_mission(load_mission("missions/ch8_distributed.yaml"), seed=0)
 >>> result.success, result.allocation_sequence()[0]
-(True, {'T1': ('R1',), 'T3': ('R3', 'R4')})
+(True, {'T1': ('R3',), 'T3': ('R6',)})
 """
 
 from __future__ import annotations
