@@ -4,7 +4,7 @@ The thesis's condition-detection agents judge a skill's condition; here they do 
 robot without a perfect self-test must, from evidence. Each skill's condition is Good or Bad
 (the task network's K, M, O nodes), and the robot knows how each condition shows (its hardware's
 datasheet, `SkillModel`) but not which one it is in. The estimate is the exact posterior of a
-two-state hidden Markov model, kept as log-odds of Good:
+two-state hidden Markov model (evidence adds to the log-odds of Good):
 
 - prior: P(K = Good | J = has it), the table set's K row (or the robot's `skill_condition`);
 - a use that worked / failed: likelihood 1 - q or q, q the per-use failure probability of the
@@ -25,7 +25,7 @@ bids as the nominal model does. On a long run the posterior concentrates on the 
 0.9
 >>> est.uses("camera", worked=0, failed=3)
 >>> round(est.p_good("camera"), 4)
-0.0026
+0.0027
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from typing import Any
 from bnmrta.core.domain import WorldSpec, skill_value
 from bnmrta.core.tables import TableSet
 
-#: Log-odds are kept within these bounds (P(Good) between about 1e-22 and 1 - 1e-22), so
+#: Log-odds are kept within these bounds (P(Good) between about 2e-22 and 1 - 2e-22), so
 #: that no finite amount of later evidence is ignored.
 LOGIT_BOUND = 50.0
 
@@ -105,12 +105,16 @@ class ConditionEstimate:
         self.models = dict(models)
         self.degradation_rate = degradation_rate
         self.target_prior = target_prior
-        self.logit = {s: _logit(p) for s, p in self.priors.items()}
+        self.p = dict(self.priors)
         self.t = start
 
     # ------------------------------------------------------------------ the filter
+    @property
+    def skills(self) -> tuple[str, ...]:
+        return tuple(self.p)
+
     def p_good(self, skill: str) -> float:
-        return 1.0 / (1.0 + math.exp(-self.logit[skill]))
+        return self.p[skill]
 
     def predict(self, now: float) -> None:
         """Let time pass: a Good skill may have turned Bad (P(Good) times exp(-d dt))."""
@@ -119,13 +123,14 @@ class ConditionEstimate:
         if dt <= 0.0 or self.degradation_rate <= 0.0:
             return
         keep = math.exp(-self.degradation_rate * dt)
-        for s in self.logit:
-            self.logit[s] = _logit(self.p_good(s) * keep)
+        for s in self.p:
+            self.p[s] *= keep
 
     def _evidence(self, skill: str, log_lr: float) -> None:
-        if skill not in self.logit or log_lr == 0.0:
+        if skill not in self.p or log_lr == 0.0:
             return
-        self.logit[skill] = max(-LOGIT_BOUND, min(LOGIT_BOUND, self.logit[skill] + log_lr))
+        z = max(-LOGIT_BOUND, min(LOGIT_BOUND, _logit(self.p[skill]) + log_lr))
+        self.p[skill] = 1.0 / (1.0 + math.exp(-z))
 
     def uses(self, skill: str, worked: int, failed: int) -> None:
         """Uses of the skill that worked and that failed."""
@@ -158,10 +163,10 @@ class ConditionEstimate:
 
     # ------------------------------------------------------------------ persistence
     def to_json(self) -> dict[str, Any]:
-        return {"logit": dict(self.logit), "t": self.t}
+        return {"p_good": dict(self.p), "t": self.t}
 
     def restore(self, data: Mapping[str, Any]) -> None:
         """Carry on from a saved state (a backup agent taking over)."""
-        self.logit.update({str(s): float(v) for s, v in data.get("logit", {}).items()
-                           if s in self.logit})
+        self.p.update({str(s): float(v) for s, v in data.get("p_good", {}).items()
+                       if s in self.p})
         self.t = float(data.get("t", self.t))

@@ -221,7 +221,7 @@ class ConditionAgent(Agent):
         uses, faults = diag.get("uses", {}), diag.get("faults", {})
         seen_uses, seen_faults = self._seen.get("uses", {}), self._seen.get("faults", {})
         moved = False
-        for s in est.logit:
+        for s in est.skills:
             du = int(uses.get(s, 0)) - int(seen_uses.get(s, 0))
             df = int(faults.get(s, 0)) - int(seen_faults.get(s, 0))
             if du > 0 or df > 0:
@@ -242,7 +242,7 @@ class ConditionAgent(Agent):
         assert est is not None
         step = self.settings.mission.world.estimator.report_step
         out = {}
-        for s in est.logit:
+        for s in est.skills:
             p = est.p_good(s)
             if abs(p - conditions.get(s, est.priors[s])) >= step:
                 out[s] = p
