@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from bnmrta.agents.evidence import attempt_evidence
 from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.agents.information import send_via_exchange
 from bnmrta.agents.knowledge import known_grid, own_rates, task_cost
@@ -100,11 +101,8 @@ class PlanningAgent(Agent):
             task = self.settings.task(tid)
             robot = rec.as_robot()
             d = task_cost(self.settings.mission, known_grid(self.kb, grids(self)), robot, task)
-            self.attempt = {"task": tid, "started": self.now(), "evidence": {
-                "a": robot.other_tasks, "b": robot.type.value, "c": True,
-                "d": d if math.isfinite(d) else None, "e": robot.battery,
-                "skills": {s: (s in robot.skills and not robot.skill_failed(s))
-                           for s in task.skills}}}
+            self.attempt = {"task": tid, "started": self.now(), "evidence": attempt_evidence(
+                self.kb, robot, task, d, self.settings.tables)}
             self.kb.set_meta("attempt", self.attempt)
             self.emit("task_started", task=tid, cost=d if math.isfinite(d) else None)
         self._request_go()

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 from bnmrta.core.domain import Mission
 from bnmrta.mission.monitor import check_invariants
+from bnmrta.world.outcomes import attempt_accounts
 
 if TYPE_CHECKING:
     from bnmrta.mission.monitor import Monitor
@@ -121,6 +122,10 @@ def mission_result(mission: Mission, seed: int, monitor: Monitor | None, world: 
     trajectory = [(p.t, p.robot, p.x, p.y) for p in world.trajectory] \
         if world is not None else []
     ordered = sorted(attempts, key=lambda a: (a["started"], a["robot"]))
+    if world is not None:       # what really happened, from the world's log
+        skills = {t.id: t.skills for t in mission.tasks}
+        ordered = [{**a, "world": acc} for a, acc in
+                   zip(ordered, attempt_accounts(world.events, ordered, skills), strict=True)]
     return MissionResult(
         mission=mission, seed=seed, success=success, verdict=verdict, end_time=end_time,
         processes=processes, events=events,
