@@ -104,6 +104,9 @@ class PlanningAgent(Agent):
             self.attempt = {"task": tid, "started": self.now(), "evidence": attempt_evidence(
                 self.kb, robot, task, d, self.settings.tables)}
             self.kb.set_meta("attempt", self.attempt)
+            declare = getattr(self.ctx.hardware, "task_started", None)
+            if callable(declare):   # the body hears which task the robot sets off on
+                declare(tid, self.attempt["evidence"])
             self.emit("task_started", task=tid, cost=d if math.isfinite(d) else None)
         self._request_go()
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 import itertools
 import logging
 import secrets
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from bnmrta.core.domain import Box, Point, Robot
@@ -41,7 +41,7 @@ log = logging.getLogger("bnmrta.hardware")
 
 CMD, DONE, STATE = HW_CMD, HW_DONE, HW_STATE
 SERVER = f"{WORLD_NODE}/hardware"
-OPS = ("drive", "stop", "detect_target", "move_target", "scan")
+OPS = ("drive", "stop", "detect_target", "move_target", "scan", "task_started")
 
 
 def _box_json(b: Box) -> list[list[float]]:
@@ -108,6 +108,9 @@ class RemoteHardware:
     def skill_condition(self, skill: str) -> float | None:
         c = self._state["conditions"].get(skill)
         return None if c is None else float(c)
+
+    def task_started(self, task: str, evidence: Mapping[str, Any]) -> None:
+        self._call("task_started", None, task=task, evidence=dict(evidence))
 
     def diagnostics(self) -> dict[str, Any]:
         """The body's device counters as last reported (`World.diagnostics`)."""
@@ -233,6 +236,8 @@ class HardwareServer:
                 w.detect(rid, _point(c["point"]), done)
             elif op == "move_target":
                 w.move_target(rid, _point(c["src"]), _point(c["dst"]), done)
+            elif op == "task_started":
+                w.task_started(rid, str(c["task"]), dict(c.get("evidence", {})))
             else:
                 self._scans[rid] = [_box_json(b) for b in w.scan(rid)]
         except (KeyError, TypeError, ValueError, IndexError) as e:

@@ -31,11 +31,15 @@ from typing import Any
 import numpy as np
 
 from bnmrta.core.domain import Box, Mission, Point, Robot
+from bnmrta.core.tables import TableSet
+from bnmrta.errors import InputError
+from bnmrta.io.tables_file import load_tables
 from bnmrta.runtime.base import Clock, TimerHandle
 from bnmrta.world import faults as _faults
 from bnmrta.world.geometry import contains, segment_hits_box, sensed_part
 from bnmrta.world.grid import Grid, PlanningError, mission_grid
 from bnmrta.world.streams import Streams
+from bnmrta.world.truth import TruthModel
 from bnmrta.world.uncertainty import Uncertainty
 
 #: Table 6.9: P(K=Good | J) of a failed robot's driving (docs/reproducing.md §2.6).
@@ -113,6 +117,8 @@ class _Motion:
     blocked_by: Obstacle | None = None
     timer: TimerHandle | None = None
     active: bool = True
+    fail_at: float | None = None     # truth world: inches into the drive where it fails
+    driven: float = 0.0
 
 
 @dataclass
@@ -172,7 +178,7 @@ class World:
 
     def __init__(self, mission: Mission, runtime: Clock,
                  rng: np.random.Generator | int | None = None, *, reach: float = 3.0,
-                 seed: int | None = None) -> None:
+                 seed: int | None = None, truth_tables: TableSet | None = None) -> None:
         self.mission = mission
         self.clock = runtime
         self.rng = (rng if isinstance(rng, np.random.Generator)
@@ -184,6 +190,9 @@ class World:
         self.streams = Streams(seed)
         self.uncertain = (Uncertainty(mission, self.streams)
                           if self.spec.model == "uncertain" else None)
+        self.truth = (TruthModel(mission, truth_tables or _truth_tables(mission), self.streams)
+                      if self.spec.model == "truth" else None)
+        self.hidden: Uncertainty | TruthModel | None = self.uncertain or self.truth
         self.trajectory: list[TrajectoryPoint] = []
         self.events: list[WorldEvent] = []
         self.robots: dict[str, RobotState] = {
@@ -199,16 +208,18 @@ class World:
         self.targets: dict[str, Target] = _place_targets(mission)
         self._sensed: set[tuple[str, int]] = set()
         self._maps: dict[str, Grid] = {}
+        self._travelled: set[str] = set()
         self._map_version: dict[str, int] = {}
         self._hw: dict[str, SimHardware] = {}
         for rid, r in self.robots.items():
             self._log_pose(rid, r.position)
         _faults.schedule(self, mission)
-        if self.uncertain is not None:
+        if self.hidden is not None:
             for rid, r in self.robots.items():
                 self._log("hidden_conditions", rid, conditions={
-                    s: "good" if self.uncertain.is_good(rid, s) else "bad"
+                    s: "good" if self.hidden.is_good(rid, s) else "bad"
                     for s in r.spec.skills})
+        if self.uncertain is not None:
             _faults.schedule_random(self, mission)
             for rid in self.robots:
                 self._voltage_changed(rid)
@@ -241,8 +252,8 @@ class World:
         r = self.robots[robot_id]
         if skill == DRIVING and not r.alive:
             return FAILED_CONDITION
-        if self.uncertain is not None:
-            return 1.0 if self.uncertain.is_good(robot_id, skill) else 0.0
+        if self.hidden is not None:
+            return 1.0 if self.hidden.is_good(robot_id, skill) else 0.0
         if skill in r.degraded:
             return r.degraded[skill]
         return r.spec.skill_condition.get(skill)
@@ -255,7 +266,7 @@ class World:
         conditions from what they observe (docs/world.md), so it reports nothing, except a
         failed robot's driving (it knows it cannot move).
         """
-        if self.uncertain is None:
+        if self.hidden is None:
             return self.condition_of(robot_id, skill)
         if skill == DRIVING and not self.robots[robot_id].alive:
             return FAILED_CONDITION
@@ -272,7 +283,7 @@ class World:
         r = self.robots[robot_id]
         cond = dict(r.spec.skill_condition)
         cond.update(r.degraded)
-        if self.uncertain is not None:
+        if self.hidden is not None:
             cond = {s: c for s in r.spec.skills
                     if (c := self.condition_of(robot_id, s)) is not None}
         return r.spec.model_copy(update={
@@ -359,6 +370,7 @@ class World:
             self._finish(robot_id, r.motion, False)   # a new command preempts the old one
         m = _Motion(waypoints=self._steps(r.position, waypoints), on_done=on_done,
                     carrying=carrying, dst=dst, replan=replan)
+        m.fail_at = self._truth_fail_at(robot_id, r.position, m.waypoints)
         r.motion = m
         if not r.alive:
             self._finish(robot_id, m, False, refused="robot failed")
@@ -403,6 +415,11 @@ class World:
         the planner has blocked."""
         r = self.robots[robot_id]
         budget = r.spec.speed * self.spec.tick
+        if m.fail_at is not None and m.waypoints:        # truth world: travel failure ahead
+            if m.fail_at - m.driven <= 1e-9:
+                self.fail_robot(robot_id, reason="truth:travel")
+                return
+            budget = min(budget, m.fail_at - m.driven)
         if self.uncertain is not None and m.waypoints:   # end the step where it would stall
             to_stall = self.uncertain.inches_to_stall(robot_id)
             if to_stall <= 1e-9:
@@ -411,7 +428,7 @@ class World:
             budget = min(budget, to_stall)
         pts, rest, length = _advance(r.position, m.waypoints, budget)
         if length <= 1e-12:
-            self._finish(robot_id, m, True)
+            self._arrive(robot_id, m)
             return
         passed = len(m.waypoints) - len(rest)
         mid_step = bool(rest) and pts[-1] != rest[0] and (
@@ -447,6 +464,7 @@ class World:
                 return
         self._moved(robot_id, m.step[-1], m.step_len, carrying=m.carrying is not None)
         m.waypoints = m.rest
+        m.driven += m.step_len
         if self.uncertain is not None:
             if self.uncertain.drove(robot_id, m.step_len):
                 self.fail_robot(robot_id, reason="stall")
@@ -462,11 +480,45 @@ class World:
             self._finish(robot_id, m, False)
             return
         if not m.waypoints:
-            self._finish(robot_id, m, True)
+            self._arrive(robot_id, m)
             return
         if m.replan and not self._replan(robot_id, m):
             return
         self._plan_step(robot_id, m)
+
+    def _arrive(self, robot_id: str, m: _Motion) -> None:
+        """The motion reached its last waypoint. In the truth world an attempt drawn to fail
+        once there (F = Yes, H = No) fails the robot on arrival at its task's point."""
+        draw = self.truth.pending.get(robot_id) if self.truth is not None else None
+        r = self.robots[robot_id]
+        if (draw is not None and draw.cause in ("skill", "task") and m.carrying is None
+                and math.dist(r.position, self.mission.task(draw.task).target)
+                <= self.reach + 1e-9):
+            self.fail_robot(robot_id, reason=f"truth:{draw.cause}")
+            return
+        self._finish(robot_id, m, True)
+
+    def _truth_fail_at(self, robot_id: str, start: Point, steps: Sequence[Point]
+                       ) -> float | None:
+        """Truth world: where along a drive its attempt's travel failure happens (F = No: a
+        drawn fraction of the attempt's first drive), else None."""
+        draw = self.truth.pending.get(robot_id) if self.truth is not None else None
+        if draw is None or draw.cause != "travel" or robot_id in self._travelled:
+            return None
+        self._travelled.add(robot_id)
+        length = sum(math.dist(a, b) for a, b in itertools.pairwise([start, *steps]))
+        return draw.fraction * length
+
+    def task_started(self, robot_id: str, task: str, evidence: Mapping[str, Any]) -> None:
+        """`Hardware.task_started`: the robot sets off on `task` with this record evidence.
+        The truth world draws the attempt's outcome (logged as truth_outcome); the others
+        only note it."""
+        if self.truth is None or robot_id not in self.robots or task not in self.truth.skills:
+            return
+        draw = self.truth.begin(robot_id, task, evidence, self.robots[robot_id].battery)
+        self._travelled.discard(robot_id)
+        self._log("truth_outcome", robot_id, task=task, f=draw.f, g=draw.g, h=draw.h,
+                  cause=draw.cause)
 
     def _moved(self, robot_id: str, p: Point, length: float, carrying: bool = False) -> None:
         r = self.robots[robot_id]
@@ -781,6 +833,23 @@ class SimHardware:
     def carrying(self) -> str | None:
         m = self.world.robots[self.robot_id].motion
         return m.carrying if m is not None else None
+
+    def task_started(self, task: str, evidence: Mapping[str, Any]) -> None:
+        """The robot declares the task it sets off on (`World.task_started`)."""
+        self.world.task_started(self.robot_id, task, evidence)
+
+
+def _truth_tables(mission: Mission) -> TableSet:
+    """The truth world's generative tables (`world.truth_cpts`), which must be normalised."""
+    ref = mission.world.truth_cpts or ""
+    try:
+        tables = load_tables(ref, base_dir=mission.extra.get("base_dir"))
+    except InputError as e:
+        raise InputError(e.source, "world.truth_cpts", e.message) from None
+    if not tables.normalised:
+        raise InputError(ref, "world.truth_cpts", "the truth tables must be normalised (a "
+                                                   "generative model's rows are distributions)")
+    return tables
 
 
 def _place_targets(mission: Mission) -> dict[str, Target]:
