@@ -28,10 +28,25 @@ def test_csv_reader_reads_the_thesis_layout() -> None:
     ("robot,T1\nR1,0.5\nR1,0.4\n", "duplicate robot id 'R1'"),
     ("robot,T1,T2\nR1,0.5\n", "line 2: 2 cells"),
     ("robot,T1\nR1,abc\n", "robot R1, task T1: 'abc' is not a number"),
+    # float() reads all of these; a rate table means none of them
+    ("robot,T1\nR1,٠٫٥\n", "robot R1, task T1: '٠٫٥' is not a number"),
+    ("robot,T1\nR1,０.５\n", "'０.５' is not a number"),
+    ("robot,T1\nR1,1_0\n", "'1_0' is not a number"),
+    ("robot,T1\nR1,nan\n", "'nan' is not a number"),
+    ("robot,T1\nR1,-inf\n", "'-inf' is not a number"),
+    ("robot,T1\nR1,0.5²\n", "'0.5²' is not a number"),
+    ("robot,T1\nR1," + "5" * 200_000 + "\n", "line 2: not valid CSV: field larger than"),
 ])
 def test_csv_errors_are_clear(text: str, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         read_rates_csv(text)
+
+
+def test_csv_reads_ascii_decimals() -> None:
+    robots, tasks, rates = read_rates_csv("robot,T1,T2\nR1, .5 ,1e-1\nR2,+0.25,1\n")
+    assert (robots, tasks, rates.tolist()) == (("R1", "R2"), ("T1", "T2"),
+                                               [[0.5, 0.1], [0.25, 1.0]])
+    assert float("١٢") == 12.0   # what the reader must not do
 
 
 @pytest.mark.parametrize(("value", "shown"), [(math.nan, "nan"), (1.2, "1.2"), (-0.1, "-0.1"),

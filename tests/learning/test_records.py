@@ -118,3 +118,44 @@ def test_appendix_a_converter(appendix_records: list[Record]) -> None:
     assert sum(r.h is False for r in recs) == 46  # awk -F, '$8=="N"' appendix_A.csv
     assert load_records("appendix-A") == recs
     assert read_appendix_a(task_format="Task{n}")[0].task == "Task1"
+
+
+HEAD = "task,A,B,C,D,E,H,arm\n"
+
+
+@pytest.mark.parametrize(("row", "column", "cell"), [
+    ("T1,²,ST,Y,2,3,Y,1", "A", "²"),            # str.isdigit() is true, int() refuses it
+    ("T1,١,ST,Y,2,3,Y,1", "A", "١"),            # int() reads Arabic-Indic digits
+    ("T1,0,ST,Y,١٢,3,Y,1", "D", "١٢"),          # float() reads them as 12.0
+    ("T1,0,ST,Y,2,３,Y,1", "E", "３"),           # a full-width digit
+    ("T1,0,ST,Y,2,3²,Y,1", "E", "3²"),
+    ("T1,0,ST,Y,1_0,3,Y,1", "D", "1_0"),        # float() reads '1_0' as 10.0
+    ("T1,0,ST,Y,nan,3,Y,1", "D", "nan"),
+    ("T1,0,ST,Y,infinity,3,Y,1", "D", "infinity"),
+    ("T1,0,ſt,Y,2,3,Y,1", "B", "ſt"),             # 'ſt'.upper() == 'ST'
+    ("T1,0,ﬆ,Y,2,3,Y,1", "B", "ﬆ"),
+])
+def test_numbers_are_ascii_decimals(row: str, column: str, cell: str) -> None:
+    with pytest.raises(InputError) as e:
+        parse_records_csv(HEAD + row + "\n", "recs.csv")
+    assert e.value.field == f"line 2, column {column}"
+    assert e.value.message.endswith(f"not {cell!r}")
+
+
+def test_ascii_numbers_still_read() -> None:
+    recs = parse_records_csv(HEAD + "T1,12,mt,y,1e1,.5,N,0\nT1, 3 ,ST,Y,+2.50,4.,Y,1\n")
+    assert [(r.a, r.b, r.d, r.e) for r in recs] == [(12, "MT", 10.0, 0.5), (3, "ST", 2.5, 4.0)]
+
+
+def test_a_non_utf8_or_oversized_records_file_is_one_line(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    p = tmp_path / "r.csv"
+    p.write_bytes(HEAD.encode() + b"T1,0,ST,Y,2,3,Y,1\nT\xff,0,ST,Y,2,3,Y,1\n")
+    with pytest.raises(InputError) as e:
+        read_records_csv(p)
+    assert str(e.value) == f"{p}: line 3: not UTF-8 text (byte 0xff at offset 40)"
+    p.write_text(HEAD + "T1,0,ST,Y,2,3,Y,1\n" * 10)
+    monkeypatch.setenv("BNMRTA_MAX_FILE_BYTES", "50")
+    with pytest.raises(InputError, match="over the limit of 50; raise it with the environment "
+                                         "variable BNMRTA_MAX_FILE_BYTES"):
+        read_records_csv(p)

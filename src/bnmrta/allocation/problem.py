@@ -20,10 +20,14 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
+
+from bnmrta.errors import InputError
+from bnmrta.io.files import parse_decimal, read_text
 
 if TYPE_CHECKING:
     from bnmrta.core.domain import Mission, Task
@@ -308,9 +312,25 @@ def _check_ids(kind: str, ids: Sequence[str]) -> None:
         seen.add(i)
 
 
+def read_rates_file(path: str | Path) -> tuple[tuple[str, ...], tuple[str, ...], FloatMatrix]:
+    """Read a rate table file (UTF-8, bounded in size); any problem is one `InputError`."""
+    text = read_text(path)
+    try:
+        return read_rates_csv(text)
+    except ValueError as e:
+        raise InputError(str(path), None, str(e)) from None
+
+
 def read_rates_csv(text: str) -> tuple[tuple[str, ...], tuple[str, ...], FloatMatrix]:
-    """Parse a thesis-style rate table: header `robot,T1,T3,...`, one row per robot."""
-    rows = [row for row in csv.reader(io.StringIO(text)) if row and any(c.strip() for c in row)]
+    """Parse a thesis-style rate table: header `robot,T1,T3,...`, one row per robot.
+
+    A cell is a decimal number in ASCII digits: Python's float() would also read other scripts'
+    digits, underscores, 'inf' and 'nan', none of which a rate table means."""
+    reader = csv.reader(io.StringIO(text))
+    try:
+        rows = [row for row in reader if row and any(c.strip() for c in row)]
+    except csv.Error as e:
+        raise ValueError(f"rate table line {reader.line_num}: not valid CSV: {e}") from None
     if not rows:
         raise ValueError("rate table is empty")
     header = [c.strip() for c in rows[0]]
@@ -329,10 +349,10 @@ def read_rates_csv(text: str) -> tuple[tuple[str, ...], tuple[str, ...], FloatMa
         vals: list[float] = []
         for tid, cell in zip(tasks, cells[1:], strict=True):
             try:
-                vals.append(float(cell))
+                vals.append(parse_decimal(cell))
             except ValueError:
                 raise ValueError(f"rate table line {line}: robot {cells[0]}, task {tid}: "
-                                 f"{cell!r} is not a number") from None
+                                 f"{cell!r} is not a number (ASCII digits)") from None
         values.append(vals)
     _check_ids("robot", robots)
     matrix = np.array(values, dtype=np.float64).reshape(len(robots), len(tasks))

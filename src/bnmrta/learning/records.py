@@ -14,9 +14,10 @@ Records file (CSV, UTF-8), one row per record::
 
 ``task`` is a task id of the mission; A a count (0, 1, 2, ...); B ``ST`` or ``MT``; C and H
 ``Y``/``N`` (also ``Yes``/``No`` or ``1``/``0``, any case); D seconds; E volts; each skill column
-``1`` (has it) or ``0`` (lacks it), also ``Y``/``N``. A blank cell is unknown. Columns may come in
-any order; every column after the seven node columns names a skill. A file with any bad cell is
-rejected whole, with an error naming its line and column.
+``1`` (has it) or ``0`` (lacks it), also ``Y``/``N``. A blank cell is unknown. Numbers are in
+ASCII digits: ``²`` or ``١٢`` are refused, though Python's int() or float() may read them. Columns
+may come in any order; every column after the seven node columns names a skill. A file with any
+bad cell is rejected whole, with an error naming its line and column.
 
 The thesis's own Appendix A uses another layout (``task,idx,A,B,C,D_s,E_V,H,J,L,N`` with task
 numbers and the skills J, L, N meaning different skills per task); `read_appendix_a` converts it.
@@ -34,7 +35,7 @@ from importlib import resources
 from pathlib import Path
 
 from bnmrta.errors import InputError
-from bnmrta.io.files import write_atomic
+from bnmrta.io.files import parse_decimal, parse_whole, read_text, write_atomic
 
 NODE_COLUMNS: tuple[str, ...] = ("task", "A", "B", "C", "D", "E", "H")
 APPENDIX_A_COLUMNS: tuple[str, ...] = ("task", "idx", "A", "B", "C", "D_s", "E_V", "H", "J", "L",
@@ -104,8 +105,8 @@ class _CellError(ValueError):
 
 
 def _yes_no(value: str, what: str) -> bool | None:
-    v = value.strip().lower()
-    if not v:
+    v = value.strip().lower() if value.isascii() else value  # 'ﬆ'.upper() is 'ST'
+    if not v.strip():
         return None
     if v in _YES:
         return True
@@ -119,7 +120,7 @@ def _number(value: str, what: str, *, positive: bool) -> float | None:
     if not v:
         return None
     try:
-        x = float(v)
+        x = parse_decimal(v)
     except ValueError:
         raise _CellError(f"{what} must be a number or blank, not {v!r}") from None
     if not math.isfinite(x) or x < 0.0 or (positive and x == 0.0):
@@ -132,14 +133,16 @@ def _count(value: str) -> int | None:
     v = value.strip()
     if not v:
         return None
-    if not v.isdigit():
-        raise _CellError(f"A must be a count of tasks (0, 1, 2, ...) or blank, not {v!r}")
-    return int(v)
+    try:
+        return parse_whole(v)  # str.isdigit() would pass '²', which int() then refuses
+    except ValueError:
+        raise _CellError(f"A must be a count of tasks (0, 1, 2, ...) or blank, "
+                         f"not {v!r}") from None
 
 
 def _robot_type(value: str) -> str | None:
-    v = value.strip().upper()
-    if not v:
+    v = value.strip().upper() if value.isascii() else value  # 'ſt'.upper() is 'ST'
+    if not v.strip():
         return None
     if v not in ("ST", "MT"):
         raise _CellError(f"B must be ST, MT or blank, not {value.strip()!r}")
@@ -157,12 +160,8 @@ def _task_id(value: str) -> str:
 
 # --------------------------------------------------------------------------- reading
 def _open_text(path: Path) -> str:
-    try:
-        return path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise InputError(str(path), None, "no such file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(str(path), None, f"cannot read: {e}") from None
+    """UTF-8 (a byte-order mark allowed), bounded in size; any problem an `InputError`."""
+    return read_text(path, encoding="utf-8-sig")
 
 
 def _rows(text: str, source: str) -> tuple[list[str], list[tuple[int, list[str]]]]:
@@ -316,9 +315,9 @@ def _read_appendix(p: Path, task_format: str,
         name = "task"
         try:
             t = cell["task"].strip()
-            if not t.isdigit() or int(t) not in skills:
+            n = parse_whole(t) if t.isascii() and t.isdigit() else -1
+            if n not in skills:
                 raise _CellError(f"task must be one of {sorted(skills)}, not {t!r}")
-            n = int(t)
             name = "A"
             a = _count(cell["A"])
             name = "B"
