@@ -49,7 +49,7 @@ def test_text_output_is_laid_out_like_the_thesis() -> None:
 def test_unknown_solver_and_bad_files_are_input_errors(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="unknown solver 'simplex'"):
         allocate_command(MISSION, None, "simplex", False)
-    with pytest.raises(InputError, match="cannot read"):
+    with pytest.raises(InputError, match=r"missing\.csv: no such file"):
         allocate_command(MISSION, tmp_path / "missing.csv", "exact", False)
     bad = tmp_path / "bad.csv"
     bad.write_text("robot,T1\nR1,1.5\n")
@@ -71,3 +71,48 @@ def test_rates_from_the_task_networks() -> None:
     # Without --rates: the mission's own networks for the tasks released at the start.
     doc = json.loads(_run(MISSION, None, "exact", True))
     assert doc["assignments"] == {"T1": ["R3"], "T3": ["R6"]}
+
+
+def test_a_non_utf8_or_foreign_digit_rate_file_is_one_line(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    bad = tmp_path / "bad.csv"
+    bad.write_bytes(b"robot,T1,T3\nR1,0.5,0.4\nR2,0.\xb5,0.1\n")
+    r = subprocess.run([sys.executable, "-m", "bnmrta.cli", "allocate", str(MISSION), "--rates",
+                        str(bad)], capture_output=True, text=True, check=False, timeout=120)
+    assert r.returncode == 2
+    assert r.stderr.splitlines()[-1] == (f"error: {bad}: line 3: not UTF-8 text (byte 0xb5 at "
+                                         "offset 28)")
+    assert "Traceback" not in r.stderr and r.stdout == ""
+    digits = tmp_path / "digits.csv"
+    digits.write_text("robot,T1,T3\nR1,0.5,0.4\nR2,0.١,0.1\n", encoding="utf-8")
+    with pytest.raises(InputError) as e:
+        allocate_command(MISSION, digits, "exact", False)
+    assert str(e.value) == (f"{digits}: rate table line 3: robot R2, task T1: '0.١' is not a "
+                            "number (ASCII digits)")
+
+
+def _unstaffable_mission(tmp_path: Path) -> Path:
+    p = tmp_path / "m.yaml"
+    p.write_text(
+        "cpts: expert\nrobots:\n"
+        "  - {id: R1, skills: [driving, camera], battery: 3.3, position: [0, 0]}\n"
+        "  - {id: R2, skills: [driving, camera], battery: 3.3, position: [2, 0]}\n"
+        "tasks:\n"
+        "  - {id: T1, robots: 3, skills: [driving, camera], target: [5, 5]}\n"
+        "  - {id: T2, skills: [driving, camera], target: [1, 1]}\n")
+    return p
+
+
+def test_an_unstaffable_task_is_never_called_allocated(tmp_path: Path) -> None:
+    p = _unstaffable_mission(tmp_path)
+    with pytest.warns(UserWarning, match="T1 needs 3 robots; the mission has 2 robots working"):
+        out = _run(p, None, "exact", False)
+    assert "every task allocated" not in out
+    assert "Task 1: unallocated (cannot be staffed: needs 3 robots, 2 above the threshold)" in out
+    assert "optimal: every staffable task allocated (1 cannot be staffed)" in out
+    with pytest.warns(UserWarning):
+        doc = json.loads(_run(p, None, "exact", True))
+    assert doc["unallocated_tasks"] == ["T1"] and doc["assignments"] == {"T2": ["R1"]}
+    assert doc["status"].startswith("optimal: every staffable task allocated (1 cannot")

@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.table import Table
 
 from bnmrta.allocation import SOLVERS
-from bnmrta.allocation.problem import AllocationProblem, FloatMatrix, read_rates_csv
+from bnmrta.allocation.problem import AllocationProblem, FloatMatrix, read_rates_file
 from bnmrta.allocation.result import Allocation
 from bnmrta.core.domain import Mission
 from bnmrta.errors import InputError
@@ -62,14 +62,7 @@ def allocate_command(mission_path: str | Path, rates_path: str | Path | None, so
 
 
 def _read_rates(path: Path) -> tuple[tuple[str, ...], tuple[str, ...], FloatMatrix]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise InputError(str(path), None, f"cannot read: {e.strerror or e}") from None
-    try:
-        return read_rates_csv(text)
-    except ValueError as e:
-        raise InputError(str(path), None, str(e)) from None
+    return read_rates_file(path)  # UTF-8, bounded, ASCII numbers: any problem an InputError
 
 
 def _network_rates(mission: Mission) -> tuple[tuple[str, ...], tuple[str, ...], FloatMatrix]:
@@ -99,9 +92,11 @@ def render_table(problem: AllocationProblem, result: Allocation) -> Table:
 def describe(problem: AllocationProblem, result: Allocation) -> Sequence[str]:
     """One line per task and a summary with the certificate."""
     lines = []
-    for tid in problem.tasks:
+    for t, tid in enumerate(problem.tasks):
         team = result.assignments.get(tid)
         who = " and ".join(_label(r, "Robot") for r in team) if team else "unallocated"
+        if not team and not problem.staffable[t]:
+            who += f" (cannot be staffed: {_why_unstaffable(problem, t)})"
         lines.append(f"{_label(tid, 'Task')}: {who}")
     if result.unassigned_robots:
         lines.append("Idle: " + ", ".join(_label(r, "Robot") for r in result.unassigned_robots))
@@ -112,6 +107,14 @@ def describe(problem: AllocationProblem, result: Allocation) -> Sequence[str]:
                  f"{result.robots_assigned} robots; {proof}; {result.status}; "
                  f"{result.seconds * 1000:.1f} ms")
     return lines
+
+
+def _why_unstaffable(problem: AllocationProblem, t: int) -> str:
+    need, fixed = problem.team_size[t], problem.fixed_team[t]
+    if fixed is not None and not fixed:
+        return "its all: team has no working robot"
+    able = int(problem.eligible[:, t].sum())
+    return f"needs {need} robot{'s' if need != 1 else ''}, {able} above the threshold"
 
 
 def _label(ident: str, word: str) -> str:

@@ -770,10 +770,13 @@ def _solve(problem: AllocationProblem, deadline: _Deadline) -> tuple[Teams, str]
     every = assign_teams(problem, staffable)
     if every is not None:
         cert = certify_teams(problem, every)
+        lost = problem.n_tasks - len(staffable)
+        allocated = ("every task allocated" if not lost else
+                     f"every staffable task allocated ({lost} cannot be staffed)")
         if cert.unique:
-            return every, "optimal: every task allocated; assignment proven by exact duals"
+            return every, f"optimal: {allocated}; assignment proven by exact duals"
         return (_tie_break_teams(problem, every, cert, deadline),
-                "optimal: every task allocated; exact duals; ties broken by robot order")
+                f"optimal: {allocated}; exact duals; ties broken by robot order")
     model = _Model(problem)
     start = _counts_with_value(model, deadline)
     if start is not None:

@@ -3,18 +3,73 @@
 These are frozen pydantic models, so one definition both validates what users write (the mission
 file is only a serialisation of `Mission`) and serves the core as plain immutable values. Nothing
 here reads files; `bnmrta.io.mission_file` does that.
+
+Types are strict where a file could be misread: a number is an int or a float (never the string
+"0.05", never a boolean), finite; a boolean is `true` or `false` (never "yes"); coordinates lie
+within `COORDINATE_LIMIT`. Lists stand for tuples and strings for enums as usual. Validation is
+linear in the number of robots, tasks and obstacles (plus the planning grid's lattice, which is
+bounded by `bnmrta.limits`).
 """
 
 from __future__ import annotations
 
 import math
 import re
+from collections import Counter
+from collections.abc import Iterable, Sequence
 from enum import StrEnum
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+import numpy as np
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    Strict,
+    field_validator,
+    model_validator,
+)
 
-Point = tuple[float, float]
+from bnmrta.limits import GRID_CELLS_ENV, current_limits, over_limit
+
+#: The largest |coordinate| (inches, about 25 km) a mission may name: far beyond any map the grid
+#: planner can hold, and small enough that no arithmetic on coordinates overflows.
+COORDINATE_LIMIT = 1e6
+#: The largest team size and `other_tasks` count: any more is surely a typo, and it keeps the
+#: solvers' integer arithmetic far from overflow.
+MAX_COUNT = 1_000_000
+#: The most skills one task may need: its network's G table has 2^(skills + 2) entries.
+MAX_TASK_SKILLS = 12
+#: Seeds are non-negative and fit a signed 64-bit integer (they are stored in SQLite).
+MAX_SEED = 2**63 - 1
+#: The margin (inches) of the open area planned over when a mission has no map.
+OPEN_AREA_PAD = 5.0
+
+
+def _coordinate(v: float) -> float:
+    if not -COORDINATE_LIMIT <= v <= COORDINATE_LIMIT:
+        raise ValueError(f"coordinate {v:g} is outside +-{COORDINATE_LIMIT:g} inches")
+    return v
+
+
+#: An int or a float, never a string or a boolean; finite (the models forbid inf and nan).
+Number = Annotated[float, Strict()]
+#: An int, never a float, a string or a boolean.
+Whole = Annotated[int, Strict()]
+#: true or false, never "yes" or 1.
+Flag = Annotated[bool, Strict()]
+Coordinate = Annotated[float, Strict(), AfterValidator(_coordinate)]
+Point = tuple[Coordinate, Coordinate]
+
+
+class FieldError(ValueError):
+    """A validation error of a model validator that knows which field is wrong: `loc` is the path
+    below the model being validated (the loader turns it into `tasks[T1].target`)."""
+
+    def __init__(self, loc: tuple[str | int, ...], message: str) -> None:
+        super().__init__(message)
+        self.loc = loc
 
 #: Skills every mission knows without declaring them (the thesis's four); a mission may declare
 #: its own catalogue with `skills:`.
@@ -25,7 +80,7 @@ _SKILL = r"^[a-z][a-z0-9_\-]*$"
 
 
 class Frozen(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class RobotType(StrEnum):
@@ -56,18 +111,18 @@ class Robot(Frozen):
 
     id: Annotated[str, Field(pattern=_ID)]
     type: RobotType = RobotType.ST
-    other_tasks: Annotated[int, Field(ge=0)] = 0
+    other_tasks: Annotated[Whole, Field(ge=0, le=MAX_COUNT)] = 0
     skills: tuple[Annotated[str, Field(pattern=_SKILL)], ...]
-    skill_condition: dict[str, Annotated[float, Field(ge=0.0, le=1.0)]] = Field(
+    skill_condition: dict[str, Annotated[Number, Field(ge=0.0, le=1.0)]] = Field(
         default_factory=dict
     )
-    battery: Annotated[float, Field(gt=0.0, lt=100.0)]
+    battery: Annotated[Number, Field(gt=0.0, lt=100.0)]
     position: Point
-    speed: Annotated[float, Field(gt=0.0)] = 2.0
-    failed: bool = False
+    speed: Annotated[Number, Field(gt=0.0)] = 2.0
+    failed: Flag = False
     failed_skills: tuple[str, ...] = ()
-    sensor_range: Annotated[float, Field(ge=0.0)] = 6.0
-    battery_drain: Annotated[float, Field(ge=0.0)] = 0.0005
+    sensor_range: Annotated[Number, Field(ge=0.0)] = 6.0
+    battery_drain: Annotated[Number, Field(ge=0.0)] = 0.0005
 
     @field_validator("skills")
     @classmethod
@@ -84,8 +139,6 @@ class Robot(Frozen):
         for s in self.failed_skills:
             if s not in self.skills:
                 raise ValueError(f"failed_skills names {s!r}, which the robot does not have")
-        if not all(math.isfinite(c) for c in self.position):
-            raise ValueError("position must be finite")
         return self
 
     @property
@@ -105,7 +158,7 @@ class Robot(Frozen):
 class TeamSize(Frozen):
     """How many robots a task takes: exactly `count`, or every working robot with `all_with`."""
 
-    count: int | None = None
+    count: Whole | None = None
     all_with: str | None = None
 
     @model_validator(mode="after")
@@ -114,6 +167,8 @@ class TeamSize(Frozen):
             raise ValueError("give either a robot count or all:SKILL")
         if self.count is not None and self.count < 1:
             raise ValueError("a task needs at least one robot")
+        if self.count is not None and self.count > MAX_COUNT:
+            raise ValueError(f"a task may need at most {MAX_COUNT:,} robots")
         return self
 
     @property
@@ -125,7 +180,8 @@ class TeamSize(Frozen):
 
 
 def parse_team_size(value: Any) -> TeamSize:
-    """Accept `1`, `3` or `"all:camera"` as the mission file writes them."""
+    """Accept `1`, `3` or `"all:camera"` as the mission file writes them (a count is a number,
+    never the string "3")."""
     if isinstance(value, TeamSize):
         return value
     if isinstance(value, dict):
@@ -138,8 +194,6 @@ def parse_team_size(value: Any) -> TeamSize:
         m = re.fullmatch(r"all:([a-z][a-z0-9_\-]*)", value.strip())
         if m:
             return TeamSize(all_with=m.group(1))
-        if value.strip().isdigit():
-            return TeamSize(count=int(value))
     raise ValueError(f"robots must be a positive integer or 'all:SKILL', not {value!r}")
 
 
@@ -151,10 +205,10 @@ class Task(Frozen):
     skills: tuple[Annotated[str, Field(pattern=_SKILL)], ...]
     target: Point
     deliver_to: Point | None = None
-    work_time: Annotated[float, Field(ge=0.0)] = 0.0
+    work_time: Annotated[Number, Field(ge=0.0)] = 0.0
     priority: Priority = Priority.MEDIUM
     release: tuple[str, ...] = ("start",)
-    target_present: bool = True
+    target_present: Flag = True
 
     @field_validator("robots", mode="before")
     @classmethod
@@ -166,6 +220,9 @@ class Task(Frozen):
     def _skills(cls, v: tuple[str, ...]) -> tuple[str, ...]:
         if not v:
             raise ValueError("a task needs at least one skill")
+        if len(v) > MAX_TASK_SKILLS:
+            raise ValueError(f"a task may need at most {MAX_TASK_SKILLS} skills (its G table "
+                             f"has 2^(skills + 2) entries), not {len(v)}")
         if len(set(v)) != len(v):
             raise ValueError(f"skill listed twice: {list(v)}")
         return v
@@ -180,7 +237,8 @@ class Task(Frozen):
             ok = isinstance(c, str) and (
                 c == "start"
                 or re.fullmatch(r"(found|completed|released):" + _ID[1:-1], c) is not None
-                or re.fullmatch(r"t=\d+(\.\d+)?", c) is not None)
+                or (re.fullmatch(r"t=[0-9]+(\.[0-9]+)?", c) is not None
+                    and math.isfinite(float(c[2:]))))
             if not ok:
                 raise ValueError(
                     f"release must be 'start', 't=SECONDS', 'found:TASK', 'completed:TASK' or "
@@ -207,8 +265,13 @@ class Box(Frozen):
 
     min: Point
     max: Point
-    known: bool = True
-    appears_at: Annotated[float, Field(ge=0.0)] = 0.0
+    known: Flag = True
+    appears_at: Annotated[Number, Field(ge=0.0)] = 0.0
+
+    @property
+    def on_start_map(self) -> bool:
+        """On the robots' map from the start (what the planner's grid blocks)."""
+        return self.known and self.appears_at == 0.0
 
     @model_validator(mode="after")
     def _ordered(self) -> Box:
@@ -218,16 +281,88 @@ class Box(Frozen):
 
 
 class MapSpec(Frozen):
+    """The planner's map: one lattice point every `resolution` inches over `bounds`."""
+
     bounds: tuple[Point, Point] = ((-30.0, -30.0), (30.0, 30.0))
-    resolution: Annotated[float, Field(gt=0.0)] = 1.0
+    resolution: Annotated[Number, Field(gt=0.0)] = 1.0
     obstacles: tuple[Box, ...] = ()
 
     @model_validator(mode="after")
     def _bounds(self) -> MapSpec:
         (x0, y0), (x1, y1) = self.bounds
         if not (x0 < x1 and y0 < y1):
-            raise ValueError("map bounds must be [[xmin, ymin], [xmax, ymax]]")
+            raise FieldError(("bounds",), "map bounds must be [[xmin, ymin], [xmax, ymax]]")
+        check_lattice_size(self.bounds, self.resolution, ("resolution",))
         return self
+
+    @property
+    def lattice_shape(self) -> tuple[int, int]:
+        """Lattice points per axis, as `bnmrta.world.grid.Grid` lays them out."""
+        (x0, y0), (x1, y1) = self.bounds
+        return (round((x1 - x0) / self.resolution) + 1, round((y1 - y0) / self.resolution) + 1)
+
+    def lattice_cells(self, points: Sequence[Point]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The planner's lattice point of each point (nearest, as `Grid.cell` rounds) and whether
+        the point lies within the bounds (with `Grid.cell`'s 1e-9 tolerance)."""
+        (x0, y0), (x1, y1) = self.bounds
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        inside = ((p[:, 0] >= x0 - 1e-9) & (p[:, 0] <= x1 + 1e-9)
+                  & (p[:, 1] >= y0 - 1e-9) & (p[:, 1] <= y1 + 1e-9))
+        nx, ny = self.lattice_shape
+        i = np.clip(np.rint((p[:, 0] - x0) / self.resolution), 0, nx - 1).astype(np.int64)
+        j = np.clip(np.rint((p[:, 1] - y0) / self.resolution), 0, ny - 1).astype(np.int64)
+        return i, j, inside
+
+    def start_blocked(self) -> np.ndarray | None:
+        """Which lattice points the obstacles on the start map block, marked as `Grid` marks
+        them (every point inside a box or on its boundary); None when there are none.
+
+        Each box is added to a 2-D difference array, so the cost is one pass over the lattice
+        however many boxes overlap."""
+        boxes = [b for b in self.obstacles if b.on_start_map]
+        if not boxes:
+            return None
+        (x0, y0) = self.bounds[0]
+        res = self.resolution
+        nx, ny = self.lattice_shape
+        lo = np.array([b.min for b in boxes], dtype=np.float64)
+        hi = np.array([b.max for b in boxes], dtype=np.float64)
+        i0 = np.maximum(np.ceil((lo[:, 0] - x0) / res - 1e-9), 0).astype(np.int64)
+        i1 = np.minimum(np.floor((hi[:, 0] - x0) / res + 1e-9), nx - 1).astype(np.int64)
+        j0 = np.maximum(np.ceil((lo[:, 1] - y0) / res - 1e-9), 0).astype(np.int64)
+        j1 = np.minimum(np.floor((hi[:, 1] - y0) / res + 1e-9), ny - 1).astype(np.int64)
+        keep = (i0 <= i1) & (j0 <= j1)
+        i0, i1, j0, j1 = i0[keep], i1[keep], j0[keep], j1[keep]
+        diff = np.zeros((nx + 1, ny + 1), dtype=np.int64)
+        np.add.at(diff, (i0, j0), 1)
+        np.add.at(diff, (i1 + 1, j0), -1)
+        np.add.at(diff, (i0, j1 + 1), -1)
+        np.add.at(diff, (i1 + 1, j1 + 1), 1)
+        covered: np.ndarray = diff.cumsum(axis=0).cumsum(axis=1)[:nx, :ny] > 0
+        return covered
+
+
+def lattice_points(bounds: tuple[Point, Point], resolution: float) -> float:
+    """Lattice points of the planner's grid over `bounds` (a float: it may be astronomical)."""
+    (x0, y0), (x1, y1) = bounds
+    total = 1.0
+    for span in (x1 - x0, y1 - y0):
+        steps = span / resolution
+        total *= float(round(steps) + 1) if steps < 1e15 else steps + 1.0
+    return total
+
+
+def check_lattice_size(bounds: tuple[Point, Point], resolution: float,
+                       loc: tuple[str | int, ...], grid: str = "the planning grid") -> None:
+    """Refuse a planning grid over the limit (`BNMRTA_MAX_GRID_CELLS`) before anything builds it:
+    the planner needs about 600 bytes per lattice point."""
+    cells = lattice_points(bounds, resolution)
+    limit = current_limits().grid_cells
+    if cells > limit:
+        raise FieldError(loc, over_limit(
+            f"lattice points in {grid} (bounds {[list(b) for b in bounds]} at "
+            f"resolution {resolution:g})", cells, limit, GRID_CELLS_ENV)
+            + " or coarsen the resolution")
 
 
 class Fault(Frozen):
@@ -237,11 +372,11 @@ class Fault(Frozen):
     to `condition`; obstacle: `obstacle` appears (unknown to the robots until sensed).
     """
 
-    at: Annotated[float, Field(ge=0.0)]
+    at: Annotated[Number, Field(ge=0.0)]
     kind: Literal["robot_failure", "skill_degradation", "obstacle"]
     robot: str | None = None
     skill: str | None = None
-    condition: Annotated[float, Field(ge=0.0, le=1.0)] | None = None
+    condition: Annotated[Number, Field(ge=0.0, le=1.0)] | None = None
     obstacle: Box | None = None
 
     @model_validator(mode="after")
@@ -257,20 +392,21 @@ class Fault(Frozen):
 class NetworkSpec(Frozen):
     """The simulated network between robots: latency and what it loses or repeats."""
 
-    delay: Annotated[float, Field(ge=0.0)] = 0.005
-    jitter: Annotated[float, Field(ge=0.0)] = 0.0
-    drop: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
-    duplicate: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+    delay: Annotated[Number, Field(ge=0.0)] = 0.005
+    jitter: Annotated[Number, Field(ge=0.0)] = 0.0
+    drop: Annotated[Number, Field(ge=0.0, le=1.0)] = 0.0
+    duplicate: Annotated[Number, Field(ge=0.0, le=1.0)] = 0.0
 
 
 class WorldSpec(Frozen):
     """Simulated-world parameters that are not per robot."""
 
-    detect_probability: Annotated[float, Field(ge=0.0, le=1.0)] = 1.0
-    detect_time: Annotated[float, Field(ge=0.0)] = 3.0
-    tick: Annotated[float, Field(gt=0.0)] = 0.25
-    bid_timeout: Annotated[float, Field(gt=0.0)] = 1.0
-    time_limit: Annotated[float, Field(gt=0.0)] = 3600.0
+    detect_probability: Annotated[Number, Field(ge=0.0, le=1.0)] = 1.0
+    detect_time: Annotated[Number, Field(ge=0.0)] = 3.0
+    #: At least 10 ms: a finer tick only multiplies the simulated events.
+    tick: Annotated[Number, Field(ge=0.01)] = 0.25
+    bid_timeout: Annotated[Number, Field(gt=0.0)] = 1.0
+    time_limit: Annotated[Number, Field(gt=0.0)] = 3600.0
 
 
 SystemKind = Literal["centralized", "decentralized", "distributed"]
@@ -313,7 +449,7 @@ class Mission(Frozen):
     """A team, its tasks and the rules: everything the MRTA process needs to start."""
 
     name: str = "mission"
-    threshold: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.05
+    threshold: Annotated[Number, Field(ge=0.0, lt=1.0)] = 0.05
     robots: tuple[Robot, ...]
     tasks: tuple[Task, ...]
     cpts: str = "expert"
@@ -321,12 +457,12 @@ class Mission(Frozen):
     map: MapSpec | None = None
     #: Travel seconds per robot and task from the robot's *start position*, overriding the
     #: planner there (once a robot has moved, the planner gives its costs).
-    costs: dict[str, dict[str, Annotated[float, Field(ge=0.0)]]] = Field(default_factory=dict)
+    costs: dict[str, dict[str, Annotated[Number, Field(ge=0.0)]]] = Field(default_factory=dict)
     system: SystemSpec = SystemSpec()
     faults: tuple[Fault, ...] = ()
     network: NetworkSpec = NetworkSpec()
     world: WorldSpec = WorldSpec()
-    seed: int = 0
+    seed: Annotated[Whole, Field(ge=0, le=MAX_SEED)] = 0
     extra: dict[str, Any] = Field(default_factory=dict)
 
     @field_validator("system", mode="before")
@@ -336,61 +472,180 @@ class Mission(Frozen):
 
     @model_validator(mode="after")
     def _consistent(self) -> Mission:
+        """Cross-field rules, in one pass over each collection (sets and dicts, no scans)."""
         if not self.robots:
-            raise ValueError("a mission needs at least one robot")
-        rids = [r.id for r in self.robots]
-        tids = [t.id for t in self.tasks]
-        for kind, ids in (("robot", rids), ("task", tids)):
-            dup = sorted({i for i in ids if ids.count(i) > 1})
-            if dup:
-                raise ValueError(f"duplicate {kind} id {dup[0]!r}")
+            raise FieldError(("robots",), "a mission needs at least one robot")
+        if not self.tasks:
+            raise FieldError(("tasks",), "a mission needs at least one task (with none there is "
+                                         "nothing to allocate, and no run could fail)")
+        rids = _unique_ids("robots", [r.id for r in self.robots])
+        tids = _unique_ids("tasks", [t.id for t in self.tasks])
         known = set(self.skills) if self.skills is not None else None
         have = {s for r in self.robots for s in r.skills}
         catalogue = known if known is not None else have | set(BUILTIN_SKILLS)
-        for r in self.robots:
-            for s in r.skills:
-                if known is not None and s not in known:
-                    raise ValueError(f"robot {r.id}: unknown skill {s!r}")
-        for t in self.tasks:
+        if known is not None:
+            for i, r in enumerate(self.robots):
+                for s in r.skills:
+                    if s not in known:
+                        raise FieldError(("robots", i, "skills"),
+                                         f"robot {r.id}: unknown skill {s!r}")
+        for i, t in enumerate(self.tasks):
             for s in t.skills:
                 if s not in catalogue:
-                    raise ValueError(f"task {t.id}: unknown skill {s!r}")
+                    raise FieldError(("tasks", i, "skills"), f"task {t.id}: unknown skill {s!r}")
             if t.robots.all_with is not None and t.robots.all_with not in catalogue:
-                raise ValueError(f"task {t.id}: unknown skill {t.robots.all_with!r} in robots")
+                raise FieldError(("tasks", i, "robots"),
+                                 f"task {t.id}: unknown skill {t.robots.all_with!r} in robots")
             for dep in t.release_dependencies():
                 if dep not in tids:
-                    raise ValueError(f"task {t.id}: release names unknown task {dep!r}")
-        sysids = ([self.system.controller] if self.system.controller else []) + [
-            r for team in self.system.teams.values() for r in team]
-        for rid in sysids:
-            if rid not in rids:
-                raise ValueError(f"system: unknown robot {rid!r}")
-        for f in self.faults:
+                    raise FieldError(("tasks", i, "release"),
+                                     f"task {t.id}: release names unknown task {dep!r}")
+        if self.system.controller is not None and self.system.controller not in rids:
+            raise FieldError(("system", "controller"),
+                             f"system: unknown robot {self.system.controller!r}")
+        for team, members in self.system.teams.items():
+            for rid in members:
+                if rid not in rids:
+                    raise FieldError(("system", "teams", team), f"system: unknown robot {rid!r}")
+        for k, f in enumerate(self.faults):
             if f.robot is not None and f.robot not in rids:
-                raise ValueError(f"faults: unknown robot {f.robot!r}")
-            if f.robot is not None and f.skill is not None and f.skill not in self.robot(
-                    f.robot).skills:
-                raise ValueError(f"faults: robot {f.robot} has no skill {f.skill!r}")
+                raise FieldError(("faults", k, "robot"), f"faults: unknown robot {f.robot!r}")
+            if f.robot is not None and f.skill is not None and f.skill not in \
+                    self.robots[rids[f.robot]].skills:
+                raise FieldError(("faults", k, "skill"),
+                                 f"faults: robot {f.robot} has no skill {f.skill!r}")
         for rid, row in self.costs.items():
             if rid not in rids:
-                raise ValueError(f"costs: unknown robot {rid!r}")
+                raise FieldError(("costs", rid), f"costs: unknown robot {rid!r}")
             for tid in row:
                 if tid not in tids:
-                    raise ValueError(f"costs.{rid}: unknown task {tid!r}")
+                    raise FieldError(("costs", rid, tid), f"costs.{rid}: unknown task {tid!r}")
+        if self.map is None:
+            check_lattice_size(self.open_area_bounds(), 1.0, ("map",), "the planning grid of the "
+                               "open area around robots and targets (no map given)")
         return self
 
+    def check_geometry(self) -> None:
+        """Raise `FieldError` unless every robot, target and delivery point lies on the planner's
+        grid and outside the obstacles of the start map, so that no path planning fails on the
+        file's data. The loader checks this for every file; a mission built in code may place
+        things anywhere (the world then reports what cannot be reached)."""
+        points: list[Point] = []
+        where: list[tuple[str | int, ...]] = []
+        for i, r in enumerate(self.robots):
+            points.append(r.position)
+            where.append(("robots", i, "position"))
+        for i, t in enumerate(self.tasks):
+            points.append(t.target)
+            where.append(("tasks", i, "target"))
+            if t.deliver_to is not None:
+                points.append(t.deliver_to)
+                where.append(("tasks", i, "deliver_to"))
+        spec = self.map
+        if spec is None:
+            spec = MapSpec.model_construct(bounds=self.open_area_bounds(), resolution=1.0,
+                                           obstacles=())
+        ci, cj, inside = spec.lattice_cells(points)
+        if not inside.all():
+            k = int(np.argmin(inside))
+            raise FieldError(where[k], f"{list(points[k])} is outside the map bounds "
+                                       f"{[list(b) for b in spec.bounds]}")
+        blocked = spec.start_blocked()
+        if blocked is None:
+            return
+        hit = blocked[ci, cj]
+        if hit.any():
+            k = int(np.argmax(hit))
+            raise FieldError(where[k], f"{list(points[k])} lies inside a known obstacle (on the "
+                                       f"planner's grid at resolution {spec.resolution:g})")
+
+    def open_area_bounds(self) -> tuple[Point, Point]:
+        """The area planned over when the mission has no map: robots and targets with a margin
+        of `OPEN_AREA_PAD` inches, on whole inches (as `bnmrta.rates.mission_grid` builds it)."""
+        xs = [r.position[0] for r in self.robots] + [t.target[0] for t in self.tasks]
+        ys = [r.position[1] for r in self.robots] + [t.target[1] for t in self.tasks]
+        return ((math.floor(min(xs) - OPEN_AREA_PAD), math.floor(min(ys) - OPEN_AREA_PAD)),
+                (math.ceil(max(xs) + OPEN_AREA_PAD), math.ceil(max(ys) + OPEN_AREA_PAD)))
+
+    def _index(self, name: str, items: tuple[Any, ...]) -> dict[str, Any]:
+        """Id -> item, built once per tuple (a `model_copy` with new robots gets a new one)."""
+        cached = self.__dict__.get(name)
+        if cached is None or cached[0] is not items:
+            cached = (items, {x.id: x for x in items})
+            self.__dict__[name] = cached
+        index: dict[str, Any] = cached[1]
+        return index
+
     def robot(self, rid: str) -> Robot:
-        for r in self.robots:
-            if r.id == rid:
-                return r
-        raise KeyError(rid)
+        """The robot with this id (a dict look-up: callers use it inside loops)."""
+        robot: Robot = self._index("_robot_index", self.robots)[rid]
+        return robot
 
     def task(self, tid: str) -> Task:
-        for t in self.tasks:
-            if t.id == tid:
-                return t
-        raise KeyError(tid)
+        """The task with this id (a dict look-up)."""
+        task: Task = self._index("_task_index", self.tasks)[tid]
+        return task
 
     @property
     def released_at_start(self) -> tuple[Task, ...]:
         return tuple(t for t in self.tasks if t.at_start)
+
+    def unstaffable_tasks(self) -> list[tuple[int, str]]:
+        """(task index, why) of every task no allocation can ever staff: it needs more robots
+        than the mission has working, or more than have every skill it needs (a robot without
+        a skill the task needs never gets a rate above the threshold from the expert tables).
+
+        Robots are grouped by their skill sets and each distinct task skill set is counted once,
+        so this is linear in robots and tasks for any realistic catalogue."""
+        working = [r for r in self.robots if r.working]
+        by_skills = Counter(frozenset(r.skills) for r in working).most_common()
+        with_skill = Counter(s for r in working for s in r.skills)
+        memo: dict[frozenset[str], int] = {}
+
+        def staff(need: frozenset[str], n: int) -> int:
+            """Working robots with every skill in `need`, counted up to n."""
+            if any(with_skill[s] == 0 for s in need):
+                return 0
+            if need in memo:
+                return memo[need]
+            total = 0
+            for skills, count in by_skills:
+                if need <= skills:
+                    total += count
+            memo[need] = total
+            return total
+
+        out: list[tuple[int, str]] = []
+        for i, t in enumerate(self.tasks):
+            if t.robots.all_with is not None:
+                if with_skill[t.robots.all_with] == 0:
+                    out.append((i, f"task {t.id} takes every working robot with "
+                                   f"{t.robots.all_with!r}, and there is none"))
+                continue
+            n = t.robots.count or 1
+            if n > len(working):
+                out.append((i, f"task {t.id} needs {_robots(n)}; the mission has "
+                               f"{_robots(len(working))} working"))
+                continue
+            have = staff(frozenset(t.skills), n)
+            if have < n:
+                has = "no working robot has" if have == 0 else \
+                    f"only {_robots(have)} {'has' if have == 1 else 'have'}"
+                out.append((i, f"task {t.id} needs {_robots(n)} with {', '.join(t.skills)}; "
+                               f"{has} them"))
+        return out
+
+
+def _robots(n: int) -> str:
+    return f"{n} robot{'' if n == 1 else 's'}"
+
+
+def _unique_ids(field: str, ids: Iterable[str]) -> dict[str, int]:
+    """Id -> position; the first id seen twice is an error naming it."""
+    index: dict[str, int] = {}
+    kind = field.removesuffix("s")
+    for i, ident in enumerate(ids):
+        if ident in index:
+            raise FieldError((field, i, "id"), f"duplicate {kind} id {ident!r}")
+        index[ident] = i
+    return index

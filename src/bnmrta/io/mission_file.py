@@ -1,25 +1,32 @@
-"""Mission files: YAML or JSON documents validated into `bnmrta.core.domain.Mission`."""
+"""Mission files: YAML or JSON documents validated into `bnmrta.core.domain.Mission`.
+
+Loading is linear in the file's size and bounded (`bnmrta.limits`): the file's bytes first, then
+the counts of robots and tasks before any of them is validated, then the planning grid's size
+inside validation. Every failure is one `InputError` naming the file and the field.
+"""
 
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
 
-from bnmrta.core.domain import Mission
-from bnmrta.errors import InputError
-from bnmrta.io.files import read_document
+from bnmrta.core.domain import FieldError, Mission
+from bnmrta.errors import InputError, UnstaffableTaskWarning
+from bnmrta.io.files import paused_gc, read_document
+from bnmrta.limits import ROBOTS_ENV, TASKS_ENV, current_limits, over_limit
 
 
 def _field_path(loc: tuple[Any, ...], doc: Any) -> str:
-    """`tasks[2].robots`, with list positions shown as the item's id when it has one."""
+    """`tasks[T2].robots`, with list positions shown as the item's id when it has one."""
     out = ""
     node = doc
     for part in loc:
-        if isinstance(part, int):
-            item = node[part] if isinstance(node, list) and part < len(node) else None
+        if isinstance(part, int) and isinstance(node, list):
+            item = node[part] if 0 <= part < len(node) else None
             ident = item.get("id") if isinstance(item, dict) else None
             out += f"[{ident}]" if isinstance(ident, str) else f"[{part}]"
             node = item
@@ -29,22 +36,61 @@ def _field_path(loc: tuple[Any, ...], doc: Any) -> str:
     return out or "(top level)"
 
 
+def _check_counts(doc: dict[str, Any], source: str) -> None:
+    """Refuse more robots or tasks than the limits before validating any of them."""
+    limits = current_limits()
+    for key, limit, env in (("robots", limits.robots, ROBOTS_ENV),
+                            ("tasks", limits.tasks, TASKS_ENV)):
+        items = doc.get(key)
+        if isinstance(items, list) and len(items) > limit:
+            raise InputError(source, key, over_limit(key, len(items), limit, env))
+
+
 def mission_from_document(doc: Any, source: str) -> Mission:
+    """Validate a parsed document; errors name `source` and the field."""
     if not isinstance(doc, dict):
         raise InputError(source, None, "a mission must be a mapping with robots and tasks")
+    _check_counts(doc, source)
     try:
-        return Mission.model_validate(doc)
+        with paused_gc():
+            mission = Mission.model_validate(doc)
+        mission.check_geometry()
+    except FieldError as e:
+        raise InputError(source, _field_path(e.loc, doc), str(e)) from None
     except ValidationError as e:
         err = e.errors()[0]
         loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function")))
+        cause = (err.get("ctx") or {}).get("error")
+        if isinstance(cause, FieldError):
+            loc += cause.loc
         msg = err["msg"].removeprefix("Value error, ")
         raise InputError(source, _field_path(loc, doc), msg) from None
+    return mission
 
 
-def load_mission(path: str | Path) -> Mission:
-    """Read and validate a mission file; errors name the file and the field."""
+def check_staffable(mission: Mission, source: str, doc: Any = None, *,
+                    strict: bool = False) -> None:
+    """Warn (`UnstaffableTaskWarning`), or with `strict` raise `InputError`, for every task that
+    needs more robots, or more robots with its skills, than the mission has working."""
+    for i, why in mission.unstaffable_tasks():
+        field = _field_path(("tasks", i, "robots"), doc) if doc is not None else \
+            f"tasks[{mission.tasks[i].id}].robots"
+        message = f"{why}: it can never be staffed"
+        if strict:
+            raise InputError(source, field, message)
+        warnings.warn(f"{source}: {field}: {message}", UnstaffableTaskWarning, stacklevel=3)
+
+
+def load_mission(path: str | Path, *, strict: bool = False) -> Mission:
+    """Read and validate a mission file; errors name the file and the field.
+
+    A task that can never be staffed (more robots than the mission has) is a warning, or with
+    `strict` an error."""
     p = Path(path)
-    mission = mission_from_document(read_document(p), str(p))
+    current_limits()  # a malformed limit variable is reported as itself, not as a field
+    doc = read_document(p)
+    mission = mission_from_document(doc, str(p))
+    check_staffable(mission, str(p), doc, strict=strict)
     extra = dict(mission.extra)
     extra.setdefault("base_dir", str(p.resolve().parent))
     return mission.model_copy(update={"extra": extra})
