@@ -22,6 +22,10 @@ from bnmrta.core.tables import (
 from bnmrta.errors import InputError
 from bnmrta.io.tables_file import UnnormalisedTablesWarning, load_tables, save_tables
 
+#: The expert C and D tables as YAML flow text: a table file must give both.
+CD = (f"C: {json.dumps(expert_tables().c.tolist())}\n"
+      f"D: {json.dumps(expert_tables().d.tolist())}\n")
+
 
 def test_expert_tables_match_chapter_6() -> None:
     ts = expert_tables()
@@ -91,19 +95,20 @@ def test_file_round_trip_and_yes_shorthand(tmp_path: Path) -> None:
         np.testing.assert_array_equal(back.f["*"], ts.f["*"])
         np.testing.assert_array_equal(back.g["k=2"], ts.g["k=2"])
     p = tmp_path / "short.yaml"
-    p.write_text("name: short\nH: {yes: [[[0.8, 0.1], [0.1, 0.0]], [[0, 0], [0, 0]]]}\n")
+    p.write_text("name: short\nH: {yes: [[[0.8, 0.1], [0.1, 0.0]], [[0, 0], [0, 0]]]}\n" + CD)
     h = load_tables(str(p)).h_for("T1")
     assert h[0, 0, 0].tolist() == pytest.approx([0.8, 0.2])
 
 
 def test_bad_table_file_is_one_line_naming_the_file(tmp_path: Path) -> None:
     p = tmp_path / "bad.yaml"
-    p.write_text("name: bad\nF: {T1: {yes: [[0.5, 0.5]]}}\n")
+    p.write_text("name: bad\nF: {T1: {yes: [[0.5, 0.5]]}}\n" + CD)
     with pytest.raises(InputError) as e:
         load_tables(str(p))
     assert str(e.value).startswith(f"{p}: table set 'bad', node F[T1]: shape (1, 2, 2)")
     assert "\n" not in str(e.value)
-    p.write_text("name: bad\nG: {k=2: {yes: [[[1.5, 0], [0, 0]], [[0.5, 0.5], [0.5, 0.5]]]}}\n")
+    p.write_text("name: bad\nG: {k=2: {yes: [[[1.5, 0], [0, 0]], [[0.5, 0.5], [0.5, 0.5]]]}}\n"
+                 + CD)
     with pytest.raises(InputError, match=r"node G\[k=2\], entry \[0, 0, 0, 0\]: 1\.5"):
         load_tables(str(p))
     p.write_text("name: bad\nbogus: 1\n")
@@ -134,3 +139,75 @@ def test_tableset_requires_defaults() -> None:
     ts = expert_tables()
     with pytest.raises(TableError, match="no shared"):
         TableSet(name="x", c=ts.c, d=ts.d, f={}, g={}, h=ts.h, k=ts.k, k_failed=ts.k_failed)
+
+
+@pytest.mark.parametrize(("extra", "message"), [
+    ("battery_edges: [2, .nan, 4, 5]", "field battery_edges: needs at least two finite numbers"),
+    ("battery_edges: [2, 4, 3, 5]", "field battery_edges: must increase strictly, not "
+                                    "[2.0, 4.0, 3.0, 5.0]"),
+    ("battery_edges: [3]", "needs at least two finite numbers"),
+    ("battery_edges: ['2', 3, 4, 5]", "battery_edges: must be a list of numbers"),
+    ("battery_edges: 3", "battery_edges: must be a list of numbers"),
+    ("cost_bin_width: '3'", "field cost_bin_width: must be a number, not '3'"),
+    ("cost_bin_width: .inf", "field cost_bin_width: must be a positive finite number"),
+    ("normalised: 'no'", "field normalised: must be true or false, not 'no'"),
+    ("g_rule: 1", "field g_rule: must be 'expert' or null"),
+    ("meta: [1]", "field meta: must be a mapping"),
+    ("K: {camera: [['0.9', 0.1], [0.001, 0.999]]}", "node K[camera]: not a numeric table "
+                                                    "('0.9' is not a number)"),
+    ("K: {camera: [[true, false], [0.001, 0.999]]}", "node K[camera]: not a numeric table "
+                                                     "(True is not a number)"),
+    ("K_failed: [[1e999999, 0], [0, 1]]", "node K[failed], entry [0, 0]: inf is not a "
+                                          "probability"),
+])
+def test_lax_table_fields_are_refused(tmp_path: Path, extra: str, message: str) -> None:
+    p = tmp_path / "t.yaml"
+    p.write_text("name: t\n" + CD + extra + "\n")
+    with pytest.raises(InputError) as e:
+        load_tables(str(p))
+    assert str(e.value).startswith(f"{p}: table set 't'")
+    assert message in str(e.value)
+
+
+def test_a_table_file_without_c_or_d_is_refused(tmp_path: Path) -> None:
+    p = tmp_path / "t.yaml"
+    d_only = CD.splitlines()[1]
+    p.write_text(f"name: t\n{d_only}\n")
+    with pytest.raises(InputError) as e:
+        load_tables(str(p))
+    assert str(e.value) == (f"{p}: table set 't', node C: missing (P(C | A, B)); a table file "
+                            "gives C and D in full (`bnmrta tables expert --out FILE` writes a "
+                            "complete set to start from)")
+    p.write_text(f"name: t\n{CD.splitlines()[0]}\n")
+    with pytest.raises(InputError, match=r"node D: missing \(P\(D \| C\)\)"):
+        load_tables(str(p))
+    p.write_text(f"name: t\n{CD}")
+    assert load_tables(str(p)).name == "t"
+
+
+def test_unused_k_tables_are_reported_with_a_mission(tmp_path: Path) -> None:
+    from bnmrta.core.domain import Mission
+    from bnmrta.errors import UnusedTablesWarning
+    from bnmrta.io.tables_file import check_tables_for_mission, mission_tables
+
+    k = {"camra": [[0.9, 0.1], [0.001, 0.999]], "laser": [[0.9, 0.1], [0.001, 0.999]],
+         "drill": [[0.9, 0.1], [0.001, 0.999]], "arm": [[0.9, 0.1], [0.001, 0.999]]}
+    p = tmp_path / "t.yaml"
+    p.write_text(f"name: t\n{CD}K: {json.dumps(k)}\n")
+    ts = load_tables(str(p))
+    assert ts.unused_k_tables(["driving", "camera", "laser"]) == ("camra", "drill")
+    m = Mission.model_validate({
+        "name": "m", "cpts": str(p), "skills": ["driving", "camera", "laser"],
+        "robots": [{"id": "R1", "skills": ["driving", "camera"], "battery": 3,
+                    "position": [0, 0]}],
+        "tasks": [{"id": "T1", "skills": ["driving", "camera"], "target": [1, 1]}]})
+    with pytest.warns(UnusedTablesWarning) as caught:
+        check_tables_for_mission(ts, m, str(p))
+    assert [str(w.message) for w in caught] == [
+        f"{p}: table set 't' has K tables for skills no robot or task of mission 'm' has: "
+        "camra, drill (misspelt?)"]
+    with pytest.warns(UnusedTablesWarning):
+        assert mission_tables(m).name == "t"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_tables_for_mission(expert_tables(), m, "expert")   # built-in skills: no warning

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -143,6 +143,19 @@ class TableSet:
                              f"sums to {sums[row]:.12g}, not 1")
 
     def validate(self) -> None:
+        edges = self.battery_edges
+        if len(edges) < 2 or not all(isinstance(e, float | int) and not isinstance(e, bool)
+                                     and math.isfinite(e) for e in edges):
+            raise TableError(f"table set {self.name!r}, field battery_edges: needs at least two "
+                             f"finite numbers (volts), not {list(edges)}")
+        if any(b <= a for a, b in itertools.pairwise(edges)):
+            raise TableError(f"table set {self.name!r}, field battery_edges: must increase "
+                             f"strictly, not {list(edges)}")
+        width = self.cost_bin_width
+        if isinstance(width, bool) or not (isinstance(width, float | int) and math.isfinite(width)
+                                           and width > 0):
+            raise TableError(f"table set {self.name!r}, field cost_bin_width: must be a positive "
+                             f"finite number (seconds), not {width!r}")
         nd, ne = self.n_cost_bins, self.n_battery_bins
         self._check("C", self.c, (4, 2, 2))
         self._check("D", self.d, (2, nd))
@@ -194,6 +207,13 @@ class TableSet:
     def k_for(self, skill: str) -> FloatArray:
         return self.k.get(skill, self.k["*"])
 
+    def unused_k_tables(self, skills: Iterable[str]) -> tuple[str, ...]:
+        """Skills with their own K table that are not in `skills` (a mission's catalogue) nor
+        among the thesis's four, which every table set carries: such a table can never be used
+        for that mission, and is often a misspelt skill name."""
+        have = set(skills) | set(_BUILTIN_K)
+        return tuple(s for s in self.k if s != "*" and s not in have)
+
     def with_tables(self, **changes: Any) -> TableSet:
         """A copy with some tables replaced (validated again)."""
         return replace(self, **changes)
@@ -223,12 +243,21 @@ class TableSet:
         }
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], *, name: str | None = None) -> TableSet:
+    def from_dict(cls, data: Mapping[str, Any], *, name: str | None = None,
+                  partial: bool = False) -> TableSet:
         """Build from the file layout; each table is a full nested list, or `{yes: ...}` for a
-        binary child whose complement is implied."""
-        label = name or str(data.get("name", "tables"))
+        binary child whose complement is implied.
+
+        Types are strict: a probability is a number (never "0.5" or true), `normalised` a
+        boolean. C and D must be given unless `partial` (a built-in set documented as taking
+        them from the expert tables); F, H and K fall back per scope to the expert tables."""
         if not isinstance(data, Mapping):
-            raise TableError(f"table set {label!r}: expected a mapping at the top level")
+            raise TableError(f"table set {name or 'tables'!r}: expected a mapping at the top "
+                             "level")
+        raw_name = data.get("name", "tables")
+        if not isinstance(raw_name, str):
+            raise TableError(f"table set: field name must be a string, not {raw_name!r}")
+        label = name or raw_name
         fmt = data.get("format", "bnmrta-tables/1")
         if fmt != "bnmrta-tables/1":
             raise TableError(f"table set {label!r}, field format: unknown format {fmt!r}")
@@ -239,14 +268,18 @@ class TableSet:
                 raise TableError(f"table set {label!r}: unknown field {key!r}")
 
         def arr(node: str, v: Any) -> FloatArray:
+            yes = isinstance(v, Mapping) and len(v) == 1 and _is_yes(next(iter(v)))
+            body = next(iter(v.values())) if yes else v
+            bad = _not_a_number(body)
+            if bad is not None:
+                raise TableError(f"table set {label!r}, node {node}: not a numeric table "
+                                 f"({bad!r} is not a number)")
             try:
-                if isinstance(v, Mapping) and len(v) == 1 and _is_yes(next(iter(v))):
-                    return binary(np.asarray(next(iter(v.values())), dtype=np.float64))
-                out = np.asarray(v, dtype=np.float64)
+                out = np.asarray(body, dtype=np.float64)
             except (TypeError, ValueError) as e:
                 raise TableError(f"table set {label!r}, node {node}: not a numeric table "
                                  f"({e})") from None
-            return out
+            return binary(out) if yes else out
 
         def scoped(node: str) -> dict[str, FloatArray]:
             v = data.get(node)
@@ -257,23 +290,45 @@ class TableSet:
             return {str(s): arr(f"{node}[{s}]", t) for s, t in v.items()}
 
         base = expert_tables()
-        try:
-            width = float(data.get("cost_bin_width", COST_BIN_WIDTH))
-            edges = tuple(float(x) for x in data.get("battery_edges", BATTERY_EDGES))
-        except (TypeError, ValueError):
-            raise TableError(f"table set {label!r}: cost_bin_width and battery_edges must be "
-                             "numbers") from None
-        if not math.isfinite(width) or width <= 0:
-            raise TableError(f"table set {label!r}, field cost_bin_width: must be positive")
+        width = data.get("cost_bin_width", COST_BIN_WIDTH)
+        if _not_a_number(width) is not None or isinstance(width, list):
+            raise TableError(f"table set {label!r}, field cost_bin_width: must be a number, not "
+                             f"{width!r}")
+        raw_edges = data.get("battery_edges", BATTERY_EDGES)
+        if not isinstance(raw_edges, list | tuple) or _not_a_number(list(raw_edges)) is not None \
+                or any(isinstance(x, list) for x in raw_edges):
+            raise TableError(f"table set {label!r}, field battery_edges: must be a list of "
+                             f"numbers, not {raw_edges!r}")
+        edges = tuple(float(x) for x in raw_edges)
+        normalised = data.get("normalised", True)
+        if not isinstance(normalised, bool):
+            raise TableError(f"table set {label!r}, field normalised: must be true or false, "
+                             f"not {normalised!r}")
+        g_rule = data.get("g_rule", "expert")
+        if g_rule is not None and not isinstance(g_rule, str):
+            raise TableError(f"table set {label!r}, field g_rule: must be 'expert' or null, not "
+                             f"{g_rule!r}")
+        description = data.get("description", "")
+        if not isinstance(description, str):
+            raise TableError(f"table set {label!r}, field description: must be a string")
+        meta = data.get("meta", {})
+        if not isinstance(meta, Mapping):
+            raise TableError(f"table set {label!r}, field meta: must be a mapping")
+        if not partial:
+            for node, what in (("C", "P(C | A, B)"), ("D", "P(D | C)")):
+                if node not in data:
+                    raise TableError(f"table set {label!r}, node {node}: missing ({what}); a "
+                                     "table file gives C and D in full (`bnmrta tables expert "
+                                     "--out FILE` writes a complete set to start from)")
         k_tabs = scoped("K")
         if "*" in k_tabs and "K" in data and not isinstance(data["K"], Mapping):
             raise TableError(f"table set {label!r}, node K: give one table per skill name")
         return cls(
             name=label,
-            description=str(data.get("description", "")),
-            normalised=bool(data.get("normalised", True)),
-            g_rule=data.get("g_rule", "expert"),
-            cost_bin_width=width,
+            description=description,
+            normalised=normalised,
+            g_rule=g_rule,
+            cost_bin_width=float(width),
             battery_edges=edges,
             c=arr("C", data["C"]) if "C" in data else base.c,
             d=arr("D", data["D"]) if "D" in data else base.d,
@@ -282,8 +337,27 @@ class TableSet:
             h={**base.h, **scoped("H")},
             k={**base.k, **k_tabs},
             k_failed=arr("K_failed", data["K_failed"]) if "K_failed" in data else base.k_failed,
-            meta=dict(data.get("meta", {})),
+            meta=dict(meta),
         )
+
+
+#: The skills whose K tables every built-in set has (the thesis's four).
+_BUILTIN_K = ("driving", "camera", "arm", "sensor")
+
+
+def _not_a_number(v: Any) -> Any:
+    """The first leaf of a nested list that is not an int or a float (bools and strings are
+    not numbers here, though numpy would convert them), or None when all are."""
+    stack = [v]
+    while stack:
+        x = stack.pop()
+        if isinstance(x, list | tuple):
+            stack.extend(reversed(x))
+        elif isinstance(x, bool) or not isinstance(x, int | float):
+            return x
+        elif isinstance(x, int) and abs(x) > 2**1023:
+            return x  # beyond any float
+    return None
 
 
 def _is_yes(key: Any) -> bool:

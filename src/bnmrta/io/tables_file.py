@@ -6,12 +6,16 @@ import json
 import warnings
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import yaml
 
 from bnmrta.core.tables import TableError, TableSet, expert_tables, thesis_as_run_tables
-from bnmrta.errors import InputError
+from bnmrta.errors import InputError, UnusedTablesWarning
 from bnmrta.io.files import read_document, write_atomic
+
+if TYPE_CHECKING:
+    from bnmrta.core.domain import Mission
 
 NAMED = ("expert", "thesis-as-run", "thesis-trained")
 
@@ -30,9 +34,10 @@ def load_tables(ref: str, *, base_dir: str | Path | None = None) -> TableSet:
                       UnnormalisedTablesWarning, stacklevel=2)
         return thesis_as_run_tables()
     if ref == "thesis-trained":
+        # Tables 10.1-10.10 only: C, D and K are the expert tables (docs/tables-format.md).
         res = resources.files("bnmrta") / "data" / "tables" / "thesis-trained.yaml"
         with resources.as_file(res) as p:
-            return _from_file(p, name="thesis-trained")
+            return _from_file(p, name="thesis-trained", partial=True)
     p = Path(ref)
     if base_dir is not None and not p.is_absolute():
         p = Path(base_dir) / p
@@ -46,14 +51,47 @@ def load_tables(ref: str, *, base_dir: str | Path | None = None) -> TableSet:
     return ts
 
 
-def _from_file(path: Path, name: str | None = None) -> TableSet:
+def _from_file(path: Path, name: str | None = None, *, partial: bool = False) -> TableSet:
     data = read_document(path)
     if not isinstance(data, dict):
         raise InputError(str(path), None, "a table set must be a mapping")
     try:
-        return TableSet.from_dict(data, name=name or str(data.get("name", path.stem)))
-    except (TableError, KeyError, TypeError, ValueError) as e:
+        return TableSet.from_dict(data, name=name or str(data.get("name", path.stem)),
+                                  partial=partial)
+    except (TableError, KeyError, TypeError, ValueError, OverflowError) as e:
         raise InputError(str(path), None, str(e)) from None
+
+
+def mission_skills(mission: Mission) -> set[str]:
+    """Every skill a mission names: its catalogue, its robots' and its tasks'."""
+    out = set(mission.skills or ())
+    out.update(s for r in mission.robots for s in r.skills)
+    out.update(s for t in mission.tasks for s in t.skills)
+    out.update(t.robots.all_with for t in mission.tasks if t.robots.all_with)
+    return out
+
+
+def check_tables_for_mission(tables: TableSet, mission: Mission, source: str) -> None:
+    """Warn (`UnusedTablesWarning`) about K tables for skills the mission never names.
+
+    A table set does not belong to one mission, so such tables are not an error of the set;
+    combined with a mission they are dead weight, and often a misspelt skill (`camra`)
+    whose robots then silently get the default K table."""
+    unused = tables.unused_k_tables(mission_skills(mission))
+    if unused:
+        warnings.warn(f"{source}: table set {tables.name!r} has K tables for skills no robot or "
+                      f"task of mission {mission.name!r} has: {', '.join(unused)} (misspelt?)",
+                      UnusedTablesWarning, stacklevel=2)
+
+
+def mission_tables(mission: Mission, override: str | None = None) -> TableSet:
+    """The table set a mission names (or `override`), checked against the mission.
+
+    Meant to replace `bnmrta.rates.mission_tables` (the same look-up plus the check)."""
+    ref = override or mission.cpts
+    tables = load_tables(ref, base_dir=mission.extra.get("base_dir"))
+    check_tables_for_mission(tables, mission, ref)
+    return tables
 
 
 def save_tables(tables: TableSet, path: str | Path) -> None:
