@@ -156,6 +156,9 @@ class TableSet:
                                            and width > 0):
             raise TableError(f"table set {self.name!r}, field cost_bin_width: must be a positive "
                              f"finite number (seconds), not {width!r}")
+        if self.d.ndim != 2 or self.d.shape[1] < 1:
+            raise TableError(f"table set {self.name!r}, node D: shape {self.d.shape}, expected "
+                             "(2, number of cost bins)")
         nd, ne = self.n_cost_bins, self.n_battery_bins
         self._check("C", self.c, (4, 2, 2))
         self._check("D", self.d, (2, nd))

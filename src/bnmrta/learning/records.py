@@ -344,7 +344,7 @@ def is_appendix_a_layout(path: str | Path) -> bool:
     """Whether a CSV file's header is the thesis's Appendix A layout."""
     try:
         with open(path, encoding="utf-8-sig", newline="") as f:
-            first = f.readline()
+            first = f.readline(4096)  # a header, not a whole one-line file
     except (OSError, UnicodeDecodeError):
         return False
     return tuple(c.strip() for c in first.strip().split(",")) == APPENDIX_A_COLUMNS
