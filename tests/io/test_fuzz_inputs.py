@@ -42,10 +42,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from tests.conftest import MISSIONS, THESIS_RATES
 
-from bnmrta.allocation.problem import read_rates_file
 from bnmrta.core.tables import expert_tables
 from bnmrta.errors import InputError
 from bnmrta.io.mission_file import load_mission
+from bnmrta.io.rates_file import read_rates_file
 from bnmrta.io.tables_file import load_tables
 from bnmrta.learning.records import read_records_csv
 

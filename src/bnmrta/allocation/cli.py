@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.table import Table
 
 from bnmrta.allocation import SOLVERS
-from bnmrta.allocation.problem import AllocationProblem, FloatMatrix, read_rates_file
+from bnmrta.allocation.problem import AllocationProblem, FloatMatrix
 from bnmrta.allocation.result import Allocation
 from bnmrta.core.domain import Mission
 from bnmrta.errors import InputError
@@ -62,6 +62,8 @@ def allocate_command(mission_path: str | Path, rates_path: str | Path | None, so
 
 
 def _read_rates(path: Path) -> tuple[tuple[str, ...], tuple[str, ...], FloatMatrix]:
+    from bnmrta.io.rates_file import read_rates_file
+
     return read_rates_file(path)  # UTF-8, bounded, ASCII numbers: any problem an InputError
 
 

@@ -20,14 +20,12 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
-from bnmrta.errors import InputError
-from bnmrta.io.files import parse_decimal, read_text
+from bnmrta.core.numbers import parse_decimal
 
 if TYPE_CHECKING:
     from bnmrta.core.domain import Mission, Task
@@ -310,15 +308,6 @@ def _check_ids(kind: str, ids: Sequence[str]) -> None:
         if i in seen:
             raise ValueError(f"duplicate {kind} id {i!r}")
         seen.add(i)
-
-
-def read_rates_file(path: str | Path) -> tuple[tuple[str, ...], tuple[str, ...], FloatMatrix]:
-    """Read a rate table file (UTF-8, bounded in size); any problem is one `InputError`."""
-    text = read_text(path)
-    try:
-        return read_rates_csv(text)
-    except ValueError as e:
-        raise InputError(str(path), None, str(e)) from None
 
 
 def read_rates_csv(text: str) -> tuple[tuple[str, ...], tuple[str, ...], FloatMatrix]:

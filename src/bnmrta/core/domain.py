@@ -7,8 +7,8 @@ here reads files; `bnmrta.io.mission_file` does that.
 Types are strict where a file could be misread: a number is an int or a float (never the string
 "0.05", never a boolean), finite; a boolean is `true` or `false` (never "yes"); coordinates lie
 within `COORDINATE_LIMIT`. Lists stand for tuples and strings for enums as usual. Validation is
-linear in the number of robots, tasks and obstacles (plus the planning grid's lattice, which is
-bounded by `bnmrta.limits`).
+linear in the number of robots, tasks and obstacles; `Mission.check_geometry` is linear in the
+planning grid's lattice too, which the file loader bounds first (`bnmrta.limits`).
 """
 
 from __future__ import annotations
@@ -30,8 +30,6 @@ from pydantic import (
     field_validator,
     model_validator,
 )
-
-from bnmrta.limits import GRID_CELLS_ENV, current_limits, over_limit
 
 #: The largest |coordinate| (inches, about 25 km) a mission may name: far beyond any map the grid
 #: planner can hold, and small enough that no arithmetic on coordinates overflows.
@@ -292,8 +290,12 @@ class MapSpec(Frozen):
         (x0, y0), (x1, y1) = self.bounds
         if not (x0 < x1 and y0 < y1):
             raise FieldError(("bounds",), "map bounds must be [[xmin, ymin], [xmax, ymax]]")
-        check_lattice_size(self.bounds, self.resolution, ("resolution",))
         return self
+
+    @property
+    def lattice_size(self) -> float:
+        """Lattice points of the planner's grid (a float: for a typo it may be astronomical)."""
+        return lattice_points(self.bounds, self.resolution)
 
     @property
     def lattice_shape(self) -> tuple[int, int]:
@@ -350,19 +352,6 @@ def lattice_points(bounds: tuple[Point, Point], resolution: float) -> float:
         steps = span / resolution
         total *= float(round(steps) + 1) if steps < 1e15 else steps + 1.0
     return total
-
-
-def check_lattice_size(bounds: tuple[Point, Point], resolution: float,
-                       loc: tuple[str | int, ...], grid: str = "the planning grid") -> None:
-    """Refuse a planning grid over the limit (`BNMRTA_MAX_GRID_CELLS`) before anything builds it:
-    the planner needs about 600 bytes per lattice point."""
-    cells = lattice_points(bounds, resolution)
-    limit = current_limits().grid_cells
-    if cells > limit:
-        raise FieldError(loc, over_limit(
-            f"lattice points in {grid} (bounds {[list(b) for b in bounds]} at "
-            f"resolution {resolution:g})", cells, limit, GRID_CELLS_ENV)
-            + " or coarsen the resolution")
 
 
 class Fault(Frozen):
@@ -520,16 +509,14 @@ class Mission(Frozen):
             for tid in row:
                 if tid not in tids:
                     raise FieldError(("costs", rid, tid), f"costs.{rid}: unknown task {tid!r}")
-        if self.map is None:
-            check_lattice_size(self.open_area_bounds(), 1.0, ("map",), "the planning grid of the "
-                               "open area around robots and targets (no map given)")
         return self
 
     def check_geometry(self) -> None:
         """Raise `FieldError` unless every robot, target and delivery point lies on the planner's
         grid and outside the obstacles of the start map, so that no path planning fails on the
         file's data. The loader checks this for every file; a mission built in code may place
-        things anywhere (the world then reports what cannot be reached)."""
+        things anywhere (the world then reports what cannot be reached). It marks the obstacles
+        on the planning grid's lattice: bound `planning_map().lattice_size` first."""
         points: list[Point] = []
         where: list[tuple[str | int, ...]] = []
         for i, r in enumerate(self.robots):
@@ -541,10 +528,7 @@ class Mission(Frozen):
             if t.deliver_to is not None:
                 points.append(t.deliver_to)
                 where.append(("tasks", i, "deliver_to"))
-        spec = self.map
-        if spec is None:
-            spec = MapSpec.model_construct(bounds=self.open_area_bounds(), resolution=1.0,
-                                           obstacles=())
+        spec = self.planning_map()
         ci, cj, inside = spec.lattice_cells(points)
         if not inside.all():
             k = int(np.argmin(inside))
@@ -558,6 +542,13 @@ class Mission(Frozen):
             k = int(np.argmax(hit))
             raise FieldError(where[k], f"{list(points[k])} lies inside a known obstacle (on the "
                                        f"planner's grid at resolution {spec.resolution:g})")
+
+    def planning_map(self) -> MapSpec:
+        """The map the planner's grid covers: the mission's, or the open area around it."""
+        if self.map is not None:
+            return self.map
+        return MapSpec.model_construct(bounds=self.open_area_bounds(), resolution=1.0,
+                                       obstacles=())
 
     def open_area_bounds(self) -> tuple[Point, Point]:
         """The area planned over when the mission has no map: robots and targets with a margin

@@ -1,4 +1,4 @@
-"""Reading input files (bounded, UTF-8, YAML or JSON), ASCII numbers, and writing atomically.
+"""Reading input files (bounded, UTF-8, YAML or JSON) and writing them atomically.
 
 Every reader here refuses a file over `bnmrta.limits` (`BNMRTA_MAX_FILE_BYTES`) before parsing it,
 decodes it as UTF-8 with the position of a bad byte in the error, and turns every failure into an
@@ -22,31 +22,9 @@ import yaml
 from bnmrta.errors import InputError
 from bnmrta.limits import FILE_BYTES_ENV, current_limits, over_limit
 
-#: A decimal number in ASCII digits, as the CSV readers accept it: `0.5`, `-3`, `.25`, `1e-3`.
-#: Python's float() and int() also take other scripts' digits ('١٢' is 12.0), underscores
-#: ('1_0'), 'inf' and 'nan'; none of those is a number in a data file.
-_DECIMAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
-_WHOLE = re.compile(r"[0-9]+")
-
 #: How many values a document may expand to, per byte of its text (YAML aliases can make a
 #: small file a huge, or cyclic, tree; plain text needs at least one byte per value).
 _VALUES_PER_BYTE = 2
-
-
-def parse_decimal(cell: str) -> float:
-    """An ASCII decimal number (surrounding blanks ignored); ValueError for anything else."""
-    text = cell.strip()
-    if not _DECIMAL.fullmatch(text):
-        raise ValueError(f"{cell.strip()!r} is not a decimal number in ASCII digits")
-    return float(text)
-
-
-def parse_whole(cell: str) -> int:
-    """A non-negative whole number in ASCII digits; ValueError for anything else ('²', '١')."""
-    text = cell.strip()
-    if not _WHOLE.fullmatch(text):
-        raise ValueError(f"{cell.strip()!r} is not a whole number in ASCII digits")
-    return int(text)
 
 
 def read_text(path: str | Path, *, encoding: str = "utf-8-sig") -> str:

@@ -2,7 +2,8 @@
 
 Loading is linear in the file's size and bounded (`bnmrta.limits`): the file's bytes first, then
 the counts of robots and tasks before any of them is validated, then the planning grid's size
-inside validation. Every failure is one `InputError` naming the file and the field.
+before the geometry check marks obstacles on it. Every failure is one `InputError` naming the
+file and the field.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pydantic import ValidationError
 from bnmrta.core.domain import FieldError, Mission
 from bnmrta.errors import InputError, UnstaffableTaskWarning
 from bnmrta.io.files import paused_gc, read_document
-from bnmrta.limits import ROBOTS_ENV, TASKS_ENV, current_limits, over_limit
+from bnmrta.limits import GRID_CELLS_ENV, ROBOTS_ENV, TASKS_ENV, current_limits, over_limit
 
 
 def _field_path(loc: tuple[Any, ...], doc: Any) -> str:
@@ -46,6 +47,22 @@ def _check_counts(doc: dict[str, Any], source: str) -> None:
             raise InputError(source, key, over_limit(key, len(items), limit, env))
 
 
+def _check_grid(mission: Mission, source: str) -> None:
+    """Refuse a planning grid over `BNMRTA_MAX_GRID_CELLS` before anything builds it: the
+    planner needs about 600 bytes per lattice point."""
+    spec = mission.planning_map()
+    cells = spec.lattice_size
+    limit = current_limits().grid_cells
+    if cells > limit:
+        grid = ("the planning grid" if mission.map is not None else
+                "the planning grid of the open area around robots and targets (no map given)")
+        what = (f"lattice points in {grid} (bounds {[list(b) for b in spec.bounds]} at "
+                f"resolution {spec.resolution:g})")
+        raise InputError(source, "map.resolution" if mission.map is not None else "map",
+                         over_limit(what, cells, limit, GRID_CELLS_ENV)
+                         + " or coarsen the resolution")
+
+
 def mission_from_document(doc: Any, source: str) -> Mission:
     """Validate a parsed document; errors name `source` and the field."""
     if not isinstance(doc, dict):
@@ -54,6 +71,7 @@ def mission_from_document(doc: Any, source: str) -> Mission:
     try:
         with paused_gc():
             mission = Mission.model_validate(doc)
+        _check_grid(mission, source)
         mission.check_geometry()
     except FieldError as e:
         raise InputError(source, _field_path(e.loc, doc), str(e)) from None

@@ -34,8 +34,9 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
+from bnmrta.core.numbers import parse_decimal, parse_whole
 from bnmrta.errors import InputError
-from bnmrta.io.files import parse_decimal, parse_whole, read_text, write_atomic
+from bnmrta.io.files import read_text, write_atomic
 
 NODE_COLUMNS: tuple[str, ...] = ("task", "A", "B", "C", "D", "E", "H")
 APPENDIX_A_COLUMNS: tuple[str, ...] = ("task", "idx", "A", "B", "C", "D_s", "E_V", "H", "J", "L",
