@@ -40,7 +40,6 @@ import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from tests.conftest import MISSIONS, THESIS_RATES
 
 from bnmrta.core.tables import expert_tables
 from bnmrta.errors import InputError
@@ -48,6 +47,10 @@ from bnmrta.io.mission_file import load_mission
 from bnmrta.io.rates_file import read_rates_file
 from bnmrta.io.tables_file import load_tables
 from bnmrta.learning.records import read_records_csv
+
+ROOT = Path(__file__).resolve().parents[2]
+MISSIONS = ROOT / "missions"
+THESIS_RATES = ROOT / "tests" / "fixtures" / "thesis_rates"
 
 FUZZ = settings(max_examples=200, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
