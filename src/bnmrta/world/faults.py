@@ -67,8 +67,9 @@ def random_faults(mission: Mission, streams: Streams) -> list[Fault]:
 
     >>> from bnmrta.core.domain import Mission
     >>> m = Mission.model_validate({"robots": [{"id": "R1", "skills": ["driving"],
-    ...     "battery": 3.3, "position": [0, 0]}], "tasks": [], "world": {"model": "uncertain",
-    ...     "time_limit": 100, "fault_rates": {"robot_failure": 0.05}}})
+    ...     "battery": 3.3, "position": [0, 0]}], "tasks": [{"id": "T1", "skills": ["driving"],
+    ...     "target": [5, 0]}], "world": {"model": "uncertain", "time_limit": 100,
+    ...     "fault_rates": {"robot_failure": 0.05}}})
     >>> [(f.kind, f.robot, round(f.at, 2)) for f in random_faults(m, Streams(0))]
     [('robot_failure', 'R1', 2.36)]
     """
