@@ -8,7 +8,7 @@ completed, the mission stalls, or its time limit passes. The monitor only watche
 >>> from bnmrta.io.mission_file import load_mission
 >>> result = run_mission(load_mission("missions/ch8_distributed.yaml"), seed=0)
 >>> result.success, result.allocation_sequence()[0]
-(True, {'T1': ('R1',), 'T3': ('R3', 'R4')})
+(True, {'T1': ('R3',), 'T3': ('R6',)})
 """
 
 from __future__ import annotations
@@ -19,8 +19,6 @@ import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
 
 from bnmrta.agents.framework import RobotNode
 from bnmrta.agents.settings import Settings
@@ -55,7 +53,7 @@ def run_mission(mission: Mission, seed: int | None = None, *,
     wall0 = time.perf_counter()
     seed = mission.seed if seed is None else seed
     runtime = SimRuntime(mission.network, seed=seed)
-    world = World(mission, runtime, np.random.default_rng(seed))
+    world = World(mission, runtime, seed)
     cfg = Settings.from_mission(mission, tables or mission_tables(mission), **(settings or {}))
     monitor = Monitor(mission, runtime, on_event)
     with _kb_folder(kb_dir) as (base, kept):
