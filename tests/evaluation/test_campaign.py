@@ -259,3 +259,44 @@ def test_pending_units_are_the_missing_policies_of_each_mission(small_campaign: 
         (units[0], ["exact/networks/expert"]),
         (units[2], ["exact/networks/expert", "exact/cost"])]
     assert len(todo) == len(units) - 1
+
+
+def test_the_loop_closes_train_on_the_attempts_then_evaluate_with_the_learned_tables(
+        finished: tuple[Path, Path], tmp_path: Path) -> None:
+    """evaluate (expert tables) -> bnmrta train on attempts.parquet -> evaluate with the learned
+    tables on fresh seeds."""
+    from bnmrta.io.tables_file import load_tables
+    from bnmrta.learning.store import attempt_tasks, read_attempts_parquet
+
+    _, out = finished
+    attempts = pd.read_parquet(out / "attempts.parquet")
+    records = read_attempts_parquet(out / "attempts.parquet")
+    assert len(records) == len(attempts)
+    assert [r.h for r in records] == list(attempts["outcome"])
+    assert all(r.c and all(r.skills.values()) for r in records)    # J: has the skill
+    tasks = attempt_tasks(out / "attempts.parquet")
+    assert tasks["detect1"] == ("driving", "camera", "sensor")
+    assert tasks["order1"] == ("driving", "arm", "sensor")
+    learned = tmp_path / "learned.yaml"
+    res = CliRunner().invoke(app, ["train", str(out / "attempts.parquet"), "--out",
+                                   str(learned)])
+    assert res.exit_code == 0, res.output
+    assert f"trained on {len(records)} records" in res.output
+    ts = load_tables(str(learned))
+    assert ts.normalised and ts.f_for("detect1") is not ts.f_for("order1")
+    path = write_campaign(tmp_path, seed=500, missions=1, policies=[
+        {"allocation": "exact", "rates": "networks", "tables": "learned.yaml"}])
+    after = tmp_path / "after"
+    outcome = evaluate(load_campaign(path), after, workers=1)
+    assert outcome.runs == 2 and outcome.errors == 0
+    m = pd.read_parquet(after / "missions.parquet")
+    assert set(m["policy"]) == {"exact/networks/learned"} and set(m["seed"]) == {500}
+
+
+def test_records_other_than_attempts_need_their_mission(tmp_path: Path) -> None:
+    csv = tmp_path / "r.csv"
+    csv.write_text("task,A,B,C,D,E,H,driving\nT1,0,ST,Y,3,3.3,Y,1\n")
+    res = CliRunner().invoke(app, ["train", str(csv), "--out", str(tmp_path / "t.yaml")])
+    assert res.exit_code == 2
+    assert _one_line(res.output).startswith(f"error: {csv}: --mission: records other than")
+    assert not (tmp_path / "t.yaml").exists()

@@ -118,10 +118,16 @@ def allocate(
 
 @app.command()
 def train(
-    records: Annotated[Path, typer.Argument(help="Records CSV or knowledge-base file.")],
-    mission: Annotated[Path, typer.Option("--mission", help="Mission whose tasks the records "
-                                                            "belong to.")],
+    records: Annotated[Path, typer.Argument(help="Records CSV, knowledge-base file, or a "
+                                                 "campaign's attempts.parquet.")],
     out_path: Annotated[Path, typer.Option("--out", help="Learned table-set file.")],
+    mission: Annotated[Path | None, typer.Option("--mission", help="Mission whose tasks the "
+                                                                   "records belong to (not "
+                                                                   "needed for "
+                                                                   "attempts.parquet).")]
+    = None,
+    cpts: Annotated[str | None, typer.Option(help="Table set EM starts from (default: the "
+                                                  "mission's, or expert).")] = None,
     augment: Annotated[str | None, typer.Option(help="Augmentation preset (thesis).")] = None,
     until_ll: Annotated[float | None, typer.Option(help="Stop once the log-likelihood "
                                                         "exceeds this.")] = None,
@@ -133,7 +139,7 @@ def train(
     from bnmrta.cli.train import train_command
 
     code = guarded(lambda: train_command(records, mission, out_path, augment, until_ll, tol,
-                                         max_iter, plot))
+                                         max_iter, plot, cpts=cpts))
     raise typer.Exit(code)
 
 

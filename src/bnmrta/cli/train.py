@@ -1,7 +1,8 @@
 """`bnmrta train`: learn a table set from records and write it where missions load it (`cpts:`).
 
 The mission says which skills each task needs and, through its `cpts:`, the tables EM starts
-from. Bad input raises `InputError` (one line, exit 2 in the app); records of tasks the mission
+from; a campaign's attempts.parquet says both itself (its tasks' skills; `--cpts`, expert by
+default). Bad input raises `InputError` (one line, exit 2 in the app); records of tasks the mission
 does not have are skipped with a note.
 """
 
@@ -21,12 +22,17 @@ from bnmrta.core.tables import TableSet
 from bnmrta.errors import InputError
 from bnmrta.io.files import write_atomic
 from bnmrta.io.mission_file import load_mission
-from bnmrta.io.tables_file import UnnormalisedTablesWarning, mission_tables, save_tables
+from bnmrta.io.tables_file import (
+    UnnormalisedTablesWarning,
+    load_tables,
+    mission_tables,
+    save_tables,
+)
 from bnmrta.learning.augment import PRESETS, Augmentation
 from bnmrta.learning.augment import augment as augment_records
 from bnmrta.learning.em import EMLearner, task_skills
 from bnmrta.learning.records import Record
-from bnmrta.learning.store import load_records
+from bnmrta.learning.store import attempt_tasks, is_parquet, load_records
 
 #: Iteration cap when only a threshold or a tolerance is given (or nothing at all).
 DEFAULT_MAX_ITER = 1000
@@ -90,13 +96,16 @@ def render_log_likelihood(history: Sequence[float], fmt: str, *,
     return buf.getvalue()
 
 
-def train_command(records_path: Path, mission_path: Path, out_path: Path, augment: str | None,
-                  until_ll: float | None, tol: float | None, max_iter: int | None,
-                  plot_path: Path | None, *, console: Console | None = None) -> int:
+def train_command(records_path: Path, mission_path: Path | None, out_path: Path,
+                  augment: str | None, until_ll: float | None, tol: float | None,
+                  max_iter: int | None, plot_path: Path | None, *,
+                  console: Console | None = None, cpts: str | None = None) -> int:
     """Train the mission's tables on the records; write them to `out_path`. Returns 0.
 
-    Progress and notes go to `console` (stderr by default); bad input raises `InputError`
-    before anything is written, and nothing is written unless every output can be.
+    Without a mission the records must be a campaign's attempts.parquet: its tasks (and the
+    skills each needs) come from the attempts, the initial tables from `cpts` (expert by
+    default). Progress and notes go to `console` (stderr by default); bad input raises
+    `InputError` before anything is written, and nothing is written unless every output can be.
     """
     con = console or Console(stderr=True, highlight=False)
 
@@ -106,9 +115,16 @@ def train_command(records_path: Path, mission_path: Path, out_path: Path, augmen
     _check_outputs(Path(out_path), None if plot_path is None else Path(plot_path))
     until_ll, tol, cap = stopping(until_ll, tol, max_iter)
     spec = _augmentation(augment)
-    mission = load_mission(mission_path)
-    init = _initial_tables(mission, say)
-    tasks = task_skills(mission.tasks)
+    if mission_path is not None:
+        mission = load_mission(mission_path)
+        init = _initial_tables(mission, say, cpts)
+        tasks = task_skills(mission.tasks)
+    else:
+        if not is_parquet(records_path):
+            raise InputError(str(records_path), "--mission", "records other than a "
+                             "campaign's attempts.parquet need the mission they belong to")
+        init = load_tables(cpts or "expert")
+        tasks = attempt_tasks(records_path)
     mine = _mission_records(Path(records_path), tasks, say)
     if spec is not None:
         before = len(mine)
@@ -156,11 +172,13 @@ def _augmentation(augment: str | None) -> Augmentation | None:
     return spec
 
 
-def _initial_tables(mission: Mission, say: Callable[[str], None]) -> TableSet:
-    """The tables EM starts from: the mission's `cpts:` (unnormalised ones are allowed)."""
+def _initial_tables(mission: Mission, say: Callable[[str], None],
+                    override: str | None = None) -> TableSet:
+    """The tables EM starts from: `override` or the mission's `cpts:` (unnormalised ones are
+    allowed)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UnnormalisedTablesWarning)
-        init = mission_tables(mission)
+        init = mission_tables(mission, override)
     if not init.normalised:
         say(f"note: initial tables {init.name!r} are not normalised; the first M-step "
             "replaces the tables it learns")

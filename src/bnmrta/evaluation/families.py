@@ -15,9 +15,11 @@ Two families ship:
   some in pairs. (No order needs two robots: the agents do not yet carry one target
   together, each member would try to pick it up.)
 
-Faults arrive at the family's rates (per robot per minute for failures and skill
-degradations, per minute for new obstacles), drawn here and written into the mission as
-scheduled faults, so every policy run on a mission meets the same faults at the same times.
+Generated missions use the uncertain world (`world: {model: uncertain}`, docs/world.md): hidden
+skill conditions (Bad with probability `p_bad`), per-use failures, stalls, brown-outs, and
+random faults at the family's rates (per robot per minute for failures and degradations, per
+minute for new obstacles), which the world draws from its own seeded streams, so every policy
+run on a mission meets the same world.
 
 >>> m = generate("search_rescue", 7)
 >>> len(m.robots), len(m.tasks), m.tasks[1].release
@@ -126,13 +128,30 @@ def family_named(name: str, source: str = "FAMILY", field: str | None = None) ->
 # --------------------------------------------------------------------------- shared steps
 _COMMON: dict[str, Param] = {
     "robots": Param(6, "team size", 1, 200),
-    "failure_rate": Param(0.02, "robot failures per robot per minute", 0, 60),
-    "degradation_rate": Param(0.05, "skill degradations per robot per minute", 0, 60),
-    "obstacle_rate": Param(0.5, "obstacles appearing per minute (at random free places)", 0, 60),
-    "horizon": Param(120.0, "seconds over which random faults are drawn", 0, 3600),
+    "failure_rate": Param(0.02, "random robot failures per robot per minute", 0, 60),
+    "degradation_rate": Param(0.05, "random skill degradations (to Bad) per robot per minute",
+                              0, 60),
+    "obstacle_rate": Param(0.5, "unknown obstacles appearing per minute at random free places",
+                           0, 60),
+    "p_bad": Param(0.1, "probability a skill is in Bad condition (driving: twice this)", 0, 0.5),
     "time_limit": Param(300.0, "the mission's time limit, seconds", 10, 36000),
     "system": Param("distributed", "the MRS set-up: distributed or centralized (R1 controls)"),
 }
+
+
+def _world(v: Mapping[str, Any], skills: int) -> dict[str, Any]:
+    """The uncertain world with the family's rates (the world draws the faults from its own
+    seeded streams, the same in every policy's run)."""
+    p_bad = float(v["p_bad"])
+    return {"model": "uncertain", "time_limit": float(v["time_limit"]),
+            "conditions": {"p_bad": {"*": p_bad, "driving": min(1.0, 2 * p_bad)}},
+            "fault_rates": {"robot_failure": _per_s(v["failure_rate"]),
+                            "skill_degradation": _per_s(float(v["degradation_rate"]) / skills),
+                            "obstacle": _per_s(v["obstacle_rate"])}}
+
+
+def _per_s(per_minute: float) -> float:
+    return float(f"{float(per_minute) / 60.0:.6g}")
 
 
 def _battery(rng: Rng) -> float:
@@ -167,41 +186,6 @@ def _random_box(rng: Rng, area: tuple[Point, Point], sizes: list[tuple[float, fl
             continue
         return box
     return None
-
-
-def _faults(rng: Rng, values: Mapping[str, Any], robots: list[dict[str, Any]],
-            area: tuple[Point, Point], keep_clear: list[Point],
-            boxes: list[Box]) -> list[dict[str, Any]]:
-    """Poisson arrivals of robot failures, skill degradations and new obstacles."""
-    horizon = float(values["horizon"])
-    out: list[dict[str, Any]] = []
-
-    def arrivals(rate_per_min: float) -> list[float]:
-        times: list[float] = []
-        t = 0.0
-        if rate_per_min <= 0.0:
-            return times
-        while True:
-            t += float(rng.exponential(60.0 / rate_per_min))
-            if t > horizon:
-                return times
-            times.append(round(t, 1))
-
-    for r in robots:
-        for t in arrivals(float(values["failure_rate"]))[:1]:
-            out.append({"at": t, "kind": "robot_failure", "robot": r["id"]})
-        for t in arrivals(float(values["degradation_rate"])):
-            skill = str(rng.choice(r["skills"]))
-            out.append({"at": t, "kind": "skill_degradation", "robot": r["id"], "skill": skill,
-                        "condition": round(float(rng.uniform(0.1, 0.6)), 2)})
-    extra = list(boxes)
-    for t in arrivals(float(values["obstacle_rate"])):
-        box = _random_box(rng, area, [(3.0, 3.0), (6.0, 3.0)], keep_clear, extra)
-        if box is not None:
-            extra.append(box)
-            out.append({"at": t, "kind": "obstacle",
-                        "obstacle": {"min": list(box.min), "max": list(box.max)}})
-    return sorted(out, key=lambda f: (f["at"], f["kind"], f.get("robot", "")))
 
 
 def _system(values: Mapping[str, Any], robots: list[dict[str, Any]]) -> Any:
@@ -302,8 +286,7 @@ def _search_rescue(rng: Rng, v: Mapping[str, Any], seed: int) -> Mission:
                 "system": _system(v, robots), "robots": robots, "tasks": tasks,
                 "map": {"bounds": [[0, 0], [side, side]], "resolution": 1.0,
                         "obstacles": obstacles},
-                "faults": _faults(rng, v, robots, area, keep, boxes),
-                "world": {"time_limit": float(v["time_limit"])}}
+                "world": _world(v, 3)}
 
     return _finish(build(), build)
 
@@ -392,8 +375,7 @@ def _warehouse(rng: Rng, v: Mapping[str, Any], seed: int) -> Mission:
                 "system": _system(v, robots), "robots": robots, "tasks": tasks,
                 "map": {"bounds": [[0, 0], [size, size]], "resolution": 1.0,
                         "obstacles": obstacles},
-                "faults": _faults(rng, v, robots, area, keep, shelves + pallets),
-                "world": {"time_limit": float(v["time_limit"])}}
+                "world": _world(v, 3)}
 
     return _finish(build(), build)
 

@@ -33,6 +33,9 @@ from bnmrta.learning.records import (
 
 SCHEMA_VERSION = 1
 SQLITE_MAGIC = b"SQLite format 3\x00"
+PARQUET_MAGIC = b"PAR1"
+#: The columns of a campaign's attempts.parquet that a record is made of.
+ATTEMPT_RECORD_COLUMNS = ("task", "skills_needed", "a", "b", "d", "e", "skills", "outcome")
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS records (
@@ -179,8 +182,66 @@ def import_records_csv(db_path: str | Path, csv_path: str | Path) -> int:
     return append_records(db_path, records, source=Path(csv_path).name)
 
 
+def is_parquet(path: str | Path) -> bool:
+    """Whether the file is Parquet (by its header)."""
+    try:
+        with open(path, "rb") as f:
+            return f.read(len(PARQUET_MAGIC)) == PARQUET_MAGIC
+    except OSError:
+        return False
+
+
+def _attempt_table(path: Path) -> list[dict[str, Any]]:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    try:
+        table = pq.read_table(path)
+    except (OSError, pa.ArrowException) as e:
+        raise InputError(str(path), None, f"cannot read the Parquet file: {e}") from None
+    missing = [c for c in ATTEMPT_RECORD_COLUMNS if c not in table.column_names]
+    if missing:
+        raise InputError(str(path), missing[0], "not a campaign's attempts.parquet (no "
+                                                "such column)")
+    rows: list[dict[str, Any]] = table.select(list(ATTEMPT_RECORD_COLUMNS)).to_pylist()
+    return rows
+
+
+def read_attempts_parquet(path: str | Path) -> list[Record]:
+    """A campaign's attempts (`bnmrta evaluate`'s attempts.parquet) as training records: the
+    evidence when the robot set off (A, B, D, E, J = has the skill) and the outcome, C = Yes."""
+    p = Path(path)
+    out: list[Record] = []
+    for i, row in enumerate(_attempt_table(p)):
+        try:
+            skills = json.loads(row["skills"] or "{}")
+            out.append(Record(task=str(row["task"]), a=row["a"], b=row["b"], c=True,
+                              d=row["d"], e=row["e"], h=bool(row["outcome"]),
+                              skills={str(k): None if v is None else bool(v)
+                                      for k, v in skills.items()}))
+        except (ValueError, TypeError) as err:
+            raise InputError(str(p), f"row {i}", str(err)) from None
+    return out
+
+
+def attempt_tasks(path: str | Path) -> dict[str, tuple[str, ...]]:
+    """Task id -> the skills it needs, as the campaign's attempts recorded them (a task id
+    that needed different skills in different missions is an error naming it)."""
+    p = Path(path)
+    out: dict[str, tuple[str, ...]] = {}
+    for row in _attempt_table(p):
+        skills = tuple(json.loads(row["skills_needed"]))
+        have = out.setdefault(str(row["task"]), skills)
+        if have != skills:
+            raise InputError(str(p), f"task {row['task']}", f"needs {list(have)} in one "
+                             f"mission and {list(skills)} in another; train per family "
+                             "(--mission)")
+    return out
+
+
 def load_records(path: str | Path) -> list[Record]:
-    """Records from a knowledge base, a records CSV, or a CSV in the Appendix A layout.
+    """Records from a knowledge base, a campaign's attempts.parquet, a records CSV, or a CSV
+    in the Appendix A layout.
 
     The name ``appendix-A`` (when no such file exists) is the shipped Appendix A.
     """
@@ -191,6 +252,8 @@ def load_records(path: str | Path) -> list[Record]:
         raise InputError(str(p), None, "no such file")
     if is_knowledge_base(p):
         return read_records(p)
+    if is_parquet(p):
+        return read_attempts_parquet(p)
     if is_appendix_a_layout(p):
         return read_appendix_a(p)
     return read_records_csv(p)
