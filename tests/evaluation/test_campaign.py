@@ -300,3 +300,21 @@ def test_records_other_than_attempts_need_their_mission(tmp_path: Path) -> None:
     assert res.exit_code == 2
     assert _one_line(res.output).startswith(f"error: {csv}: --mission: records other than")
     assert not (tmp_path / "t.yaml").exists()
+
+
+def test_a_run_past_the_process_budget_is_a_failed_mission_saying_so() -> None:
+    """A livelocked run (the same task failing and re-awarded again and again) would run to
+    the time limit; the campaign stops it at its budget of MRTA processes instead."""
+    from bnmrta.core.tables import expert_tables
+    from bnmrta.evaluation.campaign import Cell, PolicySpec, Unit
+    from bnmrta.evaluation.runs import run_unit
+
+    unit = Unit(Cell("search_rescue", "search_rescue", tuple(sorted(SMALL_SAR.items()))), 5)
+    free = run_unit(unit, [PolicySpec()], {"expert": expert_tables()}, ["expert"], "c", {})
+    assert free.missions[0]["mrta_processes"] >= 2
+    capped = run_unit(unit, [PolicySpec()], {"expert": expert_tables()}, ["expert"], "c", {},
+                      max_processes=1)
+    row = capped.missions[0]
+    assert row["success"] is False and row["error"] is None
+    assert row["verdict"] == "stopped after 1 MRTA processes (a re-allocation livelock)"
+    assert capped.attempts == []

@@ -5,7 +5,9 @@ A campaign is a YAML document::
     name: quick
     seed: 0                 # missions of a cell use seeds seed, seed + 1, ...
     missions: 20            # missions per cell
-    world: {model: uncertain}   # optional: merged into every generated mission's `world:`
+    world: {time_limit: 200}    # optional: merged into every generated mission's `world:`
+    max_processes: 500      # a run past this many MRTA processes is stopped (a livelock)
+    stall_limit: 120        # mission seconds without progress: the run has stalled
     families:
       - family: search_rescue
         params: {robots: 6}
@@ -88,6 +90,10 @@ class CampaignSpec(_Strict):
     seed: Annotated[int, Field(ge=0)] = 0
     missions: Annotated[int, Field(ge=1)] = 10
     world: dict[str, Any] = Field(default_factory=dict)
+    #: a run past this many MRTA processes is stopped as a failed mission (a livelock)
+    max_processes: Annotated[int, Field(ge=1)] = 500
+    #: a run with no progress for this many mission seconds has stalled (a failed mission)
+    stall_limit: Annotated[float, Field(gt=0)] = 120.0
     families: Annotated[list[FamilySpec], Field(min_length=1)]
     policies: Annotated[list[PolicySpec], Field(min_length=1)]
 

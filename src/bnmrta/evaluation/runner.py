@@ -84,8 +84,9 @@ def _run(client: Any, campaign: Campaign, store: ResultStore,
     for i, (unit, pols) in enumerate(todo):
         refs = [campaign.table_ref(p) for p in pols]
         fut = client.submit(run_unit, unit, pols, tables, refs, campaign.name,
-                            campaign.spec.world, key=f"unit-{i}-{unit.cell.key}-{unit.seed}",
-                            pure=False)
+                            campaign.spec.world, campaign.spec.stall_limit,
+                            campaign.spec.max_processes,
+                            key=f"unit-{i}-{unit.cell.key}-{unit.seed}", pure=False)
         futures[fut] = (unit, pols)
     errors = 0
     last = time.monotonic()

@@ -45,10 +45,31 @@ class UnitResult:
     attempts: list[dict[str, Any]]
 
 
+class Runaway(Exception):
+    """A run that passed the campaign's budget of MRTA processes (a livelock: the same task
+    failing and re-awarded again and again) is stopped and recorded as a failed mission."""
+
+
+def _budget(limit: int) -> Any:
+    count = 0
+
+    def watch(event: Mapping[str, Any]) -> None:
+        nonlocal count
+        if event["kind"] == "allocation":
+            count += 1
+            if count > limit:
+                raise Runaway(f"stopped after {limit} MRTA processes (a re-allocation "
+                              f"livelock)")
+    return watch
+
+
 def run_unit(unit: Unit, policies: Sequence[PolicySpec], tables: Mapping[str, TableSet],
              table_refs: Sequence[str], campaign: str, world: Mapping[str, Any],
-             stall_limit: float = 120.0) -> UnitResult:
-    """Run the unit's mission under each policy (`table_refs[i]` keys policy i's table set)."""
+             stall_limit: float = 120.0, max_processes: int = 500) -> UnitResult:
+    """Run the unit's mission under each policy (`table_refs[i]` keys policy i's table set).
+
+    A run is stopped once it passes `max_processes` MRTA processes (a failed mission, verdict
+    saying so), or after `stall_limit` seconds of mission time without progress."""
     warnings.simplefilter("ignore")
     missions: list[dict[str, Any]] = []
     attempts: list[dict[str, Any]] = []
@@ -66,7 +87,14 @@ def run_unit(unit: Unit, policies: Sequence[PolicySpec], tables: Mapping[str, Ta
         m = mission.model_copy(update={"allocation": policy.allocation,
                                        "rates": policy.rates, "cpts": ref})
         try:
-            result = run_mission(m, m.seed, tables=tables[ref], stall_limit=stall_limit)
+            result = run_mission(m, m.seed, tables=tables[ref], stall_limit=stall_limit,
+                                 on_event=_budget(max_processes))
+        except Runaway as stop:
+            row = error_row(base, "", time.perf_counter() - t0)
+            row.update({"verdict": str(stop), "error": None, "tasks": len(m.tasks),
+                        "mrta_processes": max_processes + 1})
+            missions.append(row)
+            continue
         except Exception:
             missions.append(error_row(base, traceback.format_exc(limit=6),
                                        time.perf_counter() - t0))
