@@ -87,8 +87,7 @@ def run_unit(unit: Unit, policies: Sequence[PolicySpec], tables: Mapping[str, Ta
         m = mission.model_copy(update={"allocation": policy.allocation,
                                        "rates": policy.rates, "cpts": ref})
         try:
-            result = run_mission(m, m.seed, tables=tables[ref], stall_limit=stall_limit,
-                                 on_event=_budget(max_processes))
+            result = run_policy(m, tables[ref], stall_limit, max_processes)
         except Runaway as stop:
             row = error_row(base, "", time.perf_counter() - t0)
             row.update({"verdict": str(stop), "error": None, "tasks": len(m.tasks),
@@ -102,6 +101,14 @@ def run_unit(unit: Unit, policies: Sequence[PolicySpec], tables: Mapping[str, Ta
         missions.append({**base, **mission_metrics(result), "error": None})
         attempts += [{**_attempt_base(base), **a} for a in attempt_rows(result)]
     return UnitResult(missions, attempts)
+
+
+def run_policy(mission: Mission, tables: TableSet, stall_limit: float = 120.0,
+               max_processes: int = 500) -> MissionResult:
+    """One mission with the policy it names, as a campaign worker runs it (raises `Runaway`
+    past the budget)."""
+    return run_mission(mission, mission.seed, tables=tables, stall_limit=stall_limit,
+                       on_event=_budget(max_processes))
 
 
 def base_row(unit: Unit, policy: PolicySpec, campaign: str) -> dict[str, Any]:

@@ -1,0 +1,136 @@
+"""Campaign speed: one mission inside a campaign worker, scaling over workers, throughput.
+
+    python3 scripts/dev.py bench bench/campaign.py                  # all three, ~5-10 min
+    python3 scripts/dev.py bench bench/campaign.py --only mission   # or scaling, throughput
+    python3 scripts/dev.py bench bench/campaign.py --throughput 400
+
+* mission: the Chapter 9 mission (6 robots, 7 tasks) and generated 6-robot, 7-task search and
+  rescue missions, run the way a campaign worker runs them (`runs.run_unit`) against the same
+  missions run one by one as `bnmrta run` does today (`run_mission`); median wall of each.
+* scaling: the same units on a LocalCluster of 1 and then 2 worker processes; missions per
+  second of each, and the ratio.
+* throughput: N missions of the quick campaign's families (exact/networks/expert) on 2 workers;
+  seconds, missions per second, and the time 10,000 would take at that rate.
+
+Every figure is measured in the same run as its baseline; the machine's load average is printed
+with them (the build machine is shared).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import time
+import warnings
+from pathlib import Path
+
+from bnmrta.core.tables import expert_tables
+from bnmrta.evaluation.campaign import Cell, PolicySpec, Unit
+from bnmrta.evaluation.cluster import dask_client
+from bnmrta.evaluation.families import generate
+from bnmrta.evaluation.runs import run_policy, run_unit
+from bnmrta.io.mission_file import load_mission
+from bnmrta.io.tables_file import mission_tables
+from bnmrta.mission.simulate import run_mission
+
+ROOT = Path(__file__).resolve().parent.parent
+SAR = Cell("search_rescue", "search_rescue", ())
+WAREHOUSE = Cell("warehouse", "warehouse", ())
+POLICY = PolicySpec()
+
+
+def _median_ms(fn: object, repeat: int) -> tuple[float, float]:
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()  # type: ignore[operator]
+        ts.append(time.perf_counter() - t0)
+    return 1000 * statistics.median(ts), 1000 * min(ts)
+
+
+def bench_mission(repeat: int) -> None:
+    warnings.simplefilter("ignore")
+    ch9 = load_mission(ROOT / "missions" / "ch9_search_and_rescue.yaml")
+    ch9_tables = mission_tables(ch9)
+    tables = {"expert": expert_tables()}
+    print("| mission | run one by one (`run_mission`) median / min | in a campaign worker "
+          "(`run_unit`) median / min | ratio |")
+    print("|---|---:|---:|---:|")
+    base = _median_ms(lambda: run_mission(ch9, tables=ch9_tables), repeat)
+    worker = _median_ms(lambda: run_policy(ch9, ch9_tables), repeat)
+    print(f"| Chapter 9 (6 x 7, nominal world) | {base[0]:.0f} / {base[1]:.0f} ms | "
+          f"{worker[0]:.0f} / {worker[1]:.0f} ms | {base[0] / worker[0]:.2f} |")
+    for seed in (1, 2, 4):
+        m = generate("search_rescue", seed)
+        base = _median_ms(lambda m=m: run_mission(m, tables=tables["expert"]), repeat)
+        unit = Unit(SAR, seed)
+        worker = _median_ms(lambda unit=unit: run_unit(unit, [POLICY], tables, ["expert"],
+                                                       "bench", {}), repeat)
+        print(f"| search_rescue seed {seed} ({len(m.robots)} x {len(m.tasks)}, uncertain) | "
+              f"{base[0]:.0f} / {base[1]:.0f} ms | {worker[0]:.0f} / {worker[1]:.0f} ms | "
+              f"{base[0] / worker[0]:.2f} |")
+
+
+def _units(n: int, start: int = 0) -> list[Unit]:
+    cells = (SAR, WAREHOUSE)
+    return [Unit(cells[i % 2], start + i // 2) for i in range(n)]
+
+
+def _on_cluster(workers: int, units: list[Unit]) -> float:
+    """Wall seconds to run the units on a fresh local cluster (started before the clock)."""
+    tables = {"expert": expert_tables()}
+    with dask_client(None, workers) as client:
+        client.wait_for_workers(workers)
+        shared = client.scatter(tables, broadcast=True)
+        # warm every worker (imports, caches) before timing
+        client.gather(client.map(run_unit, _units(workers, 10_000), pure=False,
+                                 policies=[POLICY], tables=shared, table_refs=["expert"],
+                                 campaign="warm", world={}))
+        t0 = time.perf_counter()
+        futs = client.map(run_unit, units, pure=False, policies=[POLICY], tables=shared,
+                          table_refs=["expert"], campaign="bench", world={})
+        client.gather(futs)
+        return time.perf_counter() - t0
+
+
+def bench_scaling(n: int) -> None:
+    units = _units(n)
+    one = _on_cluster(1, units)
+    two = _on_cluster(2, units)
+    print(f"| {n} missions | 1 worker {one:.1f} s ({n / one:.2f}/s) | 2 workers {two:.1f} s "
+          f"({n / two:.2f}/s) | **{one / two:.2f}x** |")
+
+
+def bench_throughput(n: int) -> None:
+    units = _units(n, 20_000)
+    wall = _on_cluster(2, units)
+    print(f"| {n} missions of the quick families, 2 workers | {wall:.1f} s | "
+          f"{n / wall:.2f} missions/s | 10,000 in {10_000 / (n / wall) / 60:.0f} min |")
+
+
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", choices=("mission", "scaling", "throughput"))
+    ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--scaling", type=int, default=40, help="missions for the scaling test")
+    ap.add_argument("--throughput", type=int, default=200, help="missions for throughput")
+    args = ap.parse_args(argv)
+    if args.only in (None, "mission"):
+        bench_mission(args.repeat)
+    if args.only in (None, "scaling"):
+        print()
+        bench_scaling(args.scaling)
+    if args.only in (None, "throughput"):
+        print()
+        bench_throughput(args.throughput)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"\nMachine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+          f"load average {load:.1f} at the end, Python {platform.python_version()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
