@@ -222,7 +222,7 @@ def test_an_unreachable_scheduler_is_one_line_exit_two_nothing_written(
      "two policies are called 'exact/networks/expert'"),
     ({"missions": 0}, "missions", "greater than or equal to 1"),
     ({"colour": "red"}, "colour", "Extra inputs are not permitted"),
-    ({"world": {"tick": -1}}, "world.tick", "greater than 0"),
+    ({"world": {"tick": -1}}, "world.tick", "greater than or equal to 0.01"),
 ])
 def test_a_bad_campaign_is_one_line_naming_the_file_and_field(
         tmp_path: Path, update: dict[str, object], field: str, says: str) -> None:

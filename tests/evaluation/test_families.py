@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 from bnmrta.agents.mrta import allocate
 from bnmrta.cli.app import app
-from bnmrta.core.domain import Mission
+from bnmrta.core.domain import Mission, WorldSpec
 from bnmrta.errors import InputError
 from bnmrta.evaluation.families import FAMILIES, generate, mission_yaml
 from bnmrta.io.mission_file import load_mission, mission_from_document
@@ -67,17 +67,34 @@ def test_search_and_rescue_is_chapter_nine_shaped() -> None:
     assert big.map is not None and big.map.obstacles == ()
 
 
-def test_fault_rates_set_how_many_faults_arrive() -> None:
+def test_generated_missions_use_the_uncertain_world_at_the_family_rates() -> None:
+    m = generate("search_rescue", 0, {"failure_rate": 0.6, "degradation_rate": 0.9,
+                                      "obstacle_rate": 1.2, "p_bad": 0.25})
+    w = m.world
+    assert w.model == "uncertain" and m.faults == ()
+    assert w.fault_rates.robot_failure == pytest.approx(0.01)          # 0.6 per minute
+    assert w.fault_rates.skill_degradation == pytest.approx(0.9 / 60 / 3)  # per skill
+    assert w.fault_rates.obstacle == pytest.approx(0.02)
+    assert dict(w.conditions.p_bad) == {"*": 0.25, "driving": 0.5}
     calm = generate("search_rescue", 0, {"failure_rate": 0, "degradation_rate": 0,
                                          "obstacle_rate": 0})
-    assert calm.faults == ()
-    # 6 robots, 5 degradations per robot per minute over 120 s: Poisson mean 60, sd ~7.7
-    busy = [generate("search_rescue", s, {"degradation_rate": 5.0, "failure_rate": 0,
-                                          "obstacle_rate": 0}) for s in range(10)]
-    counts = [len(m.faults) for m in busy]
-    assert all(f.kind == "skill_degradation" and 0.1 <= (f.condition or 0) <= 0.6
-               for m in busy for f in m.faults)
-    assert abs(np.mean(counts) - 60.0) < 4 * np.sqrt(60.0 / len(counts))
+    assert calm.world.fault_rates.robot_failure == 0.0
+
+
+def test_the_world_draws_the_random_failures_at_that_rate() -> None:
+    """6 robots at 3 failures per robot-minute: over 10 runs of at least 5 s each, the world
+    fails every robot that lives long enough (P(survive 5 s) = e^-0.25 = 0.78 per robot); at
+    the rate 0 it fails none at random."""
+    busy = [run_mission(generate("search_rescue", s, {"failure_rate": 3.0, "time_limit": 60}),
+                        until=5.0) for s in range(10)]
+    random_failures = sum(1 for r in busy for e in r.events
+                          if e["kind"] == "robot_failure" and e.get("reason") == "random")
+    n = 6 * 10
+    p = 1 - np.exp(-3.0 / 60 * 5.0)
+    assert abs(random_failures - n * p) < 4 * np.sqrt(n * p * (1 - p))
+    calm = run_mission(generate("search_rescue", 0, {"failure_rate": 0}), until=5.0)
+    assert not any(e.get("reason") == "random" for e in calm.events
+                   if e["kind"] == "robot_failure")
 
 
 def test_warehouse_orders_arrive_over_the_window() -> None:
@@ -89,12 +106,18 @@ def test_warehouse_orders_arrive_over_the_window() -> None:
     assert all(1.0 <= t <= 30.0 for t in late)
 
 
+def _nominal(m: Mission) -> Mission:
+    """The same mission in the nominal world (no hidden conditions, no random faults)."""
+    return m.model_copy(update={"world": WorldSpec(time_limit=m.world.time_limit)})
+
+
 @pytest.mark.parametrize("family", sorted(FAMILIES))
-def test_generated_missions_run_to_success(family: str) -> None:
-    """Seeds 1-3 of both families complete every task (the warehouse's before the carry rule
-    below livelocked: a carried order re-awarded to another robot, which found no target)."""
+def test_generated_missions_run_to_success_in_the_nominal_world(family: str) -> None:
+    """Seeds 1-3 of both families complete every task when nothing goes wrong (the
+    warehouse's, before the carry rule below, livelocked: a carried order re-awarded to
+    another robot, which found no target at the order's point)."""
     for seed in (1, 2, 3):
-        r = run_mission(generate(family, seed))
+        r = run_mission(_nominal(generate(family, seed)))
         assert r.success and r.violations == [], (seed, r.verdict)
 
 
@@ -125,7 +148,10 @@ def test_generate_writes_a_mission_that_runs(tmp_path: Path) -> None:
                            "robots=5 --param orders=4\n")
     m = load_mission(out)
     assert _same(m, generate("warehouse", 3, {"robots": 5, "orders": 4}))
-    assert run_mission(m).success
+    r = run_mission(m)
+    assert r.violations == [] and r.verdict in ("all tasks completed", "stalled",
+                                                "time limit reached")
+    assert len(r.completed) >= 1 and r.attempts
 
 
 @pytest.mark.parametrize(("args", "says"), [

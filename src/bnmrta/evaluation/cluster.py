@@ -52,11 +52,20 @@ def dask_client(scheduler: str | None, workers: int | None,
                            host="127.0.0.1", dashboard_address=None,
                            silence_logs=logging.ERROR, env=dict(_ONE_THREAD))
     client = dist.Client(cluster, set_as_default=False)
+    client.run(_quiet_stdout)
     try:
         yield client
     finally:
         client.close()
         cluster.close()
+
+
+def _quiet_stdout() -> None:
+    """On a local worker: send its standard output to /dev/null (HiGHS prints debugging lines
+    from C++ that would scribble over the progress bar); errors still go to stderr."""
+    null = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, 1)
+    os.close(null)
 
 
 def _importable(names: Sequence[str]) -> dict[str, str]:

@@ -87,10 +87,11 @@ def paired_rows(missions: pd.DataFrame, order: list[str]) -> list[dict[str, Any]
         base = fm[fm["policy"] == ref].set_index(["cell", "seed"])
         for pol in order[1:]:
             other = fm[fm["policy"] == pol].set_index(["cell", "seed"])
-            both = base.join(other, how="inner", lsuffix="_a", rsuffix="_b")
+            both = base.merge(other, how="inner", left_index=True, right_index=True,
+                              suffixes=("_a", "_b"))
             for measure in ("success", "done"):
-                d = paired_difference(both[f"{measure}_b"].astype(float),
-                                      both[f"{measure}_a"].astype(float),
+                pair = both[[f"{measure}_a", f"{measure}_b"]].dropna().astype(float)
+                d = paired_difference(pair[f"{measure}_b"], pair[f"{measure}_a"],
                                       binary=measure == "success")
                 rows.append({"family": family, "policy": pol, "reference": ref,
                              "measure": measure, "n": d.n, "mean": d.mean, "low": d.low,
@@ -100,14 +101,20 @@ def paired_rows(missions: pd.DataFrame, order: list[str]) -> list[dict[str, Any]
 
 
 def calibration_rows(attempts: pd.DataFrame) -> list[dict[str, Any]]:
-    """Per table set (networks policies only): calibration of p_success and of the bid."""
+    """Per table set (networks policies only), against what really happened (`true_outcome`):
+    calibration of p_success and of the bid, over every attempt and over the attempts that got
+    under way (not refused the instant they started, as a re-award livelock's are)."""
     rows = []
     nets = attempts[(attempts["rates"] == "networks") & attempts["p_success"].notna()]
     for tables, ta in nets.groupby("tables", sort=True):
-        c = calibration(ta["p_success"], ta["outcome"].astype(float))
-        bids = ta[ta["predicted"].notna()]
-        b = calibration(bids["predicted"], bids["outcome"].astype(float))
-        rows.append({"tables": tables, "calibration": c, "bid": b})
+        for subset, part in (("all", ta), ("under way", ta[ta["ended"] > ta["started"]])):
+            if part.empty:
+                continue
+            truth = part["true_outcome"].astype(float)
+            c = calibration(part["p_success"], truth)
+            bids = part[part["predicted"].notna()]
+            b = calibration(bids["predicted"], bids["true_outcome"].astype(float))
+            rows.append({"tables": tables, "subset": subset, "calibration": c, "bid": b})
     return rows
 
 
@@ -152,6 +159,7 @@ def _paired_png(rows: list[dict[str, Any]]) -> bytes:
 
 
 def _reliability_png(rows: list[dict[str, Any]]) -> bytes:
+    rows = [r for r in rows if r["subset"] == "all"]
     fig = _figure(4.6 * max(1, len(rows)), 4.4)
     for i, row in enumerate(rows):
         ax = fig.add_subplot(1, len(rows), i + 1)
@@ -223,16 +231,20 @@ def write_campaign_report(out: Path) -> Path:
     if crows:
         lines += ["What an attempt's outcome can confirm is P(H=Yes | C=Yes, evidence): the robot "
                   "already holds the task (C=Yes), so the record's `p_success` is what is "
-                  "calibrated. The bid it was awarded with, P(C=Yes, H=Yes | evidence), is shown "
-                  "for contrast: it also prices the chance of taking the task at all, so it sits "
-                  "below the observed rate by construction.", "",
+                  "calibrated, against what really happened (`true_outcome`, the world's "
+                  "account: a look that missed a target that was there is a failure). The bid "
+                  "it was awarded with, P(C=Yes, H=Yes | evidence), is shown for contrast: it "
+                  "also prices the chance of taking the task at all, so it sits below the "
+                  "observed rate by construction. *under way*: without the attempts refused the "
+                  "instant they started (a planner finding no path, re-awarded again and "
+                  "again: a livelock's, not the task's, outcome).", "",
                   "![reliability diagram](reliability.png)", "",
-                  "| table set | attempts | mean predicted | observed | Brier | log loss | ECE "
-                  "| bid: mean | bid: Brier | bid: ECE |",
-                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+                  "| table set | attempts | n | mean predicted | observed | Brier | log loss | "
+                  "ECE | bid: mean | bid: Brier | bid: ECE |",
+                  "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for r in crows:
             c, b = r["calibration"], r["bid"]
-            lines.append(f"| {r['tables']} | {c.n} | {_f(c.mean_predicted)} | "
+            lines.append(f"| {r['tables']} | {r['subset']} | {c.n} | {_f(c.mean_predicted)} | "
                          f"{_f(c.observed)} | {_f(c.brier)} | {_f(c.log_loss)} | {_f(c.ece)} | "
                          f"{_f(b.mean_predicted)} | {_f(b.brier)} | {_f(b.ece)} |")
     else:

@@ -36,7 +36,8 @@ _TYPES: dict[str, pa.DataType] = {
     "task_failures": pa.int64(), "robot_failures": pa.int64(), "attempts": pa.int64(),
     "events": pa.int64(), "wall_seconds": pa.float64(), "started": pa.float64(),
     "ended": pa.float64(), "predicted": pa.float64(), "p_success": pa.float64(),
-    "a": pa.int64(), "d": pa.float64(), "e": pa.float64(), "outcome": pa.bool_()}
+    "a": pa.int64(), "d": pa.float64(), "e": pa.float64(), "outcome": pa.bool_(),
+    "true_outcome": pa.bool_()}
 MISSION_SCHEMA = pa.schema([(c, _TYPES.get(c, pa.string())) for c in MISSION_COLUMNS])
 ATTEMPT_SCHEMA = pa.schema([(c, _TYPES.get(c, pa.string())) for c in ATTEMPT_COLUMNS])
 #: A mission row's key: one per mission and policy.

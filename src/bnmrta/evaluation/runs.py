@@ -34,7 +34,7 @@ MISSION_COLUMNS: tuple[str, ...] = (
 ATTEMPT_COLUMNS: tuple[str, ...] = (
     "campaign", "cell", "family", "seed", "policy", "rates", "tables", "robot", "task",
     "skills_needed", "started", "ended", "predicted", "p_success", "a", "b", "d", "e",
-    "skills", "conditions", "outcome", "cause")
+    "skills", "conditions", "outcome", "true_outcome", "cause", "true_conditions")
 
 
 @dataclass(frozen=True)
@@ -50,17 +50,29 @@ class Runaway(Exception):
     failing and re-awarded again and again) is stopped and recorded as a failed mission."""
 
 
-def _budget(limit: int) -> Any:
-    count = 0
+class _Budget:
+    """Counts a run's MRTA processes (raising `Runaway` past the limit) and keeps what a
+    stopped run's row can still say: the tasks completed, the robots failed, the last time."""
 
-    def watch(event: Mapping[str, Any]) -> None:
-        nonlocal count
-        if event["kind"] == "allocation":
-            count += 1
-            if count > limit:
-                raise Runaway(f"stopped after {limit} MRTA processes (a re-allocation "
-                              f"livelock)")
-    return watch
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self.processes = 0
+        self.completed: set[str] = set()
+        self.robot_failures = 0
+        self.t = 0.0
+
+    def __call__(self, event: Mapping[str, Any]) -> None:
+        kind = event["kind"]
+        self.t = max(self.t, float(event.get("t", 0.0)))
+        if kind == "task_completed":
+            self.completed.add(str(event["task"]))
+        elif kind == "robot_failed_detected":
+            self.robot_failures += 1
+        elif kind == "allocation":
+            self.processes += 1
+            if self.processes > self.limit:
+                raise Runaway(f"stopped after {self.limit} MRTA processes (a re-allocation "
+                              "livelock)", self)
 
 
 def run_unit(unit: Unit, policies: Sequence[PolicySpec], tables: Mapping[str, TableSet],
@@ -89,9 +101,12 @@ def run_unit(unit: Unit, policies: Sequence[PolicySpec], tables: Mapping[str, Ta
         try:
             result = run_policy(m, tables[ref], stall_limit, max_processes)
         except Runaway as stop:
+            budget: _Budget = stop.args[1]
             row = error_row(base, "", time.perf_counter() - t0)
-            row.update({"verdict": str(stop), "error": None, "tasks": len(m.tasks),
-                        "mrta_processes": max_processes + 1})
+            row.update({"verdict": str(stop.args[0]), "error": None, "tasks": len(m.tasks),
+                        "completed": len(budget.completed), "end_time": budget.t,
+                        "mrta_processes": budget.processes,
+                        "robot_failures": budget.robot_failures})
             missions.append(row)
             continue
         except Exception:
@@ -108,7 +123,7 @@ def run_policy(mission: Mission, tables: TableSet, stall_limit: float = 120.0,
     """One mission with the policy it names, as a campaign worker runs it (raises `Runaway`
     past the budget)."""
     return run_mission(mission, mission.seed, tables=tables, stall_limit=stall_limit,
-                       on_event=_budget(max_processes))
+                       on_event=_Budget(max_processes))
 
 
 def base_row(unit: Unit, policy: PolicySpec, campaign: str) -> dict[str, Any]:
@@ -179,7 +194,10 @@ def award_rate(processes: Sequence[MrtaProcess], robot: str, task: str,
 
 
 def attempt_rows(r: MissionResult) -> list[dict[str, Any]]:
-    """One row per attempt: what the robot knew at the award and what happened."""
+    """One row per attempt: what the robot knew at the award (its evidence, condition
+    estimates, the bid it won with, P(H=Yes | C=Yes, evidence)), what it recorded (`outcome`,
+    what training reads) and what the world says happened (`true_outcome`: a look that missed
+    a target that was there is a failure the robot cannot see; `cause`; the true conditions)."""
     out = []
     for a in r.attempts:
         ev = a["evidence"]
@@ -188,6 +206,7 @@ def attempt_rows(r: MissionResult) -> list[dict[str, Any]]:
             rate = award_rate(r.processes, str(a["robot"]), str(a["task"]),
                               float(a["started"]))
         task = r.mission.task(str(a["task"]))
+        world = a.get("world") or {}          # the world's account: what really happened
         d = ev.get("d")
         out.append({
             "robot": str(a["robot"]), "task": task.id,
@@ -200,14 +219,7 @@ def attempt_rows(r: MissionResult) -> list[dict[str, Any]]:
             "skills": json.dumps(ev.get("skills", {}), sort_keys=True),
             "conditions": json.dumps(ev.get("conditions", {}), sort_keys=True),
             "outcome": bool(a["success"]),
-            "cause": None if a["success"] else _cause(a)})
+            "true_outcome": bool(world.get("success", a["success"])),
+            "cause": world.get("cause"),
+            "true_conditions": json.dumps(world.get("conditions", {}), sort_keys=True)})
     return out
-
-
-def _cause(attempt: Mapping[str, Any]) -> str | None:
-    """Why an attempt failed, as far as the record says."""
-    for key in ("cause", "failure", "reason"):
-        v = attempt.get(key) or attempt["evidence"].get(key)
-        if v:
-            return str(v)
-    return None
