@@ -22,7 +22,7 @@ from bnmrta.core.domain import Mission
 from bnmrta.core.tables import TableSet
 from bnmrta.evaluation.campaign import PolicySpec, Unit, unit_mission
 from bnmrta.mission.result import MissionResult, MrtaProcess
-from bnmrta.mission.simulate import run_mission
+from bnmrta.mission.simulate import MEMORY, run_mission
 
 #: One row per mission and policy.
 MISSION_COLUMNS: tuple[str, ...] = (
@@ -123,7 +123,7 @@ def run_policy(mission: Mission, tables: TableSet, stall_limit: float = 120.0,
     """One mission with the policy it names, as a campaign worker runs it (raises `Runaway`
     past the budget)."""
     return run_mission(mission, mission.seed, tables=tables, stall_limit=stall_limit,
-                       on_event=_Budget(max_processes))
+                       on_event=_Budget(max_processes), kb_dir=MEMORY)
 
 
 def base_row(unit: Unit, policy: PolicySpec, campaign: str) -> dict[str, Any]:

@@ -48,7 +48,7 @@ def open_kb(mission: Mission, robot_id: str, path: Path, *, fresh: bool,
     """The robot's KB at `path` and whether it rejoins from it: a KB left by this mission is
     kept (a restarted robot process carries on from what it knew) unless `fresh`; one of
     another mission is refused; a new one is seeded from the mission."""
-    if fresh:
+    if fresh and str(path) != ":memory:":
         remove_kb(path)
     existed = path.exists()
     kb = KnowledgeBase(path, robot_id, durable=durable)

@@ -49,7 +49,8 @@ def run_mission(mission: Mission, seed: int | None = None, *,
                 until: float | None = None, stall_limit: float = 300.0) -> MissionResult:
     """Simulate a mission to its end. `crashes` (time, robot) kill a robot's computer;
     `kills` (time, robot, agent) crash one agent (its backup should take over). `kb_dir` keeps
-    the robots' knowledge bases there (else in a temporary folder)."""
+    the robots' knowledge bases there (else in a temporary folder; `MEMORY`: in memory, as a
+    campaign's many runs keep nothing of them but the result)."""
     wall0 = time.perf_counter()
     seed = mission.seed if seed is None else seed
     runtime = SimRuntime(mission.network, seed=seed)
@@ -79,10 +80,17 @@ def run_mission(mission: Mission, seed: int | None = None, *,
         kb_dir=base if kept else None)
 
 
+#: `kb_dir` for knowledge bases in memory (SQLite's ":memory:" databases).
+MEMORY = ":memory:"
+
+
 @contextlib.contextmanager
 def _kb_folder(kb_dir: str | Path | None) -> Iterator[tuple[Path, bool]]:
     """The folder of the robots' KBs and whether it is kept (a simulated fleet's temporary KBs
     may as well live in memory, /dev/shm)."""
+    if kb_dir == MEMORY:
+        yield Path(MEMORY), False
+        return
     if kb_dir is not None:
         base = Path(kb_dir)
         base.mkdir(parents=True, exist_ok=True)
@@ -99,9 +107,10 @@ def _assemble_team(mission: Mission, runtime: SimRuntime, world: World, cfg: Set
     grids = GridCache(mission)      # one cache for the whole simulated team
     team = _Team({}, {})
     for r in mission.robots:
+        path = base if str(base) == MEMORY else base / f"{r.id}.sqlite"
         robot = assemble_robot(mission, r.id, runtime, world.hardware(r.id), monitor.emit,
-                               kb_path=base / f"{r.id}.sqlite", settings=cfg, grids=grids,
-                               fresh=True, durable=False)
+                               kb_path=path, settings=cfg, grids=grids, fresh=True,
+                               durable=False)
         team.nodes[r.id], team.kbs[r.id] = robot.node, robot.kb
     return team
 
