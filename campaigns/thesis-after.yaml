@@ -5,7 +5,7 @@
 name: thesis-after
 seed: 1000
 missions: 30
-max_processes: 200
+max_processes: 60
 families:
   - family: search_rescue
   - family: warehouse

@@ -8,7 +8,7 @@
 name: thesis
 seed: 0
 missions: 30
-max_processes: 200     # a run past 200 MRTA processes is a livelock: stopped, failed
+max_processes: 60      # a run past 60 MRTA processes (a mission takes ~10) is a livelock: stopped, failed
 families:
   - family: search_rescue
   - family: warehouse

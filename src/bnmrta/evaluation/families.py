@@ -295,7 +295,7 @@ def _search_rescue(rng: Rng, v: Mapping[str, Any], seed: int) -> Mission:
 _WAREHOUSE: dict[str, Param] = {
     "orders": Param(6, "pick-and-carry orders (a pick at a shelf, carried to a station)", 1,
                     500),
-    "scans": Param(2, "inventory scans (camera robots drive to a shelf and look)", 0, 500),
+    "scans": Param(2, "inventory scans (camera robots drive to a shelf face)", 0, 500),
     "pair_share": Param(0.5, "share of the scans made by two robots together", 0, 1),
     "arm_share": Param(0.67, "share of the robots with an arm (the rest have a camera)", 0, 1),
     "at_start": Param(0.5, "share of the orders known at the start (the rest arrive)", 0, 1),
