@@ -23,8 +23,14 @@ def contains(box: Box, p: Point, margin: float = 0.0) -> bool:
 
 def segment_hits_box(a: Point, b: Point, box: Box) -> bool:
     """Whether the closed segment a-b meets the closed box (Liang-Barsky clipping)."""
-    t0, t1 = 0.0, 1.0
     dx, dy = b[0] - a[0], b[1] - a[1]
+    # a segment whose bounding box is clear of the box by more than the clipping's tolerance
+    # misses it (the common case: one short step against every obstacle of the map)
+    slack = 1e-6 * (1.0 + abs(dx) + abs(dy))
+    if (max(a[0], b[0]) < box.min[0] - slack or min(a[0], b[0]) > box.max[0] + slack
+            or max(a[1], b[1]) < box.min[1] - slack or min(a[1], b[1]) > box.max[1] + slack):
+        return False
+    t0, t1 = 0.0, 1.0
     for p, q in ((-dx, a[0] - box.min[0]), (dx, box.max[0] - a[0]),
                  (-dy, a[1] - box.min[1]), (dy, box.max[1] - a[1])):
         if abs(p) < EPS:
