@@ -16,7 +16,7 @@ from __future__ import annotations
 import heapq
 import random
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from bnmrta.core.domain import NetworkSpec
 from bnmrta.runtime.base import Handler, Message, node_of
@@ -90,7 +90,10 @@ class SimRuntime:
 
     def publish(self, msg: Message) -> None:
         self._msg_seq += 1
-        msg = replace(msg, msg_id=f"m{self._msg_seq}", sent_at=self._now)
+        # the stamped copy made field by field (dataclasses.replace costs ~2.5x as much, and a
+        # mission publishes ~10-20 thousand messages)
+        msg = Message(msg.performative, msg.sender, msg.topic, msg.content, msg.receiver,
+                      msg.conversation_id, msg.in_reply_to, f"m{self._msg_seq}", self._now)
         src = node_of(msg.sender)
         if src in self._down:
             return
