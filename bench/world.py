@@ -15,8 +15,10 @@ Worlds, on Chapter 9's search-and-rescue mission (6 robots, 7 tasks) with the ex
   re-allocations, stalled missions that run until the 300 s stall limit);
 - truth: outcomes drawn from the expert tables.
 
-Prints, per world, the median and 90th percentile wall time, its ratio to the nominal median,
-and how the missions ended.
+Prints, per world, the median and 90th percentile CPU time of a mission (the simulation is
+one thread: its CPU time is its wall time on an idle core, and is not inflated by other jobs on
+a loaded machine), its ratio to the nominal median, the median wall time, and how the missions
+ended.
 """
 
 from __future__ import annotations
@@ -60,26 +62,29 @@ def main() -> None:
         warnings.simplefilter("ignore")
         base = load_mission(ROOT / "missions" / "ch9_search_and_rescue.yaml")
     ms = worlds(base)
+    cpus: dict[str, list[float]] = {k: [] for k in ms}
     walls: dict[str, list[float]] = {k: [] for k in ms}
     ends: dict[str, Counter[str]] = {k: Counter() for k in ms}
     run_mission(ms["nominal"], seed=0)                 # warm caches and imports
     for seed in range(args.seeds):
         for name, m in ms.items():                     # interleaved: load hits all alike
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             r = run_mission(m, seed=seed)
+            cpus[name].append(time.process_time() - c)
             walls[name].append(time.perf_counter() - t)
             ends[name][r.verdict] += 1
-    ref = statistics.median(walls["nominal"])
+    ref = statistics.median(cpus["nominal"])
     print(f"Chapter 9 search and rescue, expert tables, seeds 0-{args.seeds - 1}\n")
-    print("| world | median wall (ms) | 90th pct (ms) | / nominal | missions |")
-    print("|---|---:|---:|---:|---|")
-    for name, w in walls.items():
-        w = sorted(w)
-        p90 = w[min(len(w) - 1, int(0.9 * len(w)))]
+    print("| world | median CPU (ms) | 90th pct CPU (ms) | / nominal | median wall (ms) "
+          "| missions |")
+    print("|---|---:|---:|---:|---:|---|")
+    for name, c in cpus.items():
+        c = sorted(c)
+        p90 = c[min(len(c) - 1, int(0.9 * len(c)))]
         how = ", ".join(f"{n} {v}" for v, n in ends[name].most_common())
-        print(f"| {name} | {1000 * statistics.median(w):.0f} | {1000 * p90:.0f} | "
-              f"{statistics.median(w) / ref:.2f} | {how} |")
-
+        print(f"| {name} | {1000 * statistics.median(c):.0f} | {1000 * p90:.0f} | "
+              f"{statistics.median(c) / ref:.2f} | {1000 * statistics.median(walls[name]):.0f} "
+              f"| {how} |")
 
 if __name__ == "__main__":
     main()

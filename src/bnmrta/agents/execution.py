@@ -199,7 +199,14 @@ class ConditionAgent(Agent):
             self._seen = dict(saved["seen"])
         return est
 
+    def teardown(self) -> None:
+        if self.estimate is not None:
+            self._save()
+
     def _save(self) -> None:
+        """Keep the estimate and the counters it has seen in the KB. Saved when an estimate is
+        filed, after a look and on an orderly stop: a backup that starts from an older save
+        re-reads the counters since, so only what happened after it is read again."""
         assert self.estimate is not None
         self.kb.set_meta(ESTIMATE_KEY, {"estimate": self.estimate.to_json(), "seen": self._seen})
 
@@ -232,9 +239,8 @@ class ConditionAgent(Agent):
         if driven > 0.0:
             est.driven(driven)
             moved = True
-        if moved:
+        if moved:       # kept in memory: a fresh agent re-reads the counters since the save
             self._seen = {"uses": dict(uses), "faults": dict(faults), "odometer": odometer}
-            self._save()
 
     def _estimated(self, conditions: dict[str, float]) -> dict[str, float]:
         """The estimates that moved `report_step` away from what the KB holds."""
@@ -263,6 +269,8 @@ class ConditionAgent(Agent):
                 if c is not None and conditions.get(s) != float(c):
                     conditions[s] = float(c)
         if failed != rec.failed or conditions != rec.conditions:
+            if self.estimate is not None:
+                self._save()
             self.kb.update_robot(self.robot_id, failed=failed, conditions=conditions)
             self.kb.store_observation(self.now(), "condition", None,
                                       {"failed": failed, "conditions": conditions})

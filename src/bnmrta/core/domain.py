@@ -503,7 +503,7 @@ class EstimatorSpec(Frozen):
 
     enabled: Flag | None = None
     target_prior: Annotated[Number, Field(gt=0.0, lt=1.0)] = 0.5
-    report_step: Annotated[Number, Field(gt=0.0, lt=1.0)] = 0.01
+    report_step: Annotated[Number, Field(gt=0.0, lt=1.0)] = 0.02
 
 
 class WorldSpec(Frozen):
