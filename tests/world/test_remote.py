@@ -188,3 +188,36 @@ def test_robot_command_input_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPa
         start_team(path, tmp_path / "rep", topology="star")
     assert not (tmp_path / "rep").exists()  # refused before anything was written or started
 
+
+
+def remote_in(model: dict[str, object]) -> tuple[SimRuntime, World, RemoteHardware]:
+    doc = mission().model_dump(mode="json")
+    doc["world"].update(model)
+    m = Mission.model_validate(doc)
+    rt = SimRuntime()
+    world = World(m, rt, 0)
+    HardwareServer(rt, world)
+    return rt, world, RemoteHardware(rt, m.robot("C"))
+
+
+def test_the_uncertain_world_sends_counters_and_no_self_test() -> None:
+    rt, world, c = remote_in({"model": "uncertain",
+                              "conditions": {"p_bad": {"*": 1.0},
+                                             "use_failure": {"bad": {"sensor": 1.0}}}})
+    for _ in range(3):
+        c.range_scan()
+    c.drive([(3.0, 0.0)], lambda ok: None)
+    rt.run(until=5.0)
+    d = c.diagnostics()
+    assert d["uses"]["sensor"] == 3 and d["faults"]["sensor"] == 3
+    assert d == world.diagnostics("C") and d["odometer"] > 0.0
+    assert world.condition_of("C", "camera") == 0.0
+    assert c.skill_condition("camera") is None and c.skill_condition("driving") is None
+
+
+def test_a_robot_declares_its_task_to_the_truth_world_over_the_network() -> None:
+    rt, world, c = remote_in({"model": "truth", "truth_cpts": "expert"})
+    c.task_started("T1", {"d": 5.0, "e": 3.3})
+    rt.run(until=1.0)
+    (draw,) = [e for e in world.events if e.kind == "truth_outcome"]
+    assert draw.robot == "C" and draw.data["task"] == "T1"
