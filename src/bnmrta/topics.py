@@ -47,6 +47,13 @@ TASKS = "info/tasks"
 #: a member of a multi-robot task arrived at its point
 COOP = "coop/arrived"
 
+# --- run-time requests from an operator (bnmrta.mission.requests, bnmrta.agents.information) --
+#: an operator's request (add or cancel a task, change a priority, a robot out of or back in
+#: service), to every robot, retried to each until it acknowledges
+OPS_REQUEST = "ops/request"
+#: a robot's acknowledgement of a request: applied, duplicate, deferred or refused
+OPS_ACK = "ops/ack"
+
 # --- the mission protocol between robot processes and the world process (bnmrta.mission) ----
 #: a robot process reports who it sees, until the mission starts
 READY = "mission/ready"
@@ -74,7 +81,10 @@ LIVELINESS = "liveliness"
 
 #: the world process's node name
 WORLD_NODE = "world"
+#: the node an operator's requests come from (endpoints ``operator/<name>``)
+OPERATOR_NODE = "operator"
 
 NETWORK_TOPICS: tuple[str, ...] = (
     CFP, BID, AWARD, EXECUTE, ACK, NEED, RELAY, BEAT, ELECTION, ALIVE, ANNOUNCE, POSE, MAP,
-    TASKS, COOP, READY, START, END, EVENTS, REPORT, HW_CMD, HW_DONE, HW_STATE, LIVELINESS)
+    TASKS, COOP, OPS_REQUEST, OPS_ACK, READY, START, END, EVENTS, REPORT, HW_CMD, HW_DONE,
+    HW_STATE, LIVELINESS)

@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import math
 import re
+import uuid
+from collections.abc import Collection
 from enum import StrEnum
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, field_validator, model_validator
 
 Point = tuple[float, float]
 
@@ -273,6 +275,71 @@ class WorldSpec(Frozen):
     time_limit: Annotated[float, Field(gt=0.0)] = 3600.0
 
 
+def new_request_id() -> str:
+    """A fresh request id (the default of a request that names none)."""
+    return f"r{uuid.uuid4().hex[:12]}"
+
+
+class RequestBase(Frozen):
+    """What every run-time request carries: a unique `id`, and `at`, the mission time at which
+    a mission file's `requests:` entry is sent (absent in a request sent at run time)."""
+
+    id: Annotated[str, Field(pattern=_ID)] = Field(default_factory=new_request_id)
+    at: Annotated[float, Field(ge=0.0)] | None = None
+
+
+class AddTask(RequestBase):
+    """Add a task to the running mission; `release: start` (the default) means "released when
+    received"."""
+
+    op: Literal["add_task"] = "add_task"
+    task: Task
+
+
+class CancelTask(RequestBase):
+    """Cancel a task: it is never completed after this, and whoever holds it stops."""
+
+    op: Literal["cancel_task"] = "cancel_task"
+    task: Annotated[str, Field(pattern=_ID)]
+
+
+class SetPriority(RequestBase):
+    """Change a task's priority (Rule VI) from the next MRTA process on."""
+
+    op: Literal["set_priority"] = "set_priority"
+    task: Annotated[str, Field(pattern=_ID)]
+    priority: Priority
+
+
+class RobotOut(RequestBase):
+    """Take a robot out of service: it drops its task and is offered none until returned."""
+
+    op: Literal["robot_out"] = "robot_out"
+    robot: Annotated[str, Field(pattern=_ID)]
+
+
+class RobotIn(RequestBase):
+    """Return a robot to service."""
+
+    op: Literal["robot_in"] = "robot_in"
+    robot: Annotated[str, Field(pattern=_ID)]
+
+
+Request = Annotated[AddTask | CancelTask | SetPriority | RobotOut | RobotIn,
+                    Field(discriminator="op")]
+"""A run-time request, told apart by its `op`."""
+
+REQUEST_OPS: tuple[str, ...] = ("add_task", "cancel_task", "set_priority", "robot_out",
+                                "robot_in")
+
+_REQUEST: TypeAdapter[Request] = TypeAdapter(Request)
+
+
+def validate_request(doc: Any) -> Request:
+    """A request from its JSON form (pydantic's `ValidationError` when it is not one)."""
+    return _REQUEST.validate_python(doc)
+
+
 SystemKind = Literal["centralized", "decentralized", "distributed"]
 
 
@@ -324,6 +391,8 @@ class Mission(Frozen):
     costs: dict[str, dict[str, Annotated[float, Field(ge=0.0)]]] = Field(default_factory=dict)
     system: SystemSpec = SystemSpec()
     faults: tuple[Fault, ...] = ()
+    #: run-time requests sent at their `at` (simulation and the live world: tests, replays)
+    requests: tuple[Request, ...] = ()
     network: NetworkSpec = NetworkSpec()
     world: WorldSpec = WorldSpec()
     seed: int = 0
@@ -333,6 +402,16 @@ class Mission(Frozen):
     @classmethod
     def _sys(cls, v: Any) -> Any:
         return _system(v)
+
+    @field_validator("requests", mode="before")
+    @classmethod
+    def _request_ids(cls, v: Any) -> Any:
+        """A scheduled request without an id gets `scheduled-N` (N its place in the list), so
+        a mission file names the same requests every time it is loaded."""
+        if isinstance(v, list | tuple):
+            return [{**r, "id": f"scheduled-{i + 1}"} if isinstance(r, dict) and "id" not in r
+                    else r for i, r in enumerate(v)]
+        return v
 
     @model_validator(mode="after")
     def _consistent(self) -> Mission:
@@ -345,18 +424,15 @@ class Mission(Frozen):
             if dup:
                 raise ValueError(f"duplicate {kind} id {dup[0]!r}")
         known = set(self.skills) if self.skills is not None else None
-        have = {s for r in self.robots for s in r.skills}
-        catalogue = known if known is not None else have | set(BUILTIN_SKILLS)
+        catalogue = self.skill_catalogue()
         for r in self.robots:
             for s in r.skills:
                 if known is not None and s not in known:
                     raise ValueError(f"robot {r.id}: unknown skill {s!r}")
         for t in self.tasks:
-            for s in t.skills:
-                if s not in catalogue:
-                    raise ValueError(f"task {t.id}: unknown skill {s!r}")
-            if t.robots.all_with is not None and t.robots.all_with not in catalogue:
-                raise ValueError(f"task {t.id}: unknown skill {t.robots.all_with!r} in robots")
+            problem = _unknown_skill(t, catalogue)
+            if problem is not None:
+                raise ValueError(f"task {t.id}: {problem}")
             for dep in t.release_dependencies():
                 if dep not in tids:
                     raise ValueError(f"task {t.id}: release names unknown task {dep!r}")
@@ -377,7 +453,35 @@ class Mission(Frozen):
             for tid in row:
                 if tid not in tids:
                     raise ValueError(f"costs.{rid}: unknown task {tid!r}")
+        self._check_requests()
         return self
+
+    def _check_requests(self) -> None:
+        """Scheduled requests: each has a time, ids are unique, and each is valid against the
+        mission and the tasks added before it (in time, then list order)."""
+        ids = [r.id for r in self.requests]
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        if dup:
+            raise ValueError(f"requests: duplicate request id {dup[0]!r}")
+        known = {t.id for t in self.tasks}
+        order = sorted(range(len(self.requests)), key=lambda i: (self.requests[i].at or 0.0, i))
+        for i in order:
+            req = self.requests[i]
+            where = f"requests[{i if req.id == f'scheduled-{i + 1}' else req.id}]"
+            if req.at is None:
+                raise ValueError(f"{where}: a scheduled request needs 'at' (mission seconds)")
+            problem = request_problem(req, self, known)
+            if problem is not None:
+                raise ValueError(f"{where}.{problem[0]}: {problem[1]}")
+            if isinstance(req, AddTask):
+                known.add(req.task.id)
+
+    def skill_catalogue(self) -> set[str]:
+        """The skills a task may name: the mission's `skills:` catalogue, else every skill a
+        robot has and the thesis's four."""
+        if self.skills is not None:
+            return set(self.skills)
+        return {s for r in self.robots for s in r.skills} | set(BUILTIN_SKILLS)
 
     def robot(self, rid: str) -> Robot:
         for r in self.robots:
@@ -394,3 +498,58 @@ class Mission(Frozen):
     @property
     def released_at_start(self) -> tuple[Task, ...]:
         return tuple(t for t in self.tasks if t.at_start)
+
+
+def _unknown_skill(task: Task, catalogue: Collection[str]) -> str | None:
+    """Why a task names a skill outside the catalogue, or None."""
+    for s in task.skills:
+        if s not in catalogue:
+            return f"unknown skill {s!r}"
+    if task.robots.all_with is not None and task.robots.all_with not in catalogue:
+        return f"unknown skill {task.robots.all_with!r} in robots"
+    return None
+
+
+def request_problem(request: Request, mission: Mission, known_tasks: Collection[str] | None) -> \
+        tuple[str, str] | None:
+    """What is wrong with a request against a mission and the task ids known so far (the
+    mission's and those added since): (field, message), or None when it is valid.
+
+    `known_tasks` None means that the tasks added at run time are not known here: a task id
+    outside the mission is then left for the robots to judge (they know what was added).
+
+    >>> from bnmrta.core.domain import Mission
+    >>> m = Mission.model_validate({"robots": [{"id": "R1", "skills": ["driving"],
+    ...     "battery": 3.3, "position": [0, 0]}], "tasks": []})
+    >>> request_problem(RobotOut(robot="R2"), m, None)
+    ('robot', "no robot 'R2' in mission 'mission'")
+    """
+    tasks = {t.id for t in mission.tasks} | set(known_tasks or ())
+    if isinstance(request, AddTask):
+        return _add_task_problem(request.task, mission, tasks)
+    if isinstance(request, CancelTask | SetPriority):
+        if request.task not in tasks and known_tasks is not None:
+            return "task", f"no task {request.task!r} in mission {mission.name!r} or added to it"
+        return None
+    if request.robot not in {r.id for r in mission.robots}:
+        return "robot", f"no robot {request.robot!r} in mission {mission.name!r}"
+    return None
+
+
+def _add_task_problem(task: Task, mission: Mission, tasks: Collection[str]) -> \
+        tuple[str, str] | None:
+    if task.id in tasks:
+        return "task.id", f"task {task.id!r} exists already"
+    problem = _unknown_skill(task, mission.skill_catalogue())
+    if problem is not None:
+        return "task.skills" if "in robots" not in problem else "task.robots", problem
+    detection = {c.partition(":")[2] for t in mission.tasks for c in t.release
+                 if c.startswith("found:")}
+    for c in task.release:
+        kind, _, dep = c.partition(":")
+        if dep and dep not in tasks:
+            return "task.release", f"names unknown task {dep!r}"
+        if kind == "found" and dep not in detection:
+            return "task.release", (f"found:{dep} needs a task the mission searches with "
+                                    f"(one another task's found: names)")
+    return None

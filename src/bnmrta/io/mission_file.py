@@ -23,6 +23,8 @@ def _field_path(loc: tuple[Any, ...], doc: Any) -> str:
             ident = item.get("id") if isinstance(item, dict) else None
             out += f"[{ident}]" if isinstance(ident, str) else f"[{part}]"
             node = item
+        elif isinstance(node, dict) and node.get("op") == part:
+            continue    # a request's `op` tag (a tagged union) is not a field of its own
         else:
             out += ("." if out else "") + str(part)
             node = node.get(part) if isinstance(node, dict) else None
