@@ -7,6 +7,12 @@ raw observations, and the mission records (every attempt at a task: the evidence
 its outcome), which become training records for `bnmrta train`. WAL lets a reader (a report, a
 live agent in another process) read while the robot writes.
 
+An operator changes a running mission with requests (`bnmrta.mission.requests`): each one the
+robot took in is kept (`requests`, so a duplicate or a replay is recognised), a task added at
+run time is a task row with the request that added it, a cancelled task has the status
+`cancelled`, which nothing undoes, a priority change rewrites the task's spec with the stamp of
+the request (the latest stamp wins), and a robot out of service has its `out_of_service` flag.
+
 Values that are structured (a robot's or task's spec, a rate row) are stored as JSON text, so the
 file is readable with any SQLite client.
 """
@@ -22,18 +28,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from bnmrta.core.domain import Box, Point, Robot, Task
+from bnmrta.core.domain import Box, Point, Priority, Robot, Task
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS robots (
     id TEXT PRIMARY KEY, spec TEXT NOT NULL, x REAL, y REAL, battery REAL,
     failed INTEGER NOT NULL DEFAULT 0, conditions TEXT NOT NULL DEFAULT '{}',
-    task TEXT, seen_at REAL, ord INTEGER NOT NULL);
+    task TEXT, seen_at REAL, ord INTEGER NOT NULL,
+    out_of_service INTEGER NOT NULL DEFAULT 0);
 CREATE TABLE IF NOT EXISTS tasks (
     id TEXT PRIMARY KEY, spec TEXT NOT NULL, status TEXT NOT NULL,
     released_at REAL, completed_at REAL, found INTEGER, holders TEXT NOT NULL DEFAULT '[]',
-    ord INTEGER NOT NULL);
+    ord INTEGER NOT NULL, added TEXT, rev TEXT, cancelled_at REAL);
+CREATE TABLE IF NOT EXISTS requests (
+    id TEXT PRIMARY KEY, t REAL NOT NULL, op TEXT NOT NULL, doc TEXT NOT NULL,
+    issued REAL, status TEXT NOT NULL, field TEXT, message TEXT NOT NULL DEFAULT '');
 CREATE TABLE IF NOT EXISTS map_obstacles (
     xmin REAL, ymin REAL, xmax REAL, ymax REAL, source TEXT, found_at REAL,
     PRIMARY KEY (xmin, ymin, xmax, ymax));
@@ -47,8 +57,27 @@ CREATE TABLE IF NOT EXISTS attempts (
     robot TEXT, task TEXT, started REAL, ended REAL, outcome INTEGER, evidence TEXT NOT NULL);
 """
 
-#: Task statuses in the order fusion prefers them: a later one wins over an earlier one.
-TASK_STATUSES = ("pending", "released", "completed")
+#: Task statuses: fusion moves a task from pending to released to one of the two final ones,
+#: completed or cancelled, and never out of a final one.
+TASK_STATUSES = ("pending", "released", "completed", "cancelled")
+FINAL_STATUSES = ("completed", "cancelled")
+
+#: columns added since the first schema, for knowledge bases written before them
+_ADDED_COLUMNS = {"robots": {"out_of_service": "INTEGER NOT NULL DEFAULT 0"},
+                  "tasks": {"added": "TEXT", "rev": "TEXT", "cancelled_at": "REAL"}}
+
+
+def status_advances(current: str, new: str) -> bool:
+    """Does fusing `new` into a task whose status is `current` move it forward?
+
+    >>> status_advances("released", "cancelled"), status_advances("cancelled", "released")
+    (True, False)
+    >>> status_advances("completed", "cancelled"), status_advances("cancelled", "completed")
+    (False, False)
+    """
+    if current in FINAL_STATUSES or new == current:
+        return False
+    return new in FINAL_STATUSES or TASK_STATUSES.index(new) > TASK_STATUSES.index(current)
 
 
 @dataclass(frozen=True)
@@ -61,6 +90,10 @@ class TaskRecord:
     completed_at: float | None
     found: bool | None
     holders: tuple[str, ...]
+    #: the request that added the task at run time (None: a task of the mission file)
+    added: str | None = None
+    #: the stamp (issue time, request id) of the last priority change, if any
+    rev: tuple[float, str] | None = None
 
 
 @dataclass(frozen=True)
@@ -74,6 +107,7 @@ class RobotRecord:
     conditions: dict[str, float]
     task: str | None
     seen_at: float | None
+    out_of_service: bool = False
 
     def as_robot(self) -> Robot:
         """The robot as the task networks see it now (pose, battery, conditions, failure)."""
@@ -102,15 +136,25 @@ class KnowledgeBase:
         # a simulated robot's KB need not survive a power cut; a real robot's should
         self.db.execute(f"PRAGMA synchronous={'NORMAL' if durable else 'OFF'}")
         self.db.executescript(SCHEMA)
+        self._add_columns()
         self._map_version = 0
         self._obstacles: list[Box] | None = None
         # specs never change once stored: parse each JSON text once
         self._task_specs: dict[str, Task] = {}
         self._robot_specs: dict[str, Robot] = {}
-        # this object is the KB's only writer: it mirrors (status, found) of every task
+        # this object is the KB's only writer: it mirrors (status, found) of every task, and
+        # every task's spec
         self._states: dict[str, tuple[str, bool | None]] | None = None
+        self._specs: dict[str, Task] | None = None
         if robot_id:
             self.set_meta("robot_id", robot_id)
+
+    def _add_columns(self) -> None:
+        for table, cols in _ADDED_COLUMNS.items():
+            have = {r[1] for r in self.db.execute(f"PRAGMA table_info({table})")}
+            for col, decl in cols.items():
+                if col not in have:
+                    self.db.execute(f"ALTER TABLE {table} ADD COLUMN {col} {decl}")
 
     # ------------------------------------------------------------------ lifecycle
     def close(self) -> None:
@@ -138,6 +182,7 @@ class KnowledgeBase:
         except BaseException:
             self.db.execute("ROLLBACK")
             self._states = None        # the mirrors may hold what was rolled back
+            self._specs = None
             self._obstacles = None
             raise
         self.db.execute("COMMIT")
@@ -167,7 +212,7 @@ class KnowledgeBase:
                      battery: float | None = None, failed: bool | None = None,
                      conditions: dict[str, float] | None = None,
                      task: str | None = None, seen_at: float | None = None,
-                     set_task: bool = False) -> None:
+                     set_task: bool = False, out_of_service: bool | None = None) -> None:
         """Change what is known of a robot; `task` is written only with `set_task=True`."""
         sets: list[str] = []
         args: list[Any] = []
@@ -189,6 +234,9 @@ class KnowledgeBase:
         if seen_at is not None:
             sets.append("seen_at = ?")
             args.append(float(seen_at))
+        if out_of_service is not None:
+            sets.append("out_of_service = ?")
+            args.append(int(out_of_service))
         if sets:
             self.db.execute(f"UPDATE robots SET {', '.join(sets)} WHERE id = ?", (*args, rid))
 
@@ -200,8 +248,7 @@ class KnowledgeBase:
 
     def robot_record(self, rid: str) -> RobotRecord:
         row = self.db.execute(
-            "SELECT spec, x, y, battery, failed, conditions, task, seen_at FROM robots "
-            "WHERE id = ?", (rid,)).fetchone()
+            f"SELECT {_ROBOT_COLS} FROM robots WHERE id = ?", (rid,)).fetchone()
         if row is None:
             raise KeyError(rid)
         return self._robot_record(row)
@@ -211,8 +258,7 @@ class KnowledgeBase:
 
     def robot_records(self) -> list[RobotRecord]:
         rows = self.db.execute(
-            "SELECT spec, x, y, battery, failed, conditions, task, seen_at FROM robots "
-            "ORDER BY ord").fetchall()
+            f"SELECT {_ROBOT_COLS} FROM robots ORDER BY ord").fetchall()
         return [self._robot_record(r) for r in rows]
 
     def robot_ids(self) -> list[str]:
@@ -232,17 +278,57 @@ class KnowledgeBase:
             "VALUES (?, ?, 'pending', '[]', ?)", [(t.id, _json(t), i) for i, t in enumerate(tasks)])
         self.db.execute("COMMIT")
         self._states = None
+        self._specs = None
 
     def put_task(self, task: Task, status: str = "pending") -> None:
+        self.add_task(task, None)
+        if status != "pending":
+            self.db.execute("UPDATE tasks SET status = ? WHERE id = ?", (status, task.id))
+            self._states = None
+
+    def add_task(self, task: Task, added_by: str | None) -> bool:
+        """A new task row, pending (`added_by`: the request that added it at run time); False
+        when the task id is known already (nothing changes then)."""
         n = self.db.execute("SELECT COUNT(*) FROM tasks").fetchone()[0]
-        self.db.execute(
-            "INSERT OR IGNORE INTO tasks (id, spec, status, holders, ord) "
-            "VALUES (?, ?, ?, '[]', ?)",
-            (task.id, task.model_dump_json(), status, n))
-        self._states = None
+        cur = self.db.execute(
+            "INSERT OR IGNORE INTO tasks (id, spec, status, holders, ord, added) "
+            "VALUES (?, ?, 'pending', '[]', ?, ?)",
+            (task.id, task.model_dump_json(), n, added_by))
+        if not cur.rowcount:
+            return False
+        if self._states is not None:
+            self._states[task.id] = ("pending", None)
+        if self._specs is not None:
+            self._specs[task.id] = task
+        return True
+
+    def task(self, tid: str) -> Task:
+        """A task's spec as this robot knows it now (a task added at run time included, with
+        its latest priority); KeyError for a task it does not know."""
+        return self._spec_map()[tid]
+
+    def _spec_map(self) -> dict[str, Task]:
+        if self._specs is None:
+            self._specs = {tid: self._parse_task(spec) for tid, spec in
+                           self.db.execute("SELECT id, spec FROM tasks ORDER BY ord")}
+        return self._specs
+
+    def set_task_priority(self, tid: str, priority: Priority, rev: tuple[float, str]) -> bool:
+        """Give a task a new priority, unless a change with a later stamp `rev` (issue time,
+        request id) was applied already; True when the spec changed."""
+        row = self.db.execute("SELECT rev FROM tasks WHERE id = ?", (tid,)).fetchone()
+        if row is None:
+            raise KeyError(tid)
+        if row[0] is not None and tuple(json.loads(row[0])) >= tuple(rev):
+            return False
+        task = self.task(tid).model_copy(update={"priority": priority})
+        self.db.execute("UPDATE tasks SET spec = ?, rev = ? WHERE id = ?",
+                        (task.model_dump_json(), json.dumps(list(rev)), tid))
+        self._spec_map()[tid] = task
+        return True
 
     def task_records(self, status: str | Sequence[str] | None = None) -> list[TaskRecord]:
-        q = ("SELECT spec, status, released_at, completed_at, found, holders FROM tasks")
+        q = f"SELECT {_TASK_COLS} FROM tasks"
         args: tuple[Any, ...] = ()
         if status is not None:
             sts = (status,) if isinstance(status, str) else tuple(status)
@@ -252,8 +338,7 @@ class KnowledgeBase:
 
     def task_record(self, tid: str) -> TaskRecord:
         row = self.db.execute(
-            "SELECT spec, status, released_at, completed_at, found, holders FROM tasks "
-            "WHERE id = ?", (tid,)).fetchone()
+            f"SELECT {_TASK_COLS} FROM tasks WHERE id = ?", (tid,)).fetchone()
         if row is None:
             raise KeyError(tid)
         return self._task_record(row)
@@ -273,30 +358,36 @@ class KnowledgeBase:
                             self.db.execute("SELECT id, status, found FROM tasks ORDER BY ord")}
         return self._states
 
-    def _task_record(self, row: tuple[Any, ...]) -> TaskRecord:
-        spec, status, released_at, completed_at, found, holders = row
+    def _parse_task(self, spec: str) -> Task:
         task = self._task_specs.get(spec)
         if task is None:
             task = self._task_specs[spec] = Task.model_validate_json(spec)
-        return TaskRecord(task=task, status=status, released_at=released_at,
+        return task
+
+    def _task_record(self, row: tuple[Any, ...]) -> TaskRecord:
+        spec, status, released_at, completed_at, found, holders, added, rev = row
+        return TaskRecord(task=self._parse_task(spec), status=status, released_at=released_at,
                           completed_at=completed_at, found=None if found is None else bool(found),
-                          holders=tuple(json.loads(holders)))
+                          holders=tuple(json.loads(holders)), added=added,
+                          rev=None if rev is None else _rev(json.loads(rev)))
 
     def _robot_record(self, row: tuple[Any, ...]) -> RobotRecord:
-        spec, x, y, battery, failed, conditions, task, seen_at = row
+        spec, x, y, battery, failed, conditions, task, seen_at, oos = row
         robot = self._robot_specs.get(spec)
         if robot is None:
             robot = self._robot_specs[spec] = Robot.model_validate_json(spec)
         return RobotRecord(spec=robot, position=(float(x), float(y)), battery=float(battery),
                            failed=bool(failed), conditions=json.loads(conditions), task=task,
-                           seen_at=seen_at)
+                           seen_at=seen_at, out_of_service=bool(oos))
 
     def set_task_status(self, tid: str, status: str, t: float) -> bool:
-        """Move a task forward (pending -> released -> completed); never back. True if moved."""
+        """Move a task forward (pending -> released -> completed or cancelled); never back,
+        never out of completed or cancelled. True if moved."""
         cur, found = self._state_map()[tid]
-        if TASK_STATUSES.index(status) <= TASK_STATUSES.index(cur):
+        if not status_advances(cur, status):
             return False
-        col = {"released": "released_at", "completed": "completed_at"}[status]
+        col = {"released": "released_at", "completed": "completed_at",
+               "cancelled": "cancelled_at"}[status]
         extra = ", released_at = COALESCE(released_at, ?)" if status == "completed" else ""
         args: tuple[Any, ...] = (status, t, t, tid) if extra else (status, t, tid)
         self.db.execute(f"UPDATE tasks SET status = ?, {col} = ?{extra} WHERE id = ?", args)
@@ -316,6 +407,38 @@ class KnowledgeBase:
         """Record who holds each task (a whole allocation, in one statement)."""
         self.db.executemany("UPDATE tasks SET holders = ? WHERE id = ?",
                             [(json.dumps(list(rs)), tid) for tid, rs in holders.items()])
+
+    # ------------------------------------------------------------------ requests
+    def record_request(self, rid: str, t: float, op: str, doc: Mapping[str, Any],
+                       issued: float | None, status: str, field: str | None = None,
+                       message: str = "") -> bool:
+        """Keep a request the robot received with what it made of it; False when a request
+        with this id was kept before (a duplicate or a replay: nothing changes then)."""
+        cur = self.db.execute(
+            "INSERT OR IGNORE INTO requests VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            (rid, t, op, json.dumps(doc, sort_keys=True), issued, status, field, message))
+        return bool(cur.rowcount)
+
+    def request_status(self, rid: str) -> tuple[str, str | None, str] | None:
+        """(status, field, message) of a request kept before, else None."""
+        row = self.db.execute("SELECT status, field, message FROM requests WHERE id = ?",
+                              (rid,)).fetchone()
+        return None if row is None else (str(row[0]), row[1], str(row[2]))
+
+    def set_request_status(self, rid: str, status: str) -> None:
+        self.db.execute("UPDATE requests SET status = ? WHERE id = ?", (status, rid))
+
+    def requests(self, status: str | None = None) -> list[dict[str, Any]]:
+        """Requests kept, in the order received (optionally only those with `status`)."""
+        q = "SELECT id, t, op, doc, issued, status, field, message FROM requests"
+        args: tuple[str, ...] = ()
+        if status is not None:
+            q += " WHERE status = ?"
+            args = (status,)
+        return [{"id": i, "t": t, "op": op, "doc": json.loads(doc), "issued": issued,
+                 "status": st, "field": f, "message": msg}
+                for i, t, op, doc, issued, st, f, msg in self.db.execute(q + " ORDER BY rowid",
+                                                                         args)]
 
     # ------------------------------------------------------------------ map
     def add_obstacles(self, boxes: Iterable[Box], source: str, t: float) -> list[Box]:
@@ -398,6 +521,14 @@ class KnowledgeBase:
             out.append({"robot": robot, "task": task, "started": started, "ended": ended,
                         "success": bool(outcome), "evidence": json.loads(ev)})
         return out
+
+
+_ROBOT_COLS = "spec, x, y, battery, failed, conditions, task, seen_at, out_of_service"
+_TASK_COLS = "spec, status, released_at, completed_at, found, holders, added, rev"
+
+
+def _rev(raw: Sequence[Any]) -> tuple[float, str]:
+    return (float(raw[0]), str(raw[1]))
 
 
 _JSON: dict[int, tuple[Robot | Task, str]] = {}

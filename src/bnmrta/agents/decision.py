@@ -17,6 +17,7 @@ from bnmrta.agents.information import send_via_exchange
 from bnmrta.agents.knowledge import known_grid, own_rates, task_cost
 from bnmrta.core.domain import Point, Task
 from bnmrta.core.tables import cost_bin
+from bnmrta.kb import FINAL_STATUSES
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.topics import BID, COOP
 from bnmrta.world.grid import PlanningError
@@ -58,6 +59,7 @@ class PlanningAgent(Agent):
                          ("plan/go", self._go), ("target/result", self._target),
                          ("arm/done", self._arm_done), ("coop/complete", self._coop_complete),
                          ("tasks/completed", self._completed_elsewhere),
+                         ("tasks/abandon", self._abandon),
                          ("map/changed", self._map_changed)):
             self.on_local(topic, h)
         # a backup that takes over resumes the task the KB says this robot is executing
@@ -68,7 +70,7 @@ class PlanningAgent(Agent):
 
     @property
     def task(self) -> Task | None:
-        return self.settings.task(self.executing) if self.executing else None
+        return self.kb.task(self.executing) if self.executing else None
 
     # ------------------------------------------------------------------ awards
     def _award(self, msg: Message) -> None:
@@ -88,16 +90,16 @@ class PlanningAgent(Agent):
 
     def _begin(self, tid: str, resumed: bool = False) -> None:
         rec = self.kb.robot_record(self.robot_id)
-        if rec.failed:
+        if rec.failed or rec.out_of_service:
             return
-        if self.kb.task_record(tid).status == "completed":
+        if self.kb.task_record(tid).status in FINAL_STATUSES:
             return
         self.executing = tid
         self.replans = 0
         self.found = None
         self.kb.set_meta("executing", tid)
         if not resumed or self.attempt is None:
-            task = self.settings.task(tid)
+            task = self.kb.task(tid)
             robot = rec.as_robot()
             d = task_cost(self.settings.mission, known_grid(self.kb, grids(self)), robot, task)
             self.attempt = {"task": tid, "started": self.now(), "evidence": {
@@ -108,6 +110,11 @@ class PlanningAgent(Agent):
             self.kb.set_meta("attempt", self.attempt)
             self.emit("task_started", task=tid, cost=d if math.isfinite(d) else None)
         self._request_go()
+
+    def _abandon(self, msg: Message) -> None:
+        """A task cancelled, or this robot taken out of service: stop it."""
+        if self.executing in msg.content.get("tasks", []):
+            self._abort(str(msg.content.get("reason", "abandoned")))
 
     def _abort(self, why: str) -> None:
         tid = self.executing
@@ -352,7 +359,7 @@ class SuccessRateAgent(Agent):
         cfp = msg.content["cfp"]
         mission = self.settings.mission
         tids = [str(t) for t in cfp["tasks"]]
-        tasks = [self.settings.task(t) for t in tids]
+        tasks = [self.kb.task(t) for t in tids]
         robot, rates, travel = own_rates(self.kb, self.robot_id, tasks, mission,
                                          self.settings.tables, grids(self))
         self.kb.store_rates(str(cfp["process"]), self.now(), self.robot_id, tids,
@@ -412,7 +419,7 @@ class ReallocationAgent(Agent):
 
     def _held(self) -> Task | None:
         tid = self.kb.robot_record(self.robot_id).task
-        return self.settings.task(tid) if tid else None
+        return self.kb.task(tid) if tid else None
 
     def _cpt(self, msg: Message) -> None:
         if msg.content.get("failed") and not msg.content.get("was_failed"):

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
+
 from bnmrta.core.domain import Mission, Robot, Task
 from bnmrta.core.inference import success_rate_matrix
 from bnmrta.core.tables import FloatArray, TableSet
@@ -30,8 +32,12 @@ def task_cost(mission: Mission, grid: Grid, robot: Robot, task: Task) -> float:
 
 def own_rates(kb: KnowledgeBase, robot_id: str, tasks: Sequence[Task], mission: Mission,
               tables: TableSet, grids: GridCache) -> tuple[Robot, FloatArray, FloatArray]:
-    """The robot's success rate and cost D for each task, from what its KB knows now."""
-    robot = kb.robot(robot_id)
+    """The robot's success rate and cost D for each task, from what its KB knows now; a robot
+    out of service (an operator's request) succeeds at nothing: every rate 0."""
+    rec = kb.robot_record(robot_id)
+    robot = rec.as_robot()
     travel = travel_seconds(mission, known_grid(kb, grids), [robot], list(tasks), cache=grids)
     rates = success_rate_matrix([robot], list(tasks), tables, travel)[0]
+    if rec.out_of_service:
+        rates = np.zeros_like(rates)
     return robot, rates, travel[0]

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from bnmrta.agents.framework import AgencyKind, Agent
-from bnmrta.agents.information import fuse_statuses, send_via_exchange
+from bnmrta.agents.information import fuse_statuses, send_via_exchange, task_list
 from bnmrta.allocation import SOLVERS, AllocationProblem
 from bnmrta.core.domain import Mission, Robot, Task
 from bnmrta.runtime.base import Message, Performative
@@ -298,8 +298,7 @@ class AuctioneerAgent(Agent):
         offered = [r.task.id for r in self.kb.task_records("released")]
         if not offered:
             return
-        statuses = {r.task.id: [r.status, r.found]
-                    for r in self.kb.task_records(("released", "completed"))}
+        statuses = task_list(self.kb)
         everyone = self.kb.robot_ids()
         self.proc = {"pid": pid, "round": rnd, "reasons": reasons, "offered": offered,
                      "bids": {}, "replied": set(), "acks": set(), "exec_acks": set(),
@@ -360,14 +359,15 @@ class AuctioneerAgent(Agent):
         for rid in missing:
             rec = self.kb.robot_record(rid)
             if rec.task and rec.task in offered and not self._silent(rid, now) \
-                    and not rec.failed:
+                    and not rec.failed and not rec.out_of_service:
                 holders = [h for h in self.kb.task_record(rec.task).holders or (rid,)]
                 kept[rec.task] = holders
         offered = [t for t in offered if t not in kept]
         busy = {r for rs in kept.values() for r in rs}
-        bidders = [r for r in bidders if r not in busy]
+        bidders = [r for r in bidders if r not in busy
+                   and not self.kb.robot_record(r).out_of_service]   # an operator's request
         robots = [Robot.model_validate(p["bids"][r]["robot_state"]) for r in bidders]
-        tasks = [self.settings.task(t) for t in offered]
+        tasks = [self.kb.task(t) for t in offered]
         rates = np.zeros((len(bidders), len(tasks)))
         for i, rid in enumerate(bidders):
             row = dict(zip(p["bids"][rid]["tasks"], p["bids"][rid]["rates"], strict=True))

@@ -69,16 +69,7 @@ class Settings:
         cache: dict[str, tuple[tuple[str, str, float], ...]] | None = \
             self.__dict__.get("_release_index")
         if cache is None:
-            cache = {}
-            for t in self.mission.tasks:
-                conds = []
-                for c in t.release:
-                    if c.startswith("t="):
-                        conds.append(("t", "", float(c[2:])))
-                    elif c != "start":
-                        kind, _, dep = c.partition(":")
-                        conds.append((kind, dep, 0.0))
-                cache[t.id] = tuple(conds)
+            cache = {t.id: release_conditions_of(t) for t in self.mission.tasks}
             object.__setattr__(self, "_release_index", cache)
         return cache[tid]
 
@@ -137,3 +128,16 @@ class Settings:
                 if c.startswith("found:"):
                     out.add(c.partition(":")[2])
         return frozenset(out)
+
+
+def release_conditions_of(task: Task) -> tuple[tuple[str, str, float], ...]:
+    """A task's release conditions as (kind, task, seconds): kind "t" (at that mission time),
+    "found", "completed" or "released" (of that task); "start" needs nothing and is left out."""
+    conds = []
+    for c in task.release:
+        if c.startswith("t="):
+            conds.append(("t", "", float(c[2:])))
+        elif c != "start":
+            kind, _, dep = c.partition(":")
+            conds.append((kind, dep, 0.0))
+    return tuple(conds)

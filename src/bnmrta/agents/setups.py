@@ -22,6 +22,7 @@ from bnmrta.agents.information import (
     ExchangeAgent,
     MapFusionAgent,
     MapUpdateAgent,
+    RequestAgent,
     TargetDetectionAgent,
     TaskListAgent,
 )
@@ -40,7 +41,7 @@ def agent_classes(robot: Robot, settings: Settings) -> list[type[Agent]]:
         out.append(ArmAgent)
     if "sensor" in robot.skills:
         out.append(SensorAgent)
-    out += [ExchangeAgent, TaskListAgent, MapUpdateAgent, MapFusionAgent]
+    out += [ExchangeAgent, TaskListAgent, RequestAgent, MapUpdateAgent, MapFusionAgent]
     if "camera" in robot.skills:
         out.append(TargetDetectionAgent)
     out += [PlanningAgent, CoordinationAgent, SuccessRateAgent, DrivingCPTAgent,

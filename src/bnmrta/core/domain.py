@@ -22,6 +22,9 @@ Point = tuple[float, float]
 #: its own catalogue with `skills:`.
 BUILTIN_SKILLS: tuple[str, ...] = ("driving", "camera", "arm", "sensor")
 
+#: inches of open ground around a mission's robots and targets when it has no map
+OPEN_AREA_PAD = 5.0
+
 _ID = r"^[A-Za-z_][A-Za-z0-9_.\-]*$"
 _SKILL = r"^[a-z][a-z0-9_\-]*$"
 
@@ -499,6 +502,24 @@ class Mission(Frozen):
     def released_at_start(self) -> tuple[Task, ...]:
         return tuple(t for t in self.tasks if t.at_start)
 
+    @property
+    def scheduled_tasks(self) -> tuple[Task, ...]:
+        """The tasks that the mission file's scheduled `add_task` requests add."""
+        return tuple(r.task for r in self.requests if isinstance(r, AddTask))
+
+    def area(self) -> tuple[Point, Point]:
+        """The ground the robots plan on: the map's bounds, or, without a map, open ground
+        `OPEN_AREA_PAD` inches around every robot, target and delivery point (those of the
+        scheduled task additions included), on whole inches."""
+        if self.map is not None:
+            return self.map.bounds
+        tasks = (*self.tasks, *self.scheduled_tasks)
+        points = [r.position for r in self.robots] + [t.target for t in tasks] + [
+            t.deliver_to for t in tasks if t.deliver_to is not None]
+        xs, ys = [p[0] for p in points], [p[1] for p in points]
+        return ((math.floor(min(xs) - OPEN_AREA_PAD), math.floor(min(ys) - OPEN_AREA_PAD)),
+                (math.ceil(max(xs) + OPEN_AREA_PAD), math.ceil(max(ys) + OPEN_AREA_PAD)))
+
 
 def _unknown_skill(task: Task, catalogue: Collection[str]) -> str | None:
     """Why a task names a skill outside the catalogue, or None."""
@@ -543,6 +564,11 @@ def _add_task_problem(task: Task, mission: Mission, tasks: Collection[str]) -> \
     problem = _unknown_skill(task, mission.skill_catalogue())
     if problem is not None:
         return "task.skills" if "in robots" not in problem else "task.robots", problem
+    (x0, y0), (x1, y1) = mission.area()
+    for name, p in (("target", task.target), ("deliver_to", task.deliver_to)):
+        if p is not None and not (x0 <= p[0] <= x1 and y0 <= p[1] <= y1):
+            return f"task.{name}", (f"{list(p)} is outside the mission's area "
+                                    f"[[{x0:g}, {y0:g}], [{x1:g}, {y1:g}]]")
     detection = {c.partition(":")[2] for t in mission.tasks for c in t.release
                  if c.startswith("found:")}
     for c in task.release:

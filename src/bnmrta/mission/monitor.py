@@ -4,6 +4,11 @@ mission is over; and the invariants every run must keep.
 The monitor only watches (Mesa's "observation kept apart"): no agent reads it. Its release
 bookkeeping mirrors the task list agents' (`bnmrta.agents.information.release_ready`) from the
 completions it hears of, so it can tell when every task that can still be released is done.
+
+Tasks change at run time (`bnmrta.mission.requests`): the monitor learns a task added from the
+first `task_added` event an agent emits (a mission file's scheduled additions it expects from
+the start, so a run does not end before they come), and counts a cancelled task
+(`task_cancelled`) as resolved, as are the tasks that wait on one.
 """
 
 from __future__ import annotations
@@ -12,7 +17,7 @@ import re
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
-from bnmrta.core.domain import Mission
+from bnmrta.core.domain import Mission, Task
 from bnmrta.runtime.base import Clock
 
 if TYPE_CHECKING:
@@ -22,7 +27,8 @@ _T = re.compile(r"t=(\d+(?:\.\d+)?)")
 
 #: events that show the mission moving (a run with none for `stall_limit` seconds has stalled)
 PROGRESS = frozenset({"allocation", "task_started", "robot_done", "task_completed", "takeover",
-                      "auctioneer_elected", "task_failed"})
+                      "auctioneer_elected", "task_failed", "request_sent", "task_added",
+                      "task_cancelled"})
 
 EventSink = Callable[[dict[str, Any]], None]
 
@@ -37,6 +43,13 @@ class Monitor:
         self.completed: dict[str, list[float]] = {}
         self.found: dict[str, bool | None] = {}
         self.released: dict[str, float] = {}
+        #: every task the mission has or will have: its own, then those added at run time
+        self.tasks: dict[str, Task] = {t.id: t for t in (*mission.tasks,
+                                                         *mission.scheduled_tasks)}
+        #: tasks added at run time that an agent reported (when the monitor first heard)
+        self.added: dict[str, float] = {}
+        self.cancelled: dict[str, float] = {}
+        self._expected = {t.id for t in mission.scheduled_tasks}
         self.on_event = on_event
         self.last_progress = 0.0
         self.done = False
@@ -54,8 +67,25 @@ class Monitor:
             if tid not in self.found or self.found[tid] is None:
                 self.found[tid] = data.get("found")
             self._check_releases()
+        elif kind == "task_added":
+            self._task_added(data)
+        elif kind == "task_cancelled" and str(data["task"]) not in self.cancelled:
+            self.cancelled[str(data["task"])] = float(data["t"])
+            self._check_releases()
         if self.on_event is not None:
             self.on_event(ev)
+
+    def _task_added(self, data: dict[str, Any]) -> None:
+        tid = str(data["task"])
+        if tid in self.added:
+            return
+        self.added[tid] = float(data.get("t", self.clock.now()))
+        if tid not in self.tasks:
+            self.tasks[tid] = Task.model_validate(data["spec"])
+        for tp in _task_time_points(self.tasks[tid]):
+            if tp > self.clock.now():
+                self.clock.call_later(tp - self.clock.now(), self.tick_releases)
+        self._check_releases()
 
     def tick_releases(self) -> None:
         """A release time came: release what is due."""
@@ -70,9 +100,17 @@ class Monitor:
         """Could the task still be released (False once a condition can never hold)?"""
         if tid in self.released or tid in seen:
             return tid in self.released
-        for c in self.mission.task(tid).release:
+        if tid in self.cancelled:
+            return False
+        task = self.tasks.get(tid)
+        if task is None:
+            return True    # named by a task added at run time, itself not heard of yet
+        for c in task.release:
             kind, _, dep = c.partition(":")
             if kind == "found" and dep in self.completed and self.found.get(dep) is False:
+                return False
+            if dep in self.cancelled and dep not in self.completed and (
+                    kind != "released" or dep not in self.released):
                 return False
             if dep and kind in ("found", "completed", "released") and not self.releasable(
                     dep, seen | {tid}):
@@ -81,8 +119,9 @@ class Monitor:
 
     def _check_releases(self) -> None:
         now = self.clock.now()
-        for t in self.mission.tasks:
-            if t.id in self.released:
+        for t in self.tasks.values():
+            if t.id in self.released or t.id in self.cancelled or (
+                    t.id in self._expected and t.id not in self.added):
                 continue
             if self._ready(t.release, now):
                 self.released[t.id] = now
@@ -90,7 +129,7 @@ class Monitor:
                 self.events.append(ev)
                 if self.on_event is not None:
                     self.on_event(ev)
-        self.done = all(self._resolved(t.id) for t in self.mission.tasks)
+        self.done = all(self._resolved(tid) for tid in self.tasks)
 
     def _ready(self, conds: tuple[str, ...], now: float) -> bool:
         for c in conds:
@@ -111,36 +150,46 @@ class Monitor:
         return True
 
     def _resolved(self, tid: str) -> bool:
-        return tid in self.completed or not self.releasable(tid)
+        return tid in self.completed or tid in self.cancelled or not self.releasable(tid)
 
 
 def time_points(mission: Mission) -> list[float]:
     """The mission's `t=SECONDS` release times, sorted."""
-    out = []
-    for t in mission.tasks:
-        for c in t.release:
-            m = _T.fullmatch(c)
-            if m:
-                out.append(float(m.group(1)))
-    return sorted(set(out))
+    return sorted({tp for t in mission.tasks for tp in _task_time_points(t)})
+
+
+def _task_time_points(task: Task) -> list[float]:
+    return [float(m.group(1)) for c in task.release if (m := _T.fullmatch(c))]
 
 
 def check_invariants(mission: Mission, processes: Sequence[MrtaProcess],
                      completed: dict[str, list[float]],
                      events: Sequence[dict[str, Any]] = ()) -> list[str]:
     """No robot on two tasks, no task over its team size (in every allocation and in what the
-    robots actually executed, at every instant), no task completed twice."""
-    return (_allocation_violations(mission, processes) + _execution_violations(mission, events)
+    robots actually executed, at every instant), no task completed twice. Tasks added at run
+    time are known from the agents' `task_added` events."""
+    sizes = team_sizes(mission, events)
+    return (_allocation_violations(sizes, processes) + _execution_violations(sizes, events)
             + [f"task {t} completed {len(times)} times"
                for t, times in completed.items() if len(times) > 1])
 
 
-def _allocation_violations(mission: Mission, processes: Sequence[MrtaProcess]) -> list[str]:
+def team_sizes(mission: Mission, events: Sequence[dict[str, Any]]) -> dict[str, int | None]:
+    """Each task's fixed team size (None for `all:SKILL`), those added at run time included."""
+    out: dict[str, int | None] = {t.id: t.robots.count for t in mission.tasks}
+    for e in events:
+        if e["kind"] == "task_added" and str(e["task"]) not in out:
+            out[str(e["task"])] = Task.model_validate(e["spec"]).robots.count
+    return out
+
+
+def _allocation_violations(sizes: dict[str, int | None],
+                           processes: Sequence[MrtaProcess]) -> list[str]:
     out = []
     for p in processes:
         seen: dict[str, str] = {}
         for t, rs in p.assignments.items():
-            size = mission.task(t).robots.count
+            size = sizes.get(t)
             if size is not None and len(rs) > size:
                 out.append(f"process {p.process}: task {t} has {len(rs)} robots, needs {size}")
             for r in rs:
@@ -150,7 +199,8 @@ def _allocation_violations(mission: Mission, processes: Sequence[MrtaProcess]) -
     return out
 
 
-def _execution_violations(mission: Mission, events: Sequence[dict[str, Any]]) -> list[str]:
+def _execution_violations(sizes: dict[str, int | None],
+                          events: Sequence[dict[str, Any]]) -> list[str]:
     out = []
     doing: dict[str, str] = {}
     for e in events:
@@ -163,7 +213,7 @@ def _execution_violations(mission: Mission, events: Sequence[dict[str, Any]]) ->
                 out.append(f"t={e['t']:.2f}: {rid} starts {tid} while on {doing[rid]}")
             doing[rid] = tid
             on = sum(1 for x in doing.values() if x == tid)
-            size = mission.task(tid).robots.count
+            size = sizes.get(tid)
             if size is not None and on > size:
                 out.append(f"t={e['t']:.2f}: {on} robots execute {tid}, its team is {size}")
         elif kind in ("robot_done", "task_abandoned", "task_failed", "node_crashed"):

@@ -49,12 +49,15 @@ from bnmrta.core.domain import (
     validate_request,
 )
 from bnmrta.errors import InputError
-from bnmrta.runtime.base import Message, Performative, Runtime, TimerHandle, node_of
+from bnmrta.runtime.base import Clock, Message, Performative, Runtime, TimerHandle, node_of
 from bnmrta.topics import LIVELINESS, OPERATOR_NODE, OPS_ACK, OPS_REQUEST
 
-__all__ = ["ACK_STATUSES", "REQUEST_OPS", "Ack", "AddTask", "CancelTask", "Request",
-           "RequestSender", "RobotIn", "RobotOut", "SetPriority", "check_request",
-           "new_request_id", "parse_request", "parse_request_text"]
+__all__ = ["ACK_STATUSES", "REQUEST_OPS", "SCHEDULED", "Ack", "AddTask", "CancelTask",
+           "Request", "RequestSender", "RobotIn", "RobotOut", "SetPriority", "check_request",
+           "new_request_id", "parse_request", "parse_request_text", "schedule_requests"]
+
+#: the sender name of a mission file's scheduled requests (endpoint ``operator/scheduled``)
+SCHEDULED = "scheduled"
 
 #: what a robot answers to a request: taken in (`applied`), already taken in (`duplicate`),
 #: kept until the task it names is known to the robot (`deferred`), or `refused` (a field and
@@ -302,3 +305,13 @@ class RequestSender:
     def _emit(self, kind: str, **data: Any) -> None:
         if self.emit is not None:
             self.emit(kind, {"t": self.runtime.now(), "sender": self.endpoint, **data})
+
+
+def schedule_requests(sender: RequestSender, requests: Collection[Request],
+                      clock: Clock) -> None:
+    """Submit each of a mission file's scheduled requests at its time `at` on `clock`: the
+    simulated runner and the live world both send them this way."""
+    for req in requests:
+        def due(req: Request = req) -> None:
+            sender.submit(req)
+        clock.call_later(float(req.at or 0.0) - clock.now(), due)

@@ -87,6 +87,9 @@ class MissionResult:
     events_run: int
     kb_dir: Path | None = None
     violations: list[str] = field(default_factory=list)
+    #: tasks added at run time (when the monitor first heard of each) and tasks cancelled
+    added: dict[str, float] = field(default_factory=dict)
+    cancelled: dict[str, float] = field(default_factory=dict)
 
     def allocation_sequence(self) -> list[dict[str, tuple[str, ...]]]:
         """The new assignments of each process that changed who does what, in order."""
@@ -128,4 +131,5 @@ def mission_result(mission: Mission, seed: int, monitor: Monitor | None, world: 
         found=dict(monitor.found) if monitor is not None else {}, trajectory=trajectory,
         attempts=ordered, network=network, wall_seconds=wall_seconds,
         events_run=len(events) if events_run is None else events_run, kb_dir=kb_dir,
-        violations=violations)
+        violations=violations, added=dict(monitor.added) if monitor is not None else {},
+        cancelled=dict(monitor.cancelled) if monitor is not None else {})

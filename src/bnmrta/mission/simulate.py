@@ -3,7 +3,9 @@
 `run_mission` builds the simulated runtime (seeded network), the simulated world (which
 schedules the mission's faults) and each robot's node (`assemble_robot`, as a live robot
 process does), then runs the discrete-event loop until every task that can be released has been
-completed, the mission stalls, or its time limit passes. The monitor only watches.
+completed, the mission stalls, or its time limit passes. The monitor only watches. The
+mission file's scheduled `requests:` go out at their times through a `RequestSender` on the
+same runtime, so the network loses and repeats them like every other message.
 
 >>> from bnmrta.io.mission_file import load_mission
 >>> result = run_mission(load_mission("missions/ch8_distributed.yaml"), seed=0)
@@ -30,6 +32,7 @@ from bnmrta.io.tables_file import mission_tables
 from bnmrta.kb import KnowledgeBase
 from bnmrta.mission.monitor import EventSink, Monitor
 from bnmrta.mission.node import assemble_robot
+from bnmrta.mission.requests import SCHEDULED, RequestSender, schedule_requests
 from bnmrta.mission.result import MissionResult, mission_result
 from bnmrta.runtime.sim import SimRuntime
 from bnmrta.world.sim import World
@@ -62,6 +65,9 @@ def run_mission(mission: Mission, seed: int | None = None, *,
         team = _assemble_team(mission, runtime, world, cfg, monitor, base)
         try:
             _start(team, runtime, monitor)
+            if mission.requests:
+                schedule_requests(RequestSender(runtime, mission, SCHEDULED, emit=monitor.emit),
+                                  mission.requests, runtime)
             _schedule_crashes(team, runtime, monitor, crashes, kills)
             stalled = _run(mission, runtime, monitor, until, stall_limit)
             end = runtime.now()

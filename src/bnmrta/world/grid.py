@@ -164,19 +164,10 @@ class Grid:
         return out
 
 
-#: inches of open ground around a mission's robots and targets when it has no map
-OPEN_AREA_PAD = 5.0
-
-
 def mission_grid(mission: Mission) -> Grid:
     """The planners' initial grid of a mission: its map with the obstacles known at the start,
     or, without a map, open ground around every robot, target and delivery point
-    (`OPEN_AREA_PAD` inches)."""
+    (`Mission.area`, `OPEN_AREA_PAD` inches)."""
     if mission.map is not None:
         return Grid(mission.map)
-    points = [r.position for r in mission.robots] + [t.target for t in mission.tasks] + [
-        t.deliver_to for t in mission.tasks if t.deliver_to is not None]
-    xs, ys = [p[0] for p in points], [p[1] for p in points]
-    lo = (math.floor(min(xs) - OPEN_AREA_PAD), math.floor(min(ys) - OPEN_AREA_PAD))
-    hi = (math.ceil(max(xs) + OPEN_AREA_PAD), math.ceil(max(ys) + OPEN_AREA_PAD))
-    return Grid.open_area((lo, hi))
+    return Grid.open_area(mission.area())

@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from bnmrta.core.domain import Box, Mission, Point, Robot
+from bnmrta.core.domain import Box, Mission, Point, Robot, Task
 from bnmrta.runtime.base import Clock, TimerHandle
 from bnmrta.world import faults as _faults
 from bnmrta.world.geometry import contains, segment_hits_box, sensed_part
@@ -170,7 +170,8 @@ class World:
             self.obstacles.append(Obstacle(
                 index=len(self.obstacles), box=box, source="map", active=box.appears_at == 0.0,
                 known=box.known and box.appears_at == 0.0))
-        self.targets: dict[str, Target] = _place_targets(mission)
+        self.targets: dict[str, Target] = _place_targets((*mission.tasks,
+                                                          *mission.scheduled_tasks))
         self._sensed: set[tuple[str, int]] = set()
         self._maps: dict[str, Grid] = {}
         self._map_version: dict[str, int] = {}
@@ -236,6 +237,14 @@ class World:
                     best is None or d < math.dist(best.position, p)):
                 best = t
         return best
+
+    def add_targets(self, tasks: Iterable[Task]) -> None:
+        """Targets at the points of tasks added at run time (as their `target_present` says),
+        where there is none yet."""
+        for tid, target in _place_targets(tasks).items():
+            if tid not in self.targets and not any(
+                    t.position == target.position for t in self.targets.values()):
+                self.targets[tid] = target
 
     def fault_log(self) -> list[WorldEvent]:
         return [e for e in self.events
@@ -610,7 +619,7 @@ class SimHardware:
         return m.carrying if m is not None else None
 
 
-def _place_targets(mission: Mission) -> dict[str, Target]:
+def _place_targets(tasks: Iterable[Task]) -> dict[str, Target]:
     """One target at each distinct task point, unless a task there says `target_present: false`.
 
     A delivery task (Tasks 2/4/6) shares its point with the detection task before it, so the
@@ -618,7 +627,7 @@ def _place_targets(mission: Mission) -> dict[str, Target]:
     """
     groups: dict[Point, list[bool]] = {}
     names: dict[Point, str] = {}
-    for t in mission.tasks:
+    for t in tasks:
         p = (float(t.target[0]), float(t.target[1]))
         groups.setdefault(p, []).append(t.target_present)
         names.setdefault(p, t.id)
