@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from bnmrta.core.domain import Box, Robot, Task
-from bnmrta.kb import KnowledgeBase
+from bnmrta.kb import KnowledgeBase, status_advances
 
 
 def _robot() -> Robot:
@@ -98,3 +100,93 @@ def test_transaction_commits_once_and_rolls_back_on_error(tmp_path: Path) -> Non
     assert kb.robot_record("R1").task == "T1"
     assert kb.task_state("T1")[0] == "pending"   # the status mirror was rolled back too
     kb.close()
+
+
+# ------------------------------------------------------------------ run-time requests
+def test_a_task_added_at_run_time_is_a_row_with_its_request(tmp_path: Path) -> None:
+    from bnmrta.core.domain import Priority
+
+    with KnowledgeBase(tmp_path / "kb.sqlite") as kb:
+        kb.seed([_robot()], [Task(id="T1", skills=("driving",), target=(1.0, 1.0))])
+        t9 = Task(id="T9", skills=("driving",), target=(4.0, 2.0), priority=Priority.LOW)
+        assert kb.add_task(t9, "add-9") and not kb.add_task(t9, "again")
+        assert kb.task("T9") == t9 and kb.task_state("T9") == ("pending", None)
+        rec = kb.task_record("T9")
+        assert (rec.added, rec.rev) == ("add-9", None) and kb.task_record("T1").added is None
+        assert [r.task.id for r in kb.task_records()] == ["T1", "T9"]
+        with pytest.raises(KeyError):
+            kb.task("T7")
+
+
+def test_cancelled_is_final_and_completed_is_not_overridden(tmp_path: Path) -> None:
+    with KnowledgeBase(tmp_path / "kb.sqlite") as kb:
+        for tid in ("T1", "T2"):
+            kb.put_task(Task(id=tid, skills=("driving",), target=(1.0, 1.0)))
+        assert kb.set_task_status("T1", "released", 1.0)
+        assert kb.set_task_status("T1", "cancelled", 2.0)
+        for later in ("released", "completed", "cancelled"):
+            assert not kb.set_task_status("T1", later, 3.0)
+        assert kb.task_state("T1")[0] == "cancelled"
+        assert kb.set_task_status("T2", "completed", 4.0)
+        assert not kb.set_task_status("T2", "cancelled", 5.0)    # too late: it was done
+        row = kb.db.execute("SELECT cancelled_at FROM tasks WHERE id = 'T1'").fetchone()
+        assert row == (2.0,)
+    assert [status_advances(a, b) for a, b in (("pending", "released"), ("pending", "cancelled"),
+                                               ("released", "pending"))] == [True, True, False]
+
+
+def test_a_priority_change_keeps_the_latest_stamp(tmp_path: Path) -> None:
+    from bnmrta.core.domain import Priority
+
+    with KnowledgeBase(tmp_path / "kb.sqlite") as kb:
+        kb.put_task(Task(id="T1", skills=("driving",), target=(1.0, 1.0)))
+        assert kb.set_task_priority("T1", Priority.LOW, (5.0, "b"))
+        assert not kb.set_task_priority("T1", Priority.HIGH, (4.0, "z"))   # issued earlier
+        assert not kb.set_task_priority("T1", Priority.HIGH, (5.0, "a"))   # same time, id
+        assert kb.set_task_priority("T1", Priority.HIGH, (5.0, "c"))
+        assert kb.task("T1").priority is Priority.HIGH
+        assert kb.task_record("T1").rev == (5.0, "c")
+    with KnowledgeBase(tmp_path / "kb.sqlite") as again:     # kept in the file
+        assert again.task("T1").priority is Priority.HIGH
+
+
+def test_requests_are_kept_once_with_what_the_robot_made_of_them(tmp_path: Path) -> None:
+    with KnowledgeBase(tmp_path / "kb.sqlite") as kb:
+        doc = {"op": "cancel_task", "task": "T9", "id": "c9"}
+        assert kb.record_request("c9", 1.0, "cancel_task", doc, 0.9, "deferred", "task", "?")
+        assert not kb.record_request("c9", 2.0, "cancel_task", doc, 0.9, "applied")
+        assert kb.request_status("c9") == ("deferred", "task", "?")
+        assert kb.request_status("nope") is None
+        kb.set_request_status("c9", "applied")
+        assert [(r["id"], r["status"], r["doc"]) for r in kb.requests()] == [
+            ("c9", "applied", doc)]
+        assert kb.requests("deferred") == []
+
+
+def test_out_of_service_flag_and_a_knowledge_base_written_before_it(tmp_path: Path) -> None:
+    import sqlite3
+
+    with KnowledgeBase(tmp_path / "kb.sqlite", "R1") as kb:
+        kb.put_robot(_robot())
+        assert not kb.robot_record("R1").out_of_service
+        kb.update_robot("R1", out_of_service=True)
+        assert kb.robot_record("R1").out_of_service
+        kb.update_robot("R1", battery=3.0)                    # kept unless given
+        assert kb.robot_record("R1").out_of_service
+    old = tmp_path / "old.sqlite"                             # the schema before requests
+    db = sqlite3.connect(old)
+    db.executescript(
+        "CREATE TABLE robots (id TEXT PRIMARY KEY, spec TEXT NOT NULL, x REAL, y REAL, "
+        "battery REAL, failed INTEGER NOT NULL DEFAULT 0, conditions TEXT NOT NULL DEFAULT "
+        "'{}', task TEXT, seen_at REAL, ord INTEGER NOT NULL);"
+        "CREATE TABLE tasks (id TEXT PRIMARY KEY, spec TEXT NOT NULL, status TEXT NOT NULL, "
+        "released_at REAL, completed_at REAL, found INTEGER, holders TEXT NOT NULL DEFAULT "
+        "'[]', ord INTEGER NOT NULL);")
+    db.execute("INSERT INTO tasks VALUES ('T1', ?, 'released', 1.0, NULL, NULL, '[]', 0)",
+               (Task(id="T1", skills=("driving",), target=(1.0, 1.0)).model_dump_json(),))
+    db.commit()
+    db.close()
+    with KnowledgeBase(old, "R1") as kb:
+        kb.put_robot(_robot())
+        assert kb.task_record("T1").status == "released" and kb.task_record("T1").added is None
+        assert not kb.robot_record("R1").out_of_service

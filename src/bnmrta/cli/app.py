@@ -241,6 +241,34 @@ def launch(
     raise typer.Exit(code)
 
 
+@app.command()
+def request(
+    mission: Annotated[Path, typer.Option("--mission", help="Mission file of the running "
+                                                            "team.")],
+    body: Annotated[str, typer.Argument(metavar="JSON|@FILE", help="The request: JSON, or "
+                                        "@FILE (YAML or JSON), e.g. '{\"op\": \"cancel_task\", "
+                                        "\"task\": \"T2\"}'.")],
+    connect: Endpoints = None,
+    key_file: Annotated[Path | None, typer.Option(help="Team key file (else "
+                                                       "$BNMRTA_TEAM_KEY).")] = None,
+    zenoh_config: Annotated[Path | None, typer.Option(help="zenoh JSON5 config.")] = None,
+    mode: Mode = None,
+    name: Annotated[str, typer.Option(help="This operator's name (endpoint "
+                                           "operator/NAME).")] = "cli",
+    speed: Annotated[float, typer.Option(help="The team's mission-time speed-up.")] = 1.0,
+    timeout: Annotated[float, typer.Option(help="Wall seconds to wait for the robots' "
+                                                "acknowledgements.")] = 10.0,
+) -> None:
+    """Send one run-time request (add, cancel or re-prioritise a task, a robot out of or back
+    in service) to a running live team; exit 0 once every robot alive acknowledged it."""
+    from bnmrta.cli.request import request_command
+
+    code = guarded(lambda: request_command(mission, body, connect=connect, key_file=key_file,
+                                           zenoh_config=zenoh_config, mode=mode, name=name,
+                                           speed=speed, timeout=timeout))
+    raise typer.Exit(code)
+
+
 def main() -> None:
     app()
 

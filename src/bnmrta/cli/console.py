@@ -47,6 +47,13 @@ def event_printer(console: Console,
                 console.print(f"  {len(ev['robots'])} bidders, {len(ev['tasks'])} tasks: "
                               f"{given or 'nothing allocated'}", highlight=False, markup=False)
             return
+        if kind == "request_sent":
+            spec = ev.get("spec", {})
+            what = spec.get("robot") or spec.get("task") or ""
+            console.print(f"[dim]{t:8.2f}s[/dim] operator {ev.get('op')} "
+                          f"{what.get('id', '') if isinstance(what, dict) else what}",
+                          highlight=False)
+            return
         if kind not in _SHOWN:
             return
         who = ev.get("robot") or ""

@@ -199,6 +199,10 @@ class RequestSender:
             return set(self.robots)
         return self._present & set(self.robots)
 
+    def seen(self) -> set[str]:
+        """The robots the runtime's presence reported alive (none without presence)."""
+        return set() if self._present is None else self._present & set(self.robots)
+
     def acks(self, request_id: str) -> dict[str, Ack]:
         """Every robot's acknowledgement of a request so far (the first of each robot)."""
         return dict(self._out[request_id].acks)

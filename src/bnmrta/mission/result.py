@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from bnmrta.core.domain import Mission
+from bnmrta.core.domain import Mission, Task
 from bnmrta.mission.monitor import check_invariants
 
 if TYPE_CHECKING:
@@ -87,9 +87,15 @@ class MissionResult:
     events_run: int
     kb_dir: Path | None = None
     violations: list[str] = field(default_factory=list)
-    #: tasks added at run time (when the monitor first heard of each) and tasks cancelled
-    added: dict[str, float] = field(default_factory=dict)
+    #: tasks added at run time (their specs, as the agents reported them) and the times at
+    #: which tasks were cancelled
+    added: dict[str, Task] = field(default_factory=dict)
     cancelled: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def tasks(self) -> tuple[Task, ...]:
+        """The mission's tasks, then those added at run time."""
+        return (*self.mission.tasks, *self.added.values())
 
     def allocation_sequence(self) -> list[dict[str, tuple[str, ...]]]:
         """The new assignments of each process that changed who does what, in order."""
@@ -131,5 +137,6 @@ def mission_result(mission: Mission, seed: int, monitor: Monitor | None, world: 
         found=dict(monitor.found) if monitor is not None else {}, trajectory=trajectory,
         attempts=ordered, network=network, wall_seconds=wall_seconds,
         events_run=len(events) if events_run is None else events_run, kb_dir=kb_dir,
-        violations=violations, added=dict(monitor.added) if monitor is not None else {},
+        violations=violations,
+        added={t: monitor.tasks[t] for t in monitor.added} if monitor is not None else {},
         cancelled=dict(monitor.cancelled) if monitor is not None else {})

@@ -5,7 +5,9 @@ It waits until every robot sees the whole team (or the start timeout), starts th
 all of them at once, collects their agents' events into the same `Monitor` a simulated run
 uses, ends the mission when it is over, and gathers the robots' attempts from their reports.
 `run_world` is the whole process; `WorldOutcome.result` is the same `MissionResult` as
-`bnmrta run` gives.
+`bnmrta run` gives. The mission file's scheduled `requests:` go out from here at their mission
+times (endpoint ``operator/scheduled``), as the simulated runner sends them; a task added at run
+time gets its target in the served world.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from bnmrta.core.domain import Mission
+from bnmrta.core.domain import Mission, Task
 from bnmrta.io.files import write_atomic
 from bnmrta.mission.monitor import EventSink, Monitor
 from bnmrta.mission.protocol import (
@@ -33,6 +35,7 @@ from bnmrta.mission.protocol import (
     plain,
     robot_control,
 )
+from bnmrta.mission.requests import SCHEDULED, RequestSender, schedule_requests
 from bnmrta.mission.result import MissionResult, mission_result
 from bnmrta.mission.session import load_live_mission, on_signals, team_key, transport
 from bnmrta.runtime.base import Message, Performative, TimerHandle, node_of
@@ -82,6 +85,7 @@ class WorldProcess:
         self.world: World | None = None
         self.server: HardwareServer | None = None
         self.monitor: Monitor | None = None
+        self.requests: RequestSender | None = None
         self._ending = False
         self._end_time = 0.0
         self._wall0 = time.monotonic()
@@ -158,6 +162,10 @@ class WorldProcess:
         for ev in self.extra_events:
             self.monitor.emit(ev["kind"], {k: v for k, v in ev.items() if k != "kind"})
         self.monitor.schedule_releases()
+        if self.mission.requests:
+            self.requests = RequestSender(self.rt, self.mission, SCHEDULED,
+                                          emit=self.monitor.emit)
+            schedule_requests(self.requests, self.mission.requests, clock)
         for rid in self.robots:
             self.server.push(rid, force=True)
         self._send_start(None)
@@ -178,6 +186,9 @@ class WorldProcess:
             return
         data = dict(msg.content)
         kind = str(data.pop("kind", "event"))
+        if kind == "task_added" and self.world is not None and \
+                str(data.get("task")) not in self.monitor.added:
+            self.world.add_targets([Task.model_validate(data["spec"])])
         self.monitor.emit(kind, data)
 
     def _watch(self) -> None:

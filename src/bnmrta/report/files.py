@@ -110,12 +110,12 @@ def plot_paths(result: MissionResult, path: Path) -> None:
         ax.plot(*pts[0], "o", color=c, ms=7)
         ax.plot(*pts[-1], "s", color=c, ms=6)
     at: dict[tuple[float, float], list[str]] = {}
-    for t in m.tasks:
+    for t in result.tasks:
         at.setdefault((float(t.target[0]), float(t.target[1])), []).append(t.id)
     for point, ids in at.items():
         ax.plot(*point, "*", color="black", ms=12)
         ax.annotate("/".join(ids), point, textcoords="offset points", xytext=(6, 4))
-    for t in m.tasks:
+    for t in result.tasks:
         if t.deliver_to is not None and t.id in result.released:
             ax.annotate("", t.deliver_to, t.target,
                         arrowprops={"arrowstyle": "->", "color": "0.4", "ls": "--"})
@@ -133,7 +133,7 @@ def plot_paths(result: MissionResult, path: Path) -> None:
 def plot_gantt(result: MissionResult, path: Path) -> None:
     m = result.mission
     ivs = robot_intervals(result)
-    tids = [t.id for t in m.tasks]
+    tids = [t.id for t in result.tasks]
     fig, ax = plt.subplots(figsize=(9, 0.5 * len(m.robots) + 1.5))
     for row, r in enumerate(m.robots):
         for tid, t0, t1, how in ivs.get(r.id, []):
@@ -185,11 +185,14 @@ def summary_markdown(result: MissionResult, files: dict[str, Path]) -> str:
            "|---|---:|---:|---|---|"]
     done_by = {e["task"]: e.get("team", [e.get("robot")]) for e in result.events
                if e["kind"] == "task_completed"}
-    for t in m.tasks:
+    for t in result.tasks:
         rel = result.released.get(t.id)
         comp = result.completed.get(t.id)
-        out.append(f"| {t.id} | {'' if rel is None else f'{rel:.2f}'} | "
-                   f"{'' if not comp else f'{comp[0]:.2f}'} | "
+        cancelled = result.cancelled.get(t.id)
+        ended = f"{comp[0]:.2f}" if comp else (
+            "" if cancelled is None else f"cancelled at {cancelled:.2f}")
+        out.append(f"| {t.id}{' (added at run time)' if t.id in result.added else ''} | "
+                   f"{'' if rel is None else f'{rel:.2f}'} | {ended} | "
                    f"{', '.join(done_by.get(t.id, []))} | "
                    f"{'' if result.found.get(t.id) is None else result.found[t.id]} |")
     out += ["", "## Paths and schedule", "", f"![paths]({files['paths'].name})", "",

@@ -1,0 +1,62 @@
+"""The mission's monitor with tasks changed at run time: it waits for the additions a mission
+file schedules, learns the others from the agents' events, and counts cancelled tasks (and what
+waits on them) as resolved."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from bnmrta.mission.monitor import Monitor
+from bnmrta.runtime.sim import SimRuntime
+from tests.mission.test_requests import team
+
+T1 = {"id": "T1", "skills": ["driving"], "target": [5, 5]}
+T9 = {"id": "T9", "skills": ["driving"], "target": [-5, 5]}
+
+
+def kinds(events: list[dict[str, Any]], kind: str) -> list[tuple[float, str]]:
+    return [(e["t"], e["task"]) for e in events if e["kind"] == kind]
+
+
+def test_a_scheduled_addition_keeps_the_mission_open_until_it_is_done() -> None:
+    m = team("distributed", [T1], [{"at": 10, "op": "add_task", "task": T9}])
+    rt = SimRuntime()
+    mon = Monitor(m, rt, None)
+    mon.emit("task_completed", {"t": 4.0, "robot": "R1", "task": "T1"})
+    assert not mon.done and "T9" not in mon.released       # expected, not heard of yet
+    rt.run(until=10.0)
+    mon.emit("task_added", {"t": 10.0, "robot": "R2", "task": "T9", "spec": T9})
+    mon.emit("task_added", {"t": 10.0, "robot": "R3", "task": "T9", "spec": T9})
+    assert mon.released["T9"] == 10.0 and mon.added == {"T9": 10.0} and not mon.done
+    mon.emit("task_completed", {"t": 15.0, "robot": "R2", "task": "T9"})
+    assert mon.done
+    assert kinds(mon.events, "task_released") == [(0.0, "T1"), (10.0, "T9")]
+
+
+def test_a_task_added_live_is_learned_with_its_release_time() -> None:
+    m = team("distributed", [T1], [])
+    rt = SimRuntime()
+    mon = Monitor(m, rt, None)
+    mon.emit("task_completed", {"t": 2.0, "robot": "R1", "task": "T1"})
+    assert mon.done                                        # nothing else known: over
+    rt.run(until=3.0)
+    later = {**T9, "release": "t=8"}
+    mon.emit("task_added", {"t": 3.0, "robot": "R4", "task": "T9", "spec": later})
+    assert not mon.done and "T9" not in mon.released and mon.tasks["T9"].target == (-5, 5)
+    rt.run(until=20.0)
+    assert mon.released["T9"] == 8.0 and not mon.done
+    mon.emit("task_cancelled", {"t": 9.0, "robot": "R4", "task": "T9"})
+    assert mon.done and mon.cancelled == {"T9": 9.0}
+
+
+def test_tasks_waiting_on_a_cancelled_task_are_not_required() -> None:
+    after = {"id": "T2", "skills": ["driving"], "target": [1, 1], "release": "completed:T1"}
+    seen = {"id": "T3", "skills": ["driving"], "target": [2, 1], "release": "released:T1"}
+    m = team("distributed", [T1, after, seen], [])
+    mon = Monitor(m, SimRuntime(), None)
+    assert not mon.done and set(mon.released) == {"T1", "T3"}
+    mon.emit("task_cancelled", {"t": 1.0, "robot": "R1", "task": "T1"})
+    assert not mon.releasable("T2") and mon.releasable("T3")   # T3 was released with T1
+    assert not mon.done
+    mon.emit("task_completed", {"t": 6.0, "robot": "R1", "task": "T3"})
+    assert mon.done and "T2" not in mon.released
