@@ -281,8 +281,8 @@ class KnowledgeBase:
         self._specs = None
 
     def put_task(self, task: Task, status: str = "pending") -> None:
-        self.add_task(task, None)
-        if status != "pending":
+        """A task of the mission with a status (a known task id is left as it is)."""
+        if self.add_task(task, None) and status != "pending":
             self.db.execute("UPDATE tasks SET status = ? WHERE id = ?", (status, task.id))
             self._states = None
 

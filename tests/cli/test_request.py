@@ -8,8 +8,6 @@ import io
 import json
 import subprocess
 import sys
-import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +24,7 @@ from bnmrta.mission.operator import Delivery
 from bnmrta.mission.requests import Ack
 from bnmrta.mission.team import Team, start_team
 from tests.mission.conftest import MISSIONS
+from tests.mission.test_live_team import wait_line
 
 CH8 = MISSIONS / "ch8_distributed.yaml"
 
@@ -110,18 +109,6 @@ LIVE_MISSION = {
 SPEED = 4.0
 
 
-@pytest.fixture
-def team_box() -> Iterator[list[Team]]:
-    box: list[Team] = []
-    try:
-        yield box
-    finally:
-        for t in box:
-            t.close(grace=5.0)
-        for t in box:
-            assert all(p.poll() is not None for p in t.all()), "a process survived"
-
-
 def _bnmrta_request(team: Team, mission: Path, body: dict[str, Any], name: str,
                     ) -> subprocess.Popen[str]:
     return subprocess.Popen(
@@ -129,15 +116,6 @@ def _bnmrta_request(team: Team, mission: Path, body: dict[str, Any], name: str,
          team.endpoint, "--speed", str(SPEED), "--name", name, "--timeout", "20",
          json.dumps(body)], env=team.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         text=True, start_new_session=True)
-
-
-def _wait_line(path: Path, text: str, timeout: float, team: Team) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and team.world.poll() is None:
-        if path.exists() and text in path.read_text(errors="replace"):
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"{text!r} not in {path.name}")
 
 
 @pytest.mark.timeout(120)
@@ -149,7 +127,7 @@ def test_a_task_added_with_bnmrta_request_is_completed_by_a_live_team(
     world_log = tmp_path / "world.log"
     team = start_team(mission, report_dir, speed=SPEED, timeout=80.0, world_log=world_log)
     team_box.append(team)
-    _wait_line(world_log, "starts T1", 40, team)
+    wait_line(world_log, r"starts T1", 40, team)
     t9 = {"id": "T9", "skills": ["driving"], "target": [10, 0]}
     add = _bnmrta_request(team, mission, {"op": "add_task", "id": "add-9", "task": t9}, "ops")
     out, err = add.communicate(timeout=60)
