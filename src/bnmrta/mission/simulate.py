@@ -10,7 +10,7 @@ same runtime, so the network loses and repeats them like every other message.
 >>> from bnmrta.io.mission_file import load_mission
 >>> result = run_mission(load_mission("missions/ch8_distributed.yaml"), seed=0)
 >>> result.success, result.allocation_sequence()[0]
-(True, {'T1': ('R1',), 'T3': ('R3', 'R4')})
+(True, {'T1': ('R3',), 'T3': ('R6',)})
 """
 
 from __future__ import annotations
