@@ -105,6 +105,9 @@ LIVE_MISSION = {
                 "speed": 1.0}],
     # about 35 mission seconds of driving: the team is still at work when the operator comes
     "tasks": [{"id": "T1", "skills": ["driving"], "target": [0, 25], "priority": "high"}],
+    # and one addition the world process sends itself, at its mission time
+    "requests": [{"at": 3, "op": "add_task", "id": "at-3",
+                  "task": {"id": "T8", "skills": ["driving"], "target": [-10, 0]}}],
 }
 SPEED = 4.0
 
@@ -146,10 +149,16 @@ def test_a_task_added_with_bnmrta_request_is_completed_by_a_live_team(
     assert u_err.strip().splitlines()[-1] == "error: request: task: no robot knows task 'T77'"
     assert team.world.wait(timeout=70) == 0
     summary = json.loads((report_dir / "live.json").read_text())
-    assert summary["success"] and set(summary["completed"]) == {"T1", "T9"}
+    assert summary["success"] and set(summary["completed"]) == {"T1", "T8", "T9"}
     assert all(len(ts) == 1 for ts in summary["completed"].values())
     assert any(step.get("T9") == ["R2"] for step in summary["allocation_sequence"])
+    assert any(step.get("T8") == ["R3"] for step in summary["allocation_sequence"])
     events = json.loads((report_dir / "timeline.json").read_text())
-    added = sorted(e["robot"] for e in events if e["kind"] == "task_added")
-    assert added == ["R1", "R2", "R3"]
-    assert "| T9 (added at run time) |" in (report_dir / "summary.md").read_text()
+    added = sorted((e["task"], e["robot"]) for e in events if e["kind"] == "task_added")
+    assert added == [("T8", "R1"), ("T8", "R2"), ("T8", "R3"),
+                     ("T9", "R1"), ("T9", "R2"), ("T9", "R3")]
+    sent = next(e for e in events if e["kind"] == "request_sent")
+    assert (sent["sender"], sent["request"]) == ("operator/scheduled", "at-3")
+    assert 3.0 <= sent["t"] < 3.5
+    text = (report_dir / "summary.md").read_text()
+    assert "| T8 (added at run time) |" in text and "| T9 (added at run time) |" in text

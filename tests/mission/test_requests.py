@@ -4,12 +4,10 @@ robots go out of service and come back, on a perfect and on a lossy network."""
 
 from __future__ import annotations
 
-import doctest
 from typing import Any
 
 import pytest
 
-import bnmrta.mission.requests as requests_module
 from bnmrta.core.domain import AddTask, Mission, RobotOut, Task
 from bnmrta.errors import InputError
 from bnmrta.io.mission_file import mission_from_document
@@ -68,10 +66,6 @@ def assert_clean(r: MissionResult) -> None:
 
 
 # ------------------------------------------------------------------ parsing and checking
-def test_module_examples_run() -> None:
-    assert doctest.testmod(requests_module).failed == 0
-
-
 def test_every_request_kind_parses_with_an_id_generated_when_absent() -> None:
     docs = [{"op": "add_task", "task": {"id": "T9", "skills": ["driving"], "target": [1, 2]}},
             {"op": "cancel_task", "task": "T1"},

@@ -356,7 +356,11 @@ _REQUEST: TypeAdapter[Request] = TypeAdapter(Request)
 
 
 def validate_request(doc: Any) -> Request:
-    """A request from its JSON form (pydantic's `ValidationError` when it is not one)."""
+    """A request from its JSON form (pydantic's `ValidationError` when it is not one).
+
+    >>> validate_request({"op": "robot_in", "robot": "R4", "id": "in-4"})
+    RobotIn(id='in-4', at=None, op='robot_in', robot='R4')
+    """
     return _REQUEST.validate_python(doc)
 
 

@@ -98,7 +98,11 @@ cancel_task, set_priority, robot_out or robot_in
 
 
 def parse_request_text(text: str, source: str) -> Request:
-    """A request from JSON text (what a command line or an HTTP body carries)."""
+    """A request from JSON text (what a command line or an HTTP body carries).
+
+    >>> parse_request_text('{"op": "cancel_task", "task": "T2", "id": "c2"}', "cli").task
+    'T2'
+    """
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as e:
@@ -314,7 +318,19 @@ class RequestSender:
 def schedule_requests(sender: RequestSender, requests: Collection[Request],
                       clock: Clock) -> None:
     """Submit each of a mission file's scheduled requests at its time `at` on `clock`: the
-    simulated runner and the live world both send them this way."""
+    simulated runner and the live world both send them this way.
+
+    >>> from bnmrta.io.mission_file import load_mission
+    >>> from bnmrta.runtime.sim import SimRuntime
+    >>> m = load_mission("missions/ch8_distributed.yaml")
+    >>> rt = SimRuntime()
+    >>> sender = RequestSender(rt, m, SCHEDULED)
+    >>> schedule_requests(sender, [RobotOut(robot="R2", at=3.0, id="o2")], rt)
+    >>> rt.run(until=2.9), sender.requests()
+    (2.9, [])
+    >>> rt.run(until=3.1), [r.id for r in sender.requests()]
+    (3.1, ['o2'])
+    """
     for req in requests:
         def due(req: Request = req) -> None:
             sender.submit(req)
