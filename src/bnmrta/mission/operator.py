@@ -67,15 +67,17 @@ class Operator:
 
     def join(self, timeout: float, settle: float = 0.5) -> set[str]:
         """Open the session and wait up to `timeout` wall seconds until a robot of the team is
-        seen, then `settle` seconds for the others; the robots seen."""
+        seen, then up to `settle` seconds more for the others; the robots seen."""
         self.rt.start()
         sender = self.sender = self.rt.run_sync(
             lambda: RequestSender(self.rt, self.mission, self.name))
+        team = set(sender.robots)
         deadline = time.monotonic() + timeout
         while not self.rt.run_sync(sender.seen) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        if self.rt.run_sync(sender.seen):
-            time.sleep(min(settle, max(0.0, deadline - time.monotonic())))
+            time.sleep(0.02)
+        settled = min(deadline, time.monotonic() + settle)
+        while self.rt.run_sync(sender.seen) != team and time.monotonic() < settled:
+            time.sleep(0.02)
         return self.rt.run_sync(sender.seen)
 
     def send(self, request: Request, timeout: float) -> Delivery:
