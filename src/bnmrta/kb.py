@@ -264,6 +264,10 @@ class KnowledgeBase:
     def robot_ids(self) -> list[str]:
         return [r[0] for r in self.db.execute("SELECT id FROM robots ORDER BY ord")]
 
+    def out_of_service(self) -> set[str]:
+        """The robots an operator took out of service (and has not returned)."""
+        return {r[0] for r in self.db.execute("SELECT id FROM robots WHERE out_of_service")}
+
     # ------------------------------------------------------------------ task list
     def seed(self, robots: Sequence[Robot], tasks: Sequence[Task]) -> None:
         """Fill the robot and task lists in one transaction (a robot's KB at mission start)."""

@@ -348,8 +348,8 @@ class AuctioneerAgent(Agent):
         kept = self._kept_by_missing(missing, released, now)
         offered = [t for t in released if t not in kept]
         busy = {r for rs in kept.values() for r in rs}
-        bidders = [r for r in order if r in p["bids"] and r not in busy
-                   and not self.kb.robot_record(r).out_of_service]   # an operator's request
+        out = self.kb.out_of_service()          # an operator's request: offered nothing
+        bidders = [r for r in order if r in p["bids"] and r not in busy and r not in out]
         rates = self._bid_table(p, bidders, offered)
         assignments, info = self._allocate_bids(p, bidders, offered, rates)
         assignments.update(kept)
