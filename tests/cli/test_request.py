@@ -37,7 +37,7 @@ CH8 = MISSIONS / "ch8_distributed.yaml"
     ('{"op": "add_task", "task": {"id": "T3", "skills": ["driving"], "target": [1, 1]}}',
      "error: request: task.id: task 'T3' exists already"),
     ('{"op": "add_task", "task": {"id": "T9", "skills": ["driving"], "target": [99, 1]}}',
-     "error: request: task.target: [99.0, 1.0] is outside the mission's area"),
+     "error: request: task.target: [99.0, 1.0] is outside the map bounds"),
     ('{"op": "cancel_task", "task": "T1"', "error: request: line 1: invalid JSON"),
 ])
 def test_a_bad_request_is_one_line_and_exit_2_before_anything_is_sent(

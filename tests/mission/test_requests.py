@@ -8,7 +8,7 @@ from typing import Any
 
 import pytest
 
-from bnmrta.core.domain import AddTask, Mission, RobotOut, Task
+from bnmrta.core.domain import AddTask, Box, Mission, RobotOut, Task
 from bnmrta.errors import InputError
 from bnmrta.io.mission_file import mission_from_document
 from bnmrta.mission import MissionResult, run_mission
@@ -122,7 +122,10 @@ def test_request_text_that_is_not_json_names_the_line() -> None:
     ({"op": "add_task", "task": {"id": "T9", "skills": ["welding"], "target": [1, 2]}},
      None, "task.skills", "unknown skill 'welding'"),
     ({"op": "add_task", "task": {"id": "T9", "skills": ["driving"], "target": [40, 2]}},
-     None, "task.target", "outside the mission's area [[-30, -30], [30, 30]]"),
+     None, "task.target", "[40.0, 2.0] is outside the map bounds [[-30.0, -30.0], [30.0, 30.0]]"),
+    ({"op": "add_task", "task": {"id": "T9", "skills": ["driving"], "target": [4, 2],
+                                 "deliver_to": [5, 6]}},
+     "walled", "task.deliver_to", "[5.0, 6.0] lies inside a known obstacle"),
     ({"op": "add_task", "task": {"id": "T9", "skills": ["driving"], "target": [4, 2],
                                  "release": "completed:T7"}},
      None, "task.release", "names unknown task 'T7'"),
@@ -131,8 +134,13 @@ def test_request_text_that_is_not_json_names_the_line() -> None:
      None, "task.release", "found:T2 needs a task the mission searches with"),
 ])
 def test_requests_are_checked_against_the_mission_and_the_tasks_added(
-        doc: dict[str, Any], known: set[str] | None, field: str, message: str) -> None:
+        doc: dict[str, Any], known: set[str] | str | None, field: str, message: str) -> None:
     m = mission("ch8_distributed")
+    if known == "walled":                   # a known obstacle on the map
+        assert m.map is not None
+        m = m.model_copy(update={"map": m.map.model_copy(update={"obstacles": (
+            Box(min=(4.0, 4.0), max=(8.0, 8.0)),)})})
+        known = None
     req = parse_request(doc, "console")
     with pytest.raises(InputError) as e:
         check_request(req, m, known, "console")
@@ -165,7 +173,7 @@ def test_scheduled_requests_in_a_mission_file_are_validated_at_load_time() -> No
          "requests[1].task: no task 'T9'"),                  # cancelled before it exists
         ([add, {**add, "at": 12}], "requests[1].task.id: task 'T9' exists already"),
         ([{"at": 3, "op": "robot_out", "robot": "R7"}], "requests[0].robot: no robot 'R7'"),
-        ([{"op": "robot_out", "robot": "R1"}], "requests[0]: a scheduled request needs 'at'"),
+        ([{"op": "robot_out", "robot": "R1"}], "requests[0].at: a scheduled request needs 'at'"),
         ([{**add, "id": "x"}, {"at": 4, "op": "robot_in", "robot": "R1", "id": "x"}],
          "duplicate request id 'x'"),
         ([{**add, "task": {"id": "T1", "skills": ["driving"], "target": [5, 5]}}],
@@ -176,8 +184,14 @@ def test_scheduled_requests_in_a_mission_file_are_validated_at_load_time() -> No
             team("distributed", [{"id": "T1", "skills": ["driving"], "target": [5, 20]}], reqs)
         assert message in str(e.value), (reqs, str(e.value))
     with pytest.raises(InputError) as e:
-        team("distributed", [], [{**add, "task": {**add["task"], "priority": "urgent"}}])
+        team("distributed", [{"id": "T1", "skills": ["driving"], "target": [5, 20]}],
+             [{**add, "task": {**add["task"], "priority": "urgent"}}])
     assert "test: requests[0].task.priority: Input should be" in str(e.value)
+    with pytest.raises(InputError) as e:        # where it lies: as for the mission's tasks
+        team("distributed", [{"id": "T1", "skills": ["driving"], "target": [5, 20]}],
+             [{**add, "task": {**add["task"], "target": [5, 99]}}])
+    assert str(e.value) == ("test: requests[0].task.target: [5.0, 99.0] is outside the map "
+                            "bounds [[-30.0, -30.0], [30.0, 30.0]]")
 
 
 def test_the_area_of_a_mission_without_a_map_covers_its_scheduled_tasks() -> None:
@@ -186,7 +200,7 @@ def test_the_area_of_a_mission_without_a_map_covers_its_scheduled_tasks() -> Non
                                                          "target": [40, -3]}}])
     del doc["map"]
     m = mission_from_document(doc, "test")
-    assert m.area() == ((-15, -15), (45, 10))
+    assert m.open_area_bounds() == ((-15, -15), (45, 10))
     r = run_mission(m, seed=0)
     assert_clean(r)
     assert set(r.completed) == {"T1", "T9"}
