@@ -16,7 +16,7 @@ from __future__ import annotations
 import contextlib
 import tempfile
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,6 +36,18 @@ from bnmrta.world.sim import World
 from bnmrta.world.travel import GridCache
 
 
+@dataclass(frozen=True)
+class Pace:
+    """Play the run on the wall clock (`SimRuntime.run_paced`) at `speed` simulated seconds per
+    wall second, watched while it runs: `watch(runtime, world, monitor)` is called once the team
+    has started (on the simulation's thread) and returns what to call every `frame` wall
+    seconds. The events, and so the result, are those of the unpaced run."""
+
+    speed: float
+    watch: Callable[[SimRuntime, World, Monitor], Callable[[], None]] | None = None
+    frame: float = 0.1
+
+
 @dataclass
 class _Team:
     nodes: dict[str, RobotNode]
@@ -48,10 +60,12 @@ def run_mission(mission: Mission, seed: int | None = None, *,
                 settings: dict[str, float] | None = None,
                 crashes: Sequence[tuple[float, str]] = (),
                 kills: Sequence[tuple[float, str, str]] = (),
-                until: float | None = None, stall_limit: float = 300.0) -> MissionResult:
+                until: float | None = None, stall_limit: float = 300.0,
+                pace: Pace | None = None) -> MissionResult:
     """Simulate a mission to its end. `crashes` (time, robot) kill a robot's computer;
     `kills` (time, robot, agent) crash one agent (its backup should take over). `kb_dir` keeps
-    the robots' knowledge bases there (else in a temporary folder)."""
+    the robots' knowledge bases there (else in a temporary folder). `pace` plays it on the
+    wall clock for a viewer."""
     wall0 = time.perf_counter()
     seed = mission.seed if seed is None else seed
     runtime = SimRuntime(mission.network, seed=seed)
@@ -63,7 +77,9 @@ def run_mission(mission: Mission, seed: int | None = None, *,
         try:
             _start(team, runtime, monitor)
             _schedule_crashes(team, runtime, monitor, crashes, kills)
-            stalled = _run(mission, runtime, monitor, until, stall_limit)
+            on_frame = pace.watch(runtime, world, monitor) \
+                if pace is not None and pace.watch is not None else None
+            stalled = _run(mission, runtime, monitor, until, stall_limit, pace, on_frame)
             end = runtime.now()
             for n in team.nodes.values():
                 n.stop()
@@ -131,7 +147,8 @@ def _schedule_crashes(team: _Team, runtime: SimRuntime, monitor: Monitor,
 
 
 def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float | None,
-         stall_limit: float) -> bool:
+         stall_limit: float, pace: Pace | None = None,
+         on_frame: Callable[[], None] | None = None) -> bool:
     """Run the event loop to the end of the mission; True when it stalled."""
     limit = mission.world.time_limit if until is None else min(mission.world.time_limit, until)
     stalled = False
@@ -144,5 +161,9 @@ def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float |
             stalled = True
             return True
         return False
-    runtime.run(until=limit, stop=stop)
+    if pace is None:
+        runtime.run(until=limit, stop=stop)
+    else:
+        runtime.run_paced(pace.speed, until=limit, stop=stop, on_frame=on_frame,
+                          frame=pace.frame)
     return stalled

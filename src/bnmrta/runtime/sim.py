@@ -1,7 +1,10 @@
 """A discrete-event simulated runtime: one heap of timed events, a simulated clock, a lossy network.
 
 Nothing sleeps: `run` pops the next event and jumps the clock to it, so a mission runs as fast as
-the processor allows. Every random choice (loss, jitter, duplication) comes from one seeded
+the processor allows. Real time is a small variant (SimPy's `RealtimeEnvironment`): `run_paced`
+runs the same events in the same order, sleeping until each one's time divided by a speed, and
+takes work from other threads (`call_soon`, e.g. a web server's request) at the simulated time
+of the wall clock; it calls a frame callback at a fixed wall-clock rate (a viewer's update). Every random choice (loss, jitter, duplication) comes from one seeded
 `random.Random`, and events at equal times run in the order they were scheduled, so a run is a
 pure function of its seed.
 
@@ -15,6 +18,9 @@ from __future__ import annotations
 
 import heapq
 import random
+import threading
+import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -62,6 +68,8 @@ class SimRuntime:
         self._down: set[str] = set()
         self.stats = NetworkStats()
         self.events_run = 0
+        self._inbox: deque[Callable[[], None]] = deque()
+        self._wake = threading.Condition()
 
     # ------------------------------------------------------------------ Runtime protocol
     def now(self) -> float:
@@ -185,3 +193,85 @@ class SimRuntime:
             if until is not None and self._now < until:
                 self._now = until
         return self._now
+
+    # ------------------------------------------------------------------ real time
+    def call_soon(self, callback: Callable[[], None]) -> None:
+        """Run `callback` on the loop's thread at the next step of `run_paced`, at the simulated
+        time the wall clock has reached (from any thread: how a web server injects a request)."""
+        with self._wake:
+            self._inbox.append(callback)
+            self._wake.notify()
+
+    def run_paced(self, speed: float, until: float | None = None,
+                  stop: Callable[[], bool] | None = None, *,
+                  on_frame: Callable[[], None] | None = None, frame: float = 0.1,
+                  clock: Callable[[], float] = time.monotonic) -> float:
+        """`run`, with the simulated clock following the wall clock: an event at simulated time
+        `t` runs no earlier than `(t - t0) / speed` wall seconds after the start (late events
+        run at once, in order; nothing is skipped). Between events the clock advances with the
+        wall clock, so work from `call_soon` runs at the time it arrived. `on_frame` is called
+        every `frame` wall seconds (and once at the end). Same events, same order, same result
+        as `run` when nothing is injected. Returns the clock.
+
+        >>> rt = SimRuntime()
+        >>> seen = []
+        >>> _ = rt.call_later(0.5, lambda: seen.append(rt.now()))
+        >>> rt.run_paced(speed=50.0, until=1.0), seen
+        (1.0, [0.5])
+        """
+        if not speed > 0:
+            raise ValueError(f"speed {speed!r}: simulated seconds per wall second, > 0")
+        wall0, t0 = clock(), self._now
+        next_frame = wall0 + frame
+        try:
+            while True:
+                self._run_inbox(min(t0 + (clock() - wall0) * speed, self._next_time(until)))
+                if stop is not None and stop():
+                    break
+                if self._peek_time() == float("inf"):    # nothing left: as `run` ends
+                    if until is not None and self._now < until:
+                        self._now = until
+                    break
+                when = self._next_time(until)
+                now_wall = clock()
+                if on_frame is not None and now_wall >= next_frame:
+                    self._now = max(self._now, min(t0 + (now_wall - wall0) * speed, when))
+                    on_frame()
+                    next_frame = max(next_frame + frame, now_wall)
+                    continue
+                due = wall0 + (when - t0) / speed
+                if now_wall < due:
+                    wake = min(due, next_frame) if on_frame is not None else due
+                    with self._wake:
+                        if not self._inbox:
+                            self._wake.wait(max(0.0, wake - now_wall))
+                    continue
+                if until is not None and self._peek_time() > until:
+                    self._now = until
+                    break
+                self.step()
+        finally:
+            if on_frame is not None:
+                on_frame()
+        return self._now
+
+    def _peek_time(self) -> float:
+        """The time of the next event that is not cancelled (inf when none)."""
+        heap = self._heap
+        while heap and heap[0][2].cancelled:
+            heapq.heappop(heap)
+        return heap[0][0] if heap else float("inf")
+
+    def _next_time(self, until: float | None) -> float:
+        """When the paced loop must act next: the next event, or `until` before it."""
+        t = self._peek_time()
+        return t if until is None else min(t, until)
+
+    def _run_inbox(self, at: float) -> None:
+        """Run what other threads handed over, at simulated time `at` (never backwards)."""
+        while self._inbox:
+            with self._wake:
+                cb = self._inbox.popleft()
+            self._now = max(self._now, at)
+            self.events_run += 1
+            cb()
