@@ -337,8 +337,8 @@ def agents_rounds(n: int, timeout: float, topology: str = "mesh", seed: int = 1)
     from pathlib import Path
 
     from bnmrta.io.mission_file import mission_from_document
-    from bnmrta.mission.team import start_team
     from bnmrta.mission import run_mission
+    from bnmrta.mission.team import start_team
 
     doc = agents_mission(n, seed)
     mission = mission_from_document(doc, "bench")

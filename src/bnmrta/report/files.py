@@ -6,6 +6,8 @@ Everything is drawn from a `MissionResult`, with matplotlib's Agg backend (no di
 - ``processes.json``: each MRTA process with its rate table and allocation;
 - ``paths.png``: the robots' true paths over the map with its obstacles (Figs. 8.4, 9.6);
 - ``gantt.png``: which robot worked on which task when;
+- ``run.mcap``: the run as a recording with Foxglove's schemas (`bnmrta.report.mcap`);
+- ``replay.gif``: the paths in motion (`bnmrta.report.animation`);
 - ``summary.md``: the verdict, the MRTA processes with their rate tables, links to the rest.
 """
 
@@ -22,6 +24,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from matplotlib.patches import Rectangle
 
+from bnmrta.report.animation import write_animation
+from bnmrta.report.mcap import write_mcap
+
 if TYPE_CHECKING:
     from bnmrta.mission.result import MissionResult
 
@@ -33,8 +38,11 @@ def write_report(result: MissionResult, out: Path) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
     files = {"timeline_json": out / "timeline.json", "timeline_csv": out / "timeline.csv",
              "processes": out / "processes.json", "paths": out / "paths.png",
-             "gantt": out / "gantt.png", "summary": out / "summary.md"}
+             "gantt": out / "gantt.png", "mcap": out / "run.mcap",
+             "replay": out / "replay.gif", "summary": out / "summary.md"}
     write_timeline(result, files["timeline_json"], files["timeline_csv"])
+    write_mcap(result, files["mcap"])
+    write_animation(result, files["replay"])
     files["processes"].write_text(json.dumps([p.to_json_dict() for p in result.processes],
                                              indent=1) + "\n")
     plot_paths(result, files["paths"])
@@ -193,6 +201,7 @@ def summary_markdown(result: MissionResult, files: dict[str, Path]) -> str:
                    f"{', '.join(done_by.get(t.id, []))} | "
                    f"{'' if result.found.get(t.id) is None else result.found[t.id]} |")
     out += ["", "## Paths and schedule", "", f"![paths]({files['paths'].name})", "",
+            f"![replay]({files['replay'].name})", "",
             f"![gantt]({files['gantt'].name})", "", "## MRTA processes", ""]
     for i, p in enumerate(result.processes):
         alloc = ", ".join(f"{t}: {'+'.join(rs)}" for t, rs in p.assignments.items()) or "none"
@@ -211,6 +220,8 @@ def summary_markdown(result: MissionResult, files: dict[str, Path]) -> str:
     out += ["## Files", "", f"- [timeline.json]({files['timeline_json'].name}), "
             f"[timeline.csv]({files['timeline_csv'].name}): every event",
             f"- [processes.json]({files['processes'].name}): rate tables and allocations",
+            f"- [{files['mcap'].name}]({files['mcap'].name}): the run as an MCAP recording "
+            "(Foxglove's schemas: poses, map, tasks, events); `bnmrta serve` replays it",
             "- `kb/`: each robot's knowledge base (SQLite); `records.sqlite`: the mission's "
             "attempts as training records for `bnmrta train`", ""]
     return "\n".join(out)

@@ -4,7 +4,8 @@ Nothing sleeps: `run` pops the next event and jumps the clock to it, so a missio
 the processor allows. Real time is a small variant (SimPy's `RealtimeEnvironment`): `run_paced`
 runs the same events in the same order, sleeping until each one's time divided by a speed, and
 takes work from other threads (`call_soon`, e.g. a web server's request) at the simulated time
-of the wall clock; it calls a frame callback at a fixed wall-clock rate (a viewer's update). Every random choice (loss, jitter, duplication) comes from one seeded
+of the wall clock; it calls a frame callback at a fixed wall-clock rate (a viewer's update).
+Every random choice (loss, jitter, duplication) comes from one seeded
 `random.Random`, and events at equal times run in the order they were scheduled, so a run is a
 pure function of its seed.
 

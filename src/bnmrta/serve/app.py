@@ -18,6 +18,7 @@ OpenAPI at `/openapi.json`; `/docs` is a page of the package listing it (no CDN)
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import time
 from importlib.resources import files
@@ -196,14 +197,14 @@ def create_app(source: Source, token: str, *, interval: float = INTERVAL) -> Fas
             raise HTTPException(422, "body: not JSON") from None
         if not isinstance(doc, dict):
             raise HTTPException(422, "body: a task object is expected")
-        return submit(request, {"kind": "add_task", "task": doc})
+        return submit(request, {"op": "add_task", "task": doc})
 
     @app.post("/api/tasks/{tid}/cancel", status_code=202, response_model=Accepted,
               summary="Cancel a task")
     def cancel_task(request: Request, tid: str) -> Accepted:
         may_write(request)
         task_known(tid)
-        return submit(request, {"kind": "cancel_task", "task": tid})
+        return submit(request, {"op": "cancel_task", "task": tid})
 
     @app.put("/api/tasks/{tid}/priority", status_code=202, response_model=Accepted,
              summary="Change a task's priority")
@@ -211,7 +212,7 @@ def create_app(source: Source, token: str, *, interval: float = INTERVAL) -> Fas
                      change: Annotated[PriorityChange, Body()]) -> Accepted:
         may_write(request)
         task_known(tid)
-        return submit(request, {"kind": "set_priority", "task": tid,
+        return submit(request, {"op": "set_priority", "task": tid,
                                 "priority": change.priority.value})
 
     @app.post("/api/robots/{rid}/out-of-service", status_code=202, response_model=Accepted,
@@ -219,14 +220,28 @@ def create_app(source: Source, token: str, *, interval: float = INTERVAL) -> Fas
     def out_of_service(request: Request, rid: str) -> Accepted:
         may_write(request)
         robot_known(rid)
-        return submit(request, {"kind": "out_of_service", "robot": rid})
+        return submit(request, {"op": "robot_out", "robot": rid})
 
     @app.post("/api/robots/{rid}/in-service", status_code=202, response_model=Accepted,
               summary="Return a robot to service")
     def in_service(request: Request, rid: str) -> Accepted:
         may_write(request)
         robot_known(rid)
-        return submit(request, {"kind": "in_service", "robot": rid})
+        return submit(request, {"op": "robot_in", "robot": rid})
+
+    @app.post("/api/requests", status_code=202, response_model=Accepted,
+              summary="Any run-time request, as `bnmrta.mission.requests` reads it")
+    async def any_request(request: Request) -> Accepted:
+        """`{"op": "add_task" | "cancel_task" | "set_priority" | "robot_out" | "robot_in",
+        ...}`, with an optional `id`."""
+        may_write(request)
+        try:
+            doc = await request.json()
+        except ValueError:
+            raise HTTPException(422, "body: not JSON") from None
+        if not isinstance(doc, dict):
+            raise HTTPException(422, "body: a request object is expected")
+        return submit(request, doc)
 
     # ------------------------------------------------------------------ live updates
     @app.websocket("/ws")
@@ -275,10 +290,8 @@ def create_app(source: Source, token: str, *, interval: float = INTERVAL) -> Fas
             listener.cancel()
             app.state.stats["ws_clients"] -= 1
             if ws.application_state == WebSocketState.CONNECTED:
-                try:
+                with contextlib.suppress(RuntimeError, ConnectionError):
                     await ws.close()
-                except (RuntimeError, ConnectionError):
-                    pass
 
     @app.get("/api/console", summary="The console itself: mode and websocket counters")
     def console(request: Request) -> dict[str, Any]:

@@ -38,7 +38,7 @@ class ConsoleServer:
         cfg = uvicorn.Config(app, host=host, port=port, log_level="warning", lifespan="off",
                              ws="websockets-sansio", access_log=False)
         self._server = uvicorn.Server(cfg)
-        self._server.install_signal_handlers = lambda: None  # type: ignore[method-assign]
+        # (uvicorn installs no signal handler off the main thread: the command keeps its own)
         self._sock: socket.socket | None = None
         self._thread = threading.Thread(target=self._serve, name="bnmrta-console", daemon=True)
 

@@ -116,10 +116,10 @@ class _Task:
             return COMPLETED
         if self.cancelled:
             return CANCELLED
-        if not self.released:
-            return PENDING
         if self.working:
             return IN_PROGRESS
+        if not self.released and not self.holders:
+            return PENDING
         return ALLOCATED if self.holders else RELEASED
 
     def as_json(self) -> dict[str, Any]:
@@ -410,28 +410,30 @@ class MissionView:
             true.rev = rev
 
     def _requested(self, ev: dict[str, Any], rev: int) -> None:
-        """A run-time request as the console or a robot logged it: `add` (with the task's
-        fields), `cancel`, `priority`, `out_of_service`, `in_service`."""
-        what = str(ev.get("request", ""))
-        tid = ev.get("task")
-        if what == "add" and isinstance(ev.get("spec"), dict):
-            spec = ev["spec"]
-            if str(spec.get("id")) not in self.tasks:
-                t = self._task_of(spec)
+        """A run-time request as its sender logged it (`request_sent`, its JSON in `spec`):
+        an added task appears (pending until the team releases it), the others show at once
+        what the operator asked for."""
+        spec = ev.get("spec")
+        if not isinstance(spec, dict):
+            return
+        op, tid = spec.get("op"), spec.get("task")
+        if op == "add_task" and isinstance(tid, dict):
+            if str(tid.get("id")) not in self.tasks:
+                t = self._task_of(tid)
                 t.rev = rev
                 self.tasks[t.id] = t
-        elif what == "cancel" and tid in self.tasks:
+        elif op == "cancel_task" and tid in self.tasks:
             t = self.tasks[str(tid)]
             if t.completed_at is None:
                 t.cancelled, t.rev = True, rev
                 self._set_holders(t.id, [], rev)
-        elif what == "priority" and tid in self.tasks:
+        elif op == "set_priority" and tid in self.tasks:
             t = self.tasks[str(tid)]
-            t.priority, t.rev = str(ev.get("priority", t.priority)), rev
-        elif what in ("out_of_service", "in_service"):
-            r = self.robots.get(str(ev.get("target_robot", ev.get("robot"))))
+            t.priority, t.rev = str(spec.get("priority", t.priority)), rev
+        elif op in ("robot_out", "robot_in"):
+            r = self.robots.get(str(spec.get("robot")))
             if r is not None:
-                r.out_of_service, r.rev = what == "out_of_service", rev
+                r.out_of_service, r.rev = op == "robot_out", rev
 
 
 _HANDLERS = {
@@ -448,7 +450,7 @@ _HANDLERS = {
     "node_rejoined": MissionView._rejoined,
     "obstacle_appeared": MissionView._appeared,
     "obstacle_sensed": MissionView._sensed,
-    "request": MissionView._requested,
+    "request_sent": MissionView._requested,
 }
 
 #: event fields too big for the log (a process's rate table is in `processes`)
