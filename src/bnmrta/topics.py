@@ -74,6 +74,13 @@ HW_DONE = "hw/done"
 #: the world: a robot's state changed
 HW_STATE = "hw/state"
 
+# --- consoles of other processes (bnmrta.serve.live, bnmrta.serve.join) ----------------------
+#: a console asks the world for the mission so far and to be sent its view from now on
+VIEW_SYNC = "console/sync"
+#: the world's view, to each console that asked: the history once, then a frame every tenth
+#: of a second (new events, every robot's true pose), addressed to that console only
+VIEW = "console/view"
+
 # --- presence (bnmrta.runtime) ------------------------------------------------------------------
 #: delivered by a runtime, never published: a process appeared or disappeared
 #: (content ``{"node": str, "alive": bool}``)
@@ -87,4 +94,4 @@ OPERATOR_NODE = "operator"
 NETWORK_TOPICS: tuple[str, ...] = (
     CFP, BID, AWARD, EXECUTE, ACK, NEED, RELAY, BEAT, ELECTION, ALIVE, ANNOUNCE, POSE, MAP,
     TASKS, COOP, OPS_REQUEST, OPS_ACK, READY, START, END, EVENTS, REPORT, HW_CMD, HW_DONE,
-    HW_STATE, LIVELINESS)
+    HW_STATE, VIEW_SYNC, VIEW, LIVELINESS)

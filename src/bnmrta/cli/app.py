@@ -11,13 +11,16 @@ import sys
 import warnings
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, TypeVar
+from typing import TYPE_CHECKING, Annotated, TypeVar
 
 import typer
 from rich.console import Console
 
 from bnmrta.core.tables import TableError
 from bnmrta.errors import InputError
+
+if TYPE_CHECKING:
+    from bnmrta.cli.serve import ServeOptions
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Multi-robot task allocation with task Bayesian networks.")
@@ -137,16 +140,73 @@ def train(
     raise typer.Exit(code)
 
 
+Serve = Annotated[bool, typer.Option("--serve", help="Serve the operator's console (web page, "
+                                                      "REST API, websocket) while it runs.")]
+Host = Annotated[str, typer.Option(help="Console address (default loopback only).")]
+Port = Annotated[int, typer.Option(help="Console port (0: any free port).")]
+TokenFile = Annotated[Path | None, typer.Option(help="Console bearer token file (default: a "
+                                                     "new token, printed).")]
+Linger = Annotated[float, typer.Option(help="Seconds the console keeps serving once the run "
+                                            "is over.")]
+
+
+def _serve_options(serve: bool, host: str, port: int, token_file: Path | None,
+                   linger: float) -> ServeOptions | None:
+    from bnmrta.cli.serve import ServeOptions
+
+    return ServeOptions(host, port, token_file, linger) if serve else None
+
+
 @app.command()
 def run(
     scenario: Annotated[Path, typer.Argument(help="Mission file to simulate.")],
     report: Annotated[Path | None, typer.Option(help="Write a report folder here.")] = None,
     seed: Annotated[int | None, typer.Option(help="Random seed (default: the mission's).")] = None,
+    serve: Serve = False,
+    speed: Annotated[float, typer.Option(help="With --serve: simulated seconds per wall "
+                                              "second.")] = 1.0,
+    host: Host = "127.0.0.1",
+    port: Port = 8765,
+    token_file: TokenFile = None,
+    linger: Linger = 0.0,
 ) -> None:
     """Run a whole mission in simulation, with live progress and a report."""
     from bnmrta.cli.run import run_command
 
-    code = guarded(lambda: run_command(scenario, report, seed))
+    code = guarded(lambda: run_command(
+        scenario, report, seed, serve=_serve_options(serve, host, port, token_file, linger),
+        speed=speed))
+    raise typer.Exit(code)
+
+
+@app.command(name="serve")
+def serve_cmd(
+    report: Annotated[Path | None, typer.Argument(help="Report folder (or run.mcap) to "
+                                                       "replay.")] = None,
+    join: Annotated[bool, typer.Option("--join", help="Attach to a running live team "
+                                                      "instead.")] = False,
+    mission: Annotated[Path | None, typer.Option("--mission", help="With --join: the team's "
+                                                                   "mission file.")] = None,
+    connect: Annotated[list[str] | None, typer.Option(help="With --join: a zenoh endpoint of "
+                                                           "the team (repeatable).")] = None,
+    key_file: Annotated[Path | None, typer.Option(help="With --join: the team key file (else "
+                                                       "$BNMRTA_TEAM_KEY).")] = None,
+    zenoh_config: Annotated[Path | None, typer.Option(help="zenoh JSON5 config.")] = None,
+    mode: Annotated[str | None, typer.Option(help="zenoh mode: peer or client.")] = None,
+    host: Host = "127.0.0.1",
+    port: Port = 8765,
+    token_file: TokenFile = None,
+    timeout: Annotated[float | None, typer.Option(help="Stop serving after this many "
+                                                       "seconds.")] = None,
+    linger: Linger = 0.0,
+) -> None:
+    """The operator's console: replay a report, or join a running live team."""
+    from bnmrta.cli.serve import ServeOptions, serve_command
+
+    code = guarded(lambda: serve_command(
+        report, ServeOptions(host, port, token_file, linger), join=join, mission=mission,
+        connect=connect, key_file=key_file, zenoh_config=zenoh_config, mode=mode,
+        timeout=timeout))
     raise typer.Exit(code)
 
 
@@ -198,6 +258,11 @@ def world(
     timeout: Annotated[float | None, typer.Option(help="Wall-clock bound, seconds.")] = None,
     mode: Mode = None,
     start_timeout: StartTimeout = 120.0,
+    serve: Serve = False,
+    host: Host = "127.0.0.1",
+    port: Port = 8765,
+    token_file: TokenFile = None,
+    linger: Linger = 0.0,
 ) -> None:
     """Serve the simulated world to robot processes, watch the mission, write the report."""
     from bnmrta.cli.live import world_command
@@ -206,7 +271,9 @@ def world(
                                          key_file=key_file, zenoh_config=zenoh_config,
                                          report=report, seed=seed, speed=speed,
                                          timeout=timeout, mode=mode,
-                                         start_timeout=start_timeout))
+                                         start_timeout=start_timeout,
+                                         serve=_serve_options(serve, host, port, token_file,
+                                                              linger)))
     raise typer.Exit(code)
 
 
@@ -232,12 +299,18 @@ def launch(
     topology: Annotated[str, typer.Option(help="mesh (peer to peer) or router (every "
                                                "process a client of one zenoh router).")]
     = "mesh",
+    serve: Serve = False,
+    host: Host = "127.0.0.1",
+    port: Port = 8765,
+    token_file: TokenFile = None,
+    linger: Linger = 0.0,
 ) -> None:
     """Start the world and the whole team as processes on loopback and run the mission."""
     from bnmrta.cli.live import launch_command
 
-    code = guarded(lambda: launch_command(scenario, report, speed=speed, timeout=timeout,
-                                          topology=topology))
+    code = guarded(lambda: launch_command(
+        scenario, report, speed=speed, timeout=timeout, topology=topology,
+        serve=_serve_options(serve, host, port, token_file, linger)))
     raise typer.Exit(code)
 
 

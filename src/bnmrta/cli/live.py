@@ -15,10 +15,13 @@ from rich.console import Console
 
 from bnmrta.cli.console import WORLD_TABLE_ROWS, DeferredPrinter, event_printer
 from bnmrta.cli.run import finish_report, print_verdict
+from bnmrta.cli.serve import ServeOptions, linger, start_console
 from bnmrta.core.domain import Mission
 from bnmrta.mission.robot_process import HardwareFactory, run_robot
 from bnmrta.mission.team import launch, run_router
 from bnmrta.mission.world_process import WorldProcess, run_world, write_live_summary
+from bnmrta.serve.live import WorldConsole
+from bnmrta.serve.server import ConsoleServer
 
 
 def log_to_stderr() -> None:
@@ -47,11 +50,19 @@ def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = No
                   zenoh_config: str | Path | None = None, report: str | Path | None = None,
                   seed: int | None = None, speed: float = 1.0, start_timeout: float = 120.0,
                   timeout: float | None = None, quiet: bool = False,
-                  mode: str | None = None) -> int:
+                  mode: str | None = None, serve: ServeOptions | None = None) -> int:
     """`bnmrta world`: serve the world, watch the mission, write the report. 0 when the
-    mission succeeded, 1 when it failed or timed out; InputError on bad input."""
+    mission succeeded, 1 when it failed or timed out; InputError on bad input. With `serve`,
+    the console of the live team too (`bnmrta.serve.live`)."""
     log_to_stderr()
+    if serve is not None:
+        serve.checked()
     out = Console(highlight=False, quiet=quiet)
+    servers: list[ConsoleServer] = []
+
+    def attach(console: WorldConsole) -> None:
+        if serve is not None:
+            servers.append(start_console(console.source, serve, Console(highlight=False)))
     # no printer when quiet (rich would still render); big rate tables as assignments only
     printer = None if quiet else DeferredPrinter(
         event_printer(out, table_rows=WORLD_TABLE_ROWS))
@@ -64,16 +75,21 @@ def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = No
         outcome = run_world(mission_path, listen=listen, connect=connect, key_file=key_file,
                             zenoh_config=zenoh_config, seed=seed, speed=speed,
                             start_timeout=start_timeout, timeout=timeout, mode=mode,
-                            on_event=printer, on_begin=header)
+                            on_event=printer, on_begin=header, serve=serve is not None,
+                            on_console=attach)
+        result = outcome.result
+        print_verdict(out, result)
+        if report is not None:
+            rep = Path(report)
+            write_live_summary(outcome, rep / "live.json")
+            finish_report(out, result, rep)
+        for server in servers:
+            linger(server, serve.linger if serve is not None else 0.0, out)
     finally:
         if printer is not None:
             printer.close()
-    result = outcome.result
-    print_verdict(out, result)
-    if report is not None:
-        rep = Path(report)
-        write_live_summary(outcome, rep / "live.json")
-        finish_report(out, result, rep)
+        for server in servers:
+            server.stop()
     return 0 if result.success else 1
 
 
@@ -85,7 +101,13 @@ def router_command(listen: Sequence[str] | None = None, *,
 
 def launch_command(scenario: str | Path, report: str | Path | None = None, *,
                    speed: float = 1.0, timeout: float | None = None,
-                   topology: str = "mesh") -> int:
-    """`bnmrta launch`: the whole team as processes on loopback (`bnmrta.mission.team`)."""
+                   topology: str = "mesh", serve: ServeOptions | None = None) -> int:
+    """`bnmrta launch`: the whole team as processes on loopback (`bnmrta.mission.team`); with
+    `serve`, the world process serves the console (its address and token on the terminal)."""
     log_to_stderr()
-    return launch(scenario, report, speed=speed, timeout=timeout, topology=topology)
+    if serve is not None:
+        serve.checked()
+    return launch(scenario, report, speed=speed, timeout=timeout, topology=topology,
+                  console=None if serve is None else (serve.host, serve.port),
+                  console_token_file=None if serve is None else serve.token_file,
+                  console_linger=0.0 if serve is None else serve.linger)

@@ -36,6 +36,7 @@ from bnmrta.errors import InputError
 from bnmrta.mission.node import remove_kb
 from bnmrta.mission.session import load_live_mission, on_signals, transport
 from bnmrta.runtime.wire import KEY_ENV, generate_team_key
+from bnmrta.serve.auth import TOKEN_ENV
 
 log = logging.getLogger("bnmrta.live")
 
@@ -145,8 +146,14 @@ def _wait_listening(port: int, proc: subprocess.Popen[bytes], timeout: float) ->
 
 def start_team(mission_path: str | Path, report: Path, *, speed: float = 1.0,
                timeout: float | None = None, world_log: Path | None = None,
-               start_timeout: float = 120.0, topology: str = "mesh") -> Team:
-    """Start the world and every robot on loopback with a fresh team key (module docstring)."""
+               start_timeout: float = 120.0, topology: str = "mesh",
+               console: tuple[str, int] | None = None, console_token: str | None = None,
+               console_token_file: Path | None = None, console_linger: float = 0.0) -> Team:
+    """Start the world and every robot on loopback with a fresh team key (module docstring).
+
+    `console` (host, port): the world process serves the console there (`bnmrta world
+    --serve`); its token is `console_token` (handed over in the environment), else read from
+    `console_token_file`, else one the world generates and prints."""
     if topology not in TOPOLOGIES:
         raise InputError("--topology", None, f"{topology!r}: use mesh or router")
     mission = load_live_mission(mission_path)
@@ -154,6 +161,9 @@ def start_team(mission_path: str | Path, report: Path, *, speed: float = 1.0,
     endpoint = f"tcp/127.0.0.1:{port}"
     env = {k: v for k, v in os.environ.items() if k != KEY_ENV}
     env[KEY_ENV] = generate_team_key()  # in the environment: not visible in `ps`
+    env.pop(TOKEN_ENV, None)
+    if console_token is not None:
+        env[TOKEN_ENV] = console_token
     kb_dir = report / "kb"
     kb_dir.mkdir(parents=True, exist_ok=True)
     for r in mission.robots:
@@ -172,6 +182,11 @@ def start_team(mission_path: str | Path, report: Path, *, speed: float = 1.0,
                   "--start-timeout", str(start_timeout)]
         if timeout is not None:
             wargs += ["--timeout", str(timeout)]
+        if console is not None:
+            wargs += ["--serve", "--host", console[0], "--port", str(console[1]),
+                      "--linger", str(console_linger)]
+            if console_token_file is not None:
+                wargs += ["--token-file", str(console_token_file)]
         world = spawn(wargs, env, world_log)
     except BaseException:
         if router is not None:
@@ -189,9 +204,12 @@ def start_team(mission_path: str | Path, report: Path, *, speed: float = 1.0,
 
 
 def launch(scenario: str | Path, report: str | Path | None = None, *,
-           speed: float = 1.0, timeout: float | None = None, topology: str = "mesh") -> int:
+           speed: float = 1.0, timeout: float | None = None, topology: str = "mesh",
+           console: tuple[str, int] | None = None, console_token_file: Path | None = None,
+           console_linger: float = 0.0) -> int:
     """The whole team as processes on loopback; the report as `bnmrta run` writes it.
-    0 when the mission succeeded, 1 otherwise; no process is left behind either way."""
+    0 when the mission succeeded, 1 otherwise; no process is left behind either way.
+    `console`: the world serves the console there (see `start_team`)."""
     mission = load_live_mission(scenario)
     tmp: tempfile.TemporaryDirectory[str] | None = None
     if report is None:
@@ -201,10 +219,12 @@ def launch(scenario: str | Path, report: str | Path | None = None, *,
         rep = Path(report)
         rep.mkdir(parents=True, exist_ok=True)
     wall = timeout if timeout is not None else mission.world.time_limit / speed + 60.0
-    team = start_team(scenario, rep, speed=speed, timeout=wall, topology=topology)
+    team = start_team(scenario, rep, speed=speed, timeout=wall, topology=topology,
+                      console=console, console_token_file=console_token_file,
+                      console_linger=console_linger)
     try:
         try:
-            code = team.world.wait(timeout=wall + 180.0)
+            code = team.world.wait(timeout=wall + 180.0 + console_linger)
         except subprocess.TimeoutExpired:
             log.error("launch: the world process did not finish; stopping the team")
             code = 1

@@ -37,6 +37,7 @@ from bnmrta.mission.result import MissionResult, mission_result
 from bnmrta.mission.session import load_live_mission, on_signals, team_key, transport
 from bnmrta.runtime.base import Message, Performative, TimerHandle, node_of
 from bnmrta.runtime.live import LiveRuntime
+from bnmrta.serve.live import WorldConsole
 from bnmrta.topics import END, EVENTS, LIVELINESS, READY, REPORT, START, WORLD_NODE
 from bnmrta.world.remote import HardwareServer
 from bnmrta.world.sim import World
@@ -90,6 +91,11 @@ class WorldProcess:
         rt.subscribe(CONTROL, REPORT, self._on_report)
         rt.subscribe(CONTROL, LIVELINESS, self._on_presence)
         rt.subscribe(MONITOR, EVENTS, self._on_event)
+
+    @property
+    def ending(self) -> bool:
+        """The mission has ended (`end` was called): the verdict is known."""
+        return self._ending
 
     def begin(self) -> None:
         """Arm the start timeout (called on the loop once the runtime runs)."""
@@ -263,13 +269,16 @@ def run_world(mission_path: str | Path, *, listen: Sequence[str] | None = None,
               zenoh_config: str | Path | None = None, seed: int | None = None,
               speed: float = 1.0, start_timeout: float = 120.0, timeout: float | None = None,
               mode: str | None = None, on_event: EventSink | None = None,
-              on_begin: Callable[[Mission, WorldProcess], None] | None = None
+              on_begin: Callable[[Mission, WorldProcess], None] | None = None,
+              serve: bool = False, on_console: Callable[[WorldConsole], None] | None = None
               ) -> WorldOutcome:
     """The world process: serve the world, watch the mission until it ends (or SIGTERM, or the
     wall-clock bound), return what happened. InputError on bad input.
 
     `on_begin(mission, world_process)`, when given, is called once the runtime runs (a
-    console header, a dashboard attaching)."""
+    console header). The world always answers consoles that join from other processes
+    (`bnmrta.serve.live`); with `serve`, its own `WorldConsole` also keeps the view for a page
+    in this process, handed to `on_console` once the runtime runs (to start a web server)."""
     mission = load_live_mission(mission_path)
     key = team_key(key_file)
     rt = LiveRuntime(mission_key(mission), WORLD_NODE, key, speed=speed,
@@ -277,13 +286,17 @@ def run_world(mission_path: str | Path, *, listen: Sequence[str] | None = None,
     wall_limit = timeout if timeout is not None else mission.world.time_limit / speed + 60.0
     wp = WorldProcess(mission, rt, seed=seed, on_event=on_event,
                       start_timeout=start_timeout, wall_limit=wall_limit)
+    console = WorldConsole(wp, serve=serve)
     stop = threading.Event()
     on_signals(stop.set)
     try:
         rt.start()
         if on_begin is not None:
             on_begin(mission, wp)
+        if on_console is not None:
+            on_console(console)
         rt.call_soon(wp.begin)
+        rt.call_soon(console.begin)
         deadline = time.monotonic() + start_timeout + wall_limit + 30.0
         while not wp.done.wait(0.2):
             if stop.is_set():
@@ -293,6 +306,7 @@ def run_world(mission_path: str | Path, *, listen: Sequence[str] | None = None,
                 log.error("world: the mission did not end in time; closing")
                 break
         rt.close(timeout=3.0)  # the loop stops first: the monitor is ours to read now
+        console.final()
         return wp.outcome()
     finally:
         rt.close(timeout=3.0)

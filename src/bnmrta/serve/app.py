@@ -290,7 +290,7 @@ def create_app(source: Source, token: str, *, interval: float = INTERVAL) -> Fas
             listener.cancel()
             app.state.stats["ws_clients"] -= 1
             if ws.application_state == WebSocketState.CONNECTED:
-                with contextlib.suppress(RuntimeError, ConnectionError):
+                with contextlib.suppress(WebSocketDisconnect, RuntimeError, ConnectionError):
                     await ws.close()
 
     @app.get("/api/console", summary="The console itself: mode and websocket counters")

@@ -29,18 +29,19 @@ class WorldFeed:
                  sinks: Sequence[Sink]) -> None:
         self.source = source
         self.sinks = list(sinks)
-        self._agent = 0
-        self._world = 0
+        #: how many of the monitor's and the world's events earlier frames carried
+        self.agent_cursor = 0
+        self.world_cursor = 0
 
     def __call__(self, verdict: str | None = None) -> Frame | None:
         """Make the next frame and hand it to every sink (None before the mission starts)."""
         world, monitor = self.source()
         if world is None or monitor is None:
             return None
-        events: list[dict[str, Any]] = list(monitor.events[self._agent:])
-        self._agent += len(events)
-        wev = world.events[self._world:]
-        self._world += len(wev)
+        events: list[dict[str, Any]] = list(monitor.events[self.agent_cursor:])
+        self.agent_cursor += len(events)
+        wev = world.events[self.world_cursor:]
+        self.world_cursor += len(wev)
         if wev:
             events.extend({"kind": e.kind, **e.as_dict()} for e in wev)
             events.sort(key=lambda e: float(e.get("t", 0.0)))

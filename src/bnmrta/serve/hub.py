@@ -71,6 +71,16 @@ class ViewHub:
             if frame.verdict is not None and not v.over:
                 v.finish(frame.verdict, frame.t)
 
+    def push_history(self, events: Sequence[dict[str, Any]],
+                     trail: Sequence[tuple[float, str, float, float]]) -> None:
+        """Fold a mission's past at once: its events, then its pose samples (time, robot, x,
+        y) in time order (batteries follow from the distances until a frame tells)."""
+        with self._lock:
+            for ev in events:
+                self.view.apply(ev)
+            for t, rid, x, y in trail:
+                self.view.move(t, rid, x, y)
+
     def rev(self) -> int:
         with self._lock:
             return self.view.rev

@@ -33,8 +33,11 @@ class Dispatch(Protocol):
 class Source(Protocol):
     """What the web application reads and writes."""
 
-    mode: str
-    mission: Mission
+    @property
+    def mode(self) -> str: ...
+
+    @property
+    def mission(self) -> Mission: ...
 
     def snapshot(self, at: float | None = None) -> dict[str, Any]: ...
 

@@ -177,6 +177,10 @@ class MissionView:
         self.events: deque[tuple[int, dict[str, Any]]] = deque(maxlen=EVENT_LOG)
         self.event_count = 0
         self._static_rev = 0
+        # the initial state is revision 1: a delta from 0 (a snapshot) carries all of it
+        self.rev = 1
+        for item in (*self.robots.values(), *self.tasks.values(), *self.obstacles.values()):
+            item.rev = 1
 
     # ------------------------------------------------------------------ input
     def apply(self, ev: dict[str, Any]) -> None:
