@@ -179,8 +179,12 @@ class MissionView:
         self._static_rev = 0
         # the initial state is revision 1: a delta from 0 (a snapshot) carries all of it
         self.rev = 1
-        for item in (*self.robots.values(), *self.tasks.values(), *self.obstacles.values()):
-            item.rev = 1
+        for r in self.robots.values():
+            r.rev = 1
+        for t in self.tasks.values():
+            t.rev = 1
+        for o in self.obstacles.values():
+            o.rev = 1
 
     # ------------------------------------------------------------------ input
     def apply(self, ev: dict[str, Any]) -> None:
