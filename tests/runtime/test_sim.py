@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from bnmrta.core.domain import NetworkSpec
+from bnmrta.mission.monitor import Monitor
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.runtime.sim import SimRuntime
 
@@ -103,3 +106,92 @@ def test_messages_round_trip_through_json() -> None:
     m = Message(Performative.CFP, "R1/task_allocation", "mrta/cfp", {"tasks": ["T1"]}, None,
                 "P1", "", "m9", 1.5)
     assert Message.from_json(m.to_json()) == m
+
+
+# --- real time: the paced loop ------------------------------------------------------------
+
+
+def test_paced_run_waits_for_the_wall_clock_and_keeps_the_event_order() -> None:
+    import time
+
+    rt = SimRuntime()
+    out: list[tuple[float, str]] = []
+    rt.call_later(0.3, lambda: out.append((rt.now(), "b")))
+    rt.call_later(0.1, lambda: out.append((rt.now(), "a")))
+    rt.call_later(0.3, lambda: out.append((rt.now(), "c")))
+    w0 = time.monotonic()
+    assert rt.run_paced(speed=2.0) == 0.3
+    # 0.3 simulated seconds at 2x take at least 0.15 wall seconds
+    assert time.monotonic() - w0 >= 0.15 - 1e-3
+    assert out == [(0.1, "a"), (0.3, "b"), (0.3, "c")]
+
+
+def test_paced_run_stops_at_until_and_on_stop() -> None:
+    rt = SimRuntime()
+    hits: list[float] = []
+    for t in (0.1, 0.2, 5.0):
+        rt.call_later(t, lambda: hits.append(rt.now()))
+    assert rt.run_paced(speed=100.0, until=1.0) == 1.0 and hits == [0.1, 0.2]
+    rt2 = SimRuntime()
+    for t in (0.1, 0.2, 0.3):
+        rt2.call_later(t, lambda: hits.append(rt2.now()))
+    rt2.run_paced(speed=100.0, stop=lambda: len(hits) >= 3)
+    assert hits == [0.1, 0.2, 0.1]
+
+
+def test_call_soon_from_another_thread_runs_at_the_wall_clocks_simulated_time() -> None:
+    """A request injected 0.3 wall s into a run at 10x lands at simulated time >= 3 s, before
+    the event due at 10 s, on the loop's thread."""
+    import threading
+    import time
+
+    rt = SimRuntime()
+    seen: list[tuple[str, float, str]] = []
+    rt.call_later(10.0, lambda: seen.append(("event", rt.now(), threading.current_thread().name)))
+    loop = threading.Thread(target=lambda: rt.run_paced(speed=10.0), name="sim-loop")
+    loop.start()
+    time.sleep(0.3)
+    rt.call_soon(lambda: seen.append(("injected", rt.now(), threading.current_thread().name)))
+    loop.join(timeout=30)
+    assert not loop.is_alive()
+    assert [s[0] for s in seen] == ["injected", "event"]
+    assert 3.0 - 1e-6 <= seen[0][1] < 10.0 and seen[1][1] == 10.0
+    assert {s[2] for s in seen} == {"sim-loop"}
+
+
+def test_frames_are_called_while_waiting_and_once_at_the_end() -> None:
+    rt = SimRuntime()
+    frames: list[float] = []
+    rt.call_later(1.0, lambda: None)
+    rt.run_paced(speed=2.0, on_frame=lambda: frames.append(rt.now()), frame=0.1)
+    # 0.5 wall s of waiting at a frame per 0.1 s, then the last one: the clock moves between
+    assert len(frames) >= 3 and frames[-1] == 1.0
+    assert frames == sorted(frames) and 0.0 < frames[0] < 1.0
+
+
+def test_a_paced_mission_is_the_unpaced_mission() -> None:
+    """Same seed, same events in the same order, same allocations: pacing only waits."""
+    import warnings
+
+    from bnmrta.io.mission_file import load_mission
+    from bnmrta.mission.simulate import Pace, run_mission
+    from tests.conftest import MISSIONS
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = load_mission(MISSIONS / "ch8_distributed.yaml")
+        plain = run_mission(m)
+        frames: list[int] = []
+        monitors = []
+
+        def watch(rt: object, world: object, mon: Monitor) -> Callable[[], None]:
+            monitors.append(mon)
+            return lambda: frames.append(len(mon.events))
+        paced = run_mission(m, pace=Pace(200.0, watch=watch))
+    assert paced.allocation_sequence() == plain.allocation_sequence()
+    strip = [{k: v for k, v in e.items() if k != "seconds"} for e in plain.events]
+    assert [{k: v for k, v in e.items() if k != "seconds"} for e in paced.events] == strip
+    assert paced.trajectory == plain.trajectory and paced.end_time == plain.end_time
+    # the viewer saw the monitor grow, and everything by the last frame
+    assert len(frames) >= 2 and frames == sorted(frames)
+    assert frames[-1] == len(monitors[0].events) > 0

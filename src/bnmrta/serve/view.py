@@ -417,31 +417,31 @@ class MissionView:
             true.by.append(r.id)
             true.rev = rev
 
-    def _requested(self, ev: dict[str, Any], rev: int) -> None:
-        """A run-time request as its sender logged it (`request_sent`, its JSON in `spec`):
-        an added task appears (pending until the team releases it), the others show at once
-        what the operator asked for."""
+    # run-time requests, as the robots took them in (`bnmrta.agents.information`): each robot
+    # reports what it applied, so these are idempotent
+    def _added(self, ev: dict[str, Any], rev: int) -> None:
         spec = ev.get("spec")
-        if not isinstance(spec, dict):
-            return
-        op, tid = spec.get("op"), spec.get("task")
-        if op == "add_task" and isinstance(tid, dict):
-            if str(tid.get("id")) not in self.tasks:
-                t = self._task_of(tid)
-                t.rev = rev
-                self.tasks[t.id] = t
-        elif op == "cancel_task" and tid in self.tasks:
-            t = self.tasks[str(tid)]
-            if t.completed_at is None:
-                t.cancelled, t.rev = True, rev
-                self._set_holders(t.id, [], rev)
-        elif op == "set_priority" and tid in self.tasks:
-            t = self.tasks[str(tid)]
-            t.priority, t.rev = str(spec.get("priority", t.priority)), rev
-        elif op in ("robot_out", "robot_in"):
-            r = self.robots.get(str(spec.get("robot")))
-            if r is not None:
-                r.out_of_service, r.rev = op == "robot_out", rev
+        if isinstance(spec, dict) and str(spec.get("id")) not in self.tasks:
+            t = self._task_of(spec)
+            t.rev = rev
+            self.tasks[t.id] = t
+
+    def _cancelled(self, ev: dict[str, Any], rev: int) -> None:
+        t = self.tasks.get(str(ev.get("task")))
+        if t is not None and t.completed_at is None and not t.cancelled:
+            t.cancelled, t.rev = True, rev
+            t.working.clear()
+            self._set_holders(t.id, [], rev)
+
+    def _reprioritised(self, ev: dict[str, Any], rev: int) -> None:
+        t = self.tasks.get(str(ev.get("task")))
+        if t is not None and ev.get("priority") is not None:
+            t.priority, t.rev = str(ev["priority"]), rev
+
+    def _service(self, ev: dict[str, Any], rev: int) -> None:
+        r = self.robots.get(str(ev.get("of")))
+        if r is not None:
+            r.out_of_service, r.rev = ev.get("kind") == "robot_out_of_service", rev
 
 
 _HANDLERS = {
@@ -458,7 +458,11 @@ _HANDLERS = {
     "node_rejoined": MissionView._rejoined,
     "obstacle_appeared": MissionView._appeared,
     "obstacle_sensed": MissionView._sensed,
-    "request_sent": MissionView._requested,
+    "task_added": MissionView._added,
+    "task_cancelled": MissionView._cancelled,
+    "priority_changed": MissionView._reprioritised,
+    "robot_out_of_service": MissionView._service,
+    "robot_returned": MissionView._service,
 }
 
 #: event fields too big for the log (a process's rate table is in `processes`)
