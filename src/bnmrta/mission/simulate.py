@@ -44,11 +44,13 @@ class Pace:
     """Play the run on the wall clock (`SimRuntime.run_paced`) at `speed` simulated seconds per
     wall second, watched while it runs: `watch(runtime, world, monitor)` is called once the team
     has started (on the simulation's thread) and returns what to call every `frame` wall
-    seconds. The events, and so the result, are those of the unpaced run."""
+    seconds. The events, and so the result, are those of the unpaced run. `halt()` true ends
+    the run early (verdict "stopped")."""
 
     speed: float
     watch: Callable[[SimRuntime, World, Monitor], Callable[[], None]] | None = None
     frame: float = 0.1
+    halt: Callable[[], bool] | None = None
 
 
 @dataclass
@@ -85,7 +87,7 @@ def run_mission(mission: Mission, seed: int | None = None, *,
             _schedule_crashes(team, runtime, monitor, crashes, kills)
             on_frame = pace.watch(runtime, world, monitor) \
                 if pace is not None and pace.watch is not None else None
-            stalled = _run(mission, runtime, monitor, until, stall_limit, pace, on_frame)
+            unfinished = _run(mission, runtime, monitor, until, stall_limit, pace, on_frame)
             end = runtime.now()
             for n in team.nodes.values():
                 n.stop()
@@ -95,7 +97,7 @@ def run_mission(mission: Mission, seed: int | None = None, *,
                 kb.close()
     st = runtime.stats
     return mission_result(
-        mission, seed, monitor, world, unfinished="stalled" if stalled else "time limit reached",
+        mission, seed, monitor, world, unfinished=unfinished,
         end_time=end, attempts=attempts,
         network={"sent": st.sent, "delivered": st.delivered, "dropped": st.dropped,
                  "duplicated": st.duplicated, "local": st.local},
@@ -154,17 +156,20 @@ def _schedule_crashes(team: _Team, runtime: SimRuntime, monitor: Monitor,
 
 def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float | None,
          stall_limit: float, pace: Pace | None = None,
-         on_frame: Callable[[], None] | None = None) -> bool:
-    """Run the event loop to the end of the mission; True when it stalled."""
+         on_frame: Callable[[], None] | None = None) -> str:
+    """Run the event loop to the end of the mission; the verdict if it does not complete."""
     limit = mission.world.time_limit if until is None else min(mission.world.time_limit, until)
-    stalled = False
+    unfinished = "time limit reached"
 
     def stop() -> bool:
-        nonlocal stalled
+        nonlocal unfinished
         if monitor.done:
             return True
         if runtime.now() - monitor.last_progress > stall_limit:
-            stalled = True
+            unfinished = "stalled"
+            return True
+        if pace is not None and pace.halt is not None and pace.halt():
+            unfinished = "stopped"
             return True
         return False
     if pace is None:
@@ -172,4 +177,4 @@ def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float |
     else:
         runtime.run_paced(pace.speed, until=limit, stop=stop, on_frame=on_frame,
                           frame=pace.frame)
-    return stalled
+    return unfinished

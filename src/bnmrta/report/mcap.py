@@ -59,6 +59,7 @@ from foxglove_schemas_protobuf.TextPrimitive_pb2 import TextPrimitive
 from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.message import Message as ProtoMessage
 from google.protobuf.timestamp_pb2 import Timestamp
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.decoder import DecoderFactory
@@ -314,6 +315,13 @@ class Recording:
 
 def read_recording(path: Path) -> Recording:
     """The mission, events and poses of a `run.mcap` (ValueError when it is not one of ours)."""
+    try:
+        return _read(path)
+    except McapError as e:
+        raise ValueError(f"{path}: {e}") from None
+
+
+def _read(path: Path) -> Recording:
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         mission_doc: dict[str, Any] | None = None

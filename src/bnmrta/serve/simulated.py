@@ -45,12 +45,21 @@ class SimulatedRun:
         self.runtime: SimRuntime | None = None
         self.started = threading.Event()
         self.done = threading.Event()
+        self._halt = threading.Event()
         self._thread = threading.Thread(target=self._run, name="bnmrta-simulation",
                                         daemon=True)
 
     def start(self) -> SimulatedRun:
         self._thread.start()
         return self
+
+    def stop(self, timeout: float | None = 10.0) -> None:
+        """End the run early (verdict "stopped") and wait for its thread."""
+        self._halt.set()
+        if self.runtime is not None:
+            self.runtime.call_soon(lambda: None)     # wake a loop that is waiting
+        if self._thread.is_alive():
+            self._thread.join(timeout)
 
     def wait(self, timeout: float | None = None) -> MissionResult:
         """The result once the run ended (TimeoutError after `timeout`); re-raises its error."""
@@ -78,7 +87,8 @@ class SimulatedRun:
         try:
             self.result = run_mission(
                 self.mission, self.seed, kb_dir=self.kb_dir, on_event=self.on_event,
-                pace=Pace(self.speed, watch=self._watch, frame=self.frame), **self.run_options)
+                pace=Pace(self.speed, watch=self._watch, frame=self.frame,
+                          halt=self._halt.is_set), **self.run_options)
             r = self.result
             self.hub.push(Frame(t=r.end_time, verdict=r.verdict))
         except BaseException as e:
