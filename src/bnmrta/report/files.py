@@ -142,6 +142,7 @@ def plot_gantt(result: MissionResult, path: Path) -> None:
     m = result.mission
     ivs = robot_intervals(result)
     tids = [t.id for t in m.tasks]
+    tids += sorted({tid for spans in ivs.values() for tid, *_ in spans} - set(tids))  # added
     fig, ax = plt.subplots(figsize=(9, 0.5 * len(m.robots) + 1.5))
     for row, r in enumerate(m.robots):
         for tid, t0, t1, how in ivs.get(r.id, []):
