@@ -129,7 +129,7 @@ def test_unknown_robot_and_task_are_404_naming_them(sim: tuple[TestClient, Simul
 
 def test_reading_from_another_machine_needs_the_token(sim: tuple[TestClient, SimulatedRun]
                                                       ) -> None:
-    client, run = sim
+    client, _ = sim
     remote = TestClient(client.app, client=("192.0.2.7", 40000))
     r = remote.get("/api/state")
     assert r.status_code == 401 and r.headers["www-authenticate"] == "Bearer"
@@ -142,7 +142,7 @@ def test_reading_from_another_machine_needs_the_token(sim: tuple[TestClient, Sim
 
 
 def test_requests_need_the_token(sim: tuple[TestClient, SimulatedRun]) -> None:
-    client, run = sim
+    client, _ = sim
     new = {"id": "T9", "skills": ["driving", "arm"], "target": [-20.0, -20.0]}
     calls = [("POST", "/api/tasks", new), ("POST", "/api/tasks/T1/cancel", None),
              ("PUT", "/api/tasks/T1/priority", {"priority": "low"}),
@@ -221,7 +221,7 @@ def test_an_added_task_is_taken_in_allocated_and_completed(
 
 def test_cancel_priority_and_service_requests_reach_the_robots(
         sim: tuple[TestClient, SimulatedRun]) -> None:
-    client, run = sim
+    client, _ = sim
     assert client.post("/api/tasks/T6/cancel", headers=AUTH).status_code == 202
     assert client.put("/api/tasks/T5/priority", json={"priority": "high"},
                       headers=AUTH).status_code == 202
