@@ -56,7 +56,7 @@ def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = No
     the console of the live team too (`bnmrta.serve.live`)."""
     log_to_stderr()
     if serve is not None:
-        serve.checked()
+        serve = serve.checked()
     out = Console(highlight=False, quiet=quiet)
     servers: list[ConsoleServer] = []
 

@@ -55,7 +55,7 @@ def run_command(scenario_path: str | Path, report_dir: str | Path | None = None,
     if not speed > 0:
         raise InputError("--speed", None, "must be > 0 (simulated seconds per wall second)")
     if serve is not None:
-        serve.checked()
+        serve = serve.checked()
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*thesis-as-run.*")
         mission = load_mission(path)

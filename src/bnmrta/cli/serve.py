@@ -13,7 +13,7 @@ import contextlib
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from rich.console import Console
@@ -36,17 +36,20 @@ class ServeOptions:
     token_file: Path | None = None
     #: wall seconds to keep serving once the run is over (0: stop with it)
     linger: float = 0.0
+    #: the token, once read or generated (`checked`)
+    token: str | None = None
 
     def checked(self) -> ServeOptions:
+        """The options validated, the token read (before any run starts: bad input first)."""
         check_port(self.port)
         if self.linger < 0:
             raise InputError("--linger", None, "must be >= 0 seconds")
-        return self
+        return replace(self, token=self.token or load_token(self.token_file))
 
 
 def start_console(source: Source, opts: ServeOptions, out: Console) -> ConsoleServer:
     """Start the web server on `source` and print where it is and its token."""
-    token = load_token(opts.token_file)
+    token = opts.token or load_token(opts.token_file)
     server = ConsoleServer(create_app(source, token), opts.host, opts.port).start()
     out.print(f"console ({source.mode}): {server.url}/#token={token}", markup=False,
               soft_wrap=True, highlight=False)
@@ -74,7 +77,7 @@ def serve_command(report: Path | None, opts: ServeOptions, *, join: bool = False
                   timeout: float | None = None, console: Console | None = None) -> int:
     """`bnmrta serve`: 0 when it ended normally; InputError on bad input."""
     out = console or Console(highlight=False)
-    opts.checked()
+    opts = opts.checked()
     if join == (report is not None):
         raise InputError("bnmrta serve", None, "give a report folder to replay, or --join "
                                                "--mission M --connect E to attach to a team")
