@@ -40,6 +40,9 @@ STATIC = files("bnmrta.serve") / "static"
 
 #: seconds between two websocket messages to one page (ten a second)
 INTERVAL = 0.1
+#: a page's websocket sends a change no sooner than this share of INTERVAL after its previous
+#: message, so a source's 10 Hz frames, jittered, each get their message and bursts coalesce
+SPACING = 0.5
 
 
 class PriorityChange(BaseModel):
@@ -270,14 +273,29 @@ def create_app(source: Source, token: str, *, interval: float = INTERVAL) -> Fas
             rev = int(snap["rev"])
             await ws.send_text(json.dumps({"type": "snapshot", "seq": seq,
                                            "sent_at": time.time(), **snap}))
+            loop = asyncio.get_running_loop()
+            changed = asyncio.Event()
+
+            def notify() -> None:           # on the feeding thread: hand over, nothing more
+                loop.call_soon_threadsafe(changed.set)
+            unlisten = source.listen(notify)
+            last = loop.time()
             while not gone.is_set():
-                try:
-                    await asyncio.wait_for(gone.wait(), timeout=interval)
-                    break
-                except TimeoutError:
-                    pass
+                # a frame is sent as soon as it arrives, but never sooner than SPACING x
+                # interval after the previous message: frames closer together are coalesced
+                changed.clear()
                 if source.rev() == rev:
+                    waiter = asyncio.ensure_future(changed.wait())
+                    ender = asyncio.ensure_future(gone.wait())
+                    await asyncio.wait({waiter, ender}, timeout=1.0,
+                                       return_when=asyncio.FIRST_COMPLETED)
+                    waiter.cancel()
+                    ender.cancel()
                     continue
+                spare = last + SPACING * interval - loop.time()
+                if spare > 0:
+                    await asyncio.sleep(spare)
+                last = loop.time()
                 d = source.delta(rev)
                 rev = int(d["rev"])
                 seq += 1
@@ -287,6 +305,8 @@ def create_app(source: Source, token: str, *, interval: float = INTERVAL) -> Fas
         except (WebSocketDisconnect, RuntimeError, ConnectionError):
             pass
         finally:
+            with contextlib.suppress(NameError):
+                unlisten()
             listener.cancel()
             app.state.stats["ws_clients"] -= 1
             if ws.application_state == WebSocketState.CONNECTED:

@@ -10,7 +10,7 @@ last one, however many events or poses arrived in between.
 from __future__ import annotations
 
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -49,6 +49,7 @@ class ViewHub:
 
     view: MissionView
     _lock: threading.Lock = field(default_factory=threading.Lock)
+    _listeners: list[Callable[[], None]] = field(default_factory=list)
 
     @classmethod
     def of(cls, mission: Mission) -> ViewHub:
@@ -70,6 +71,21 @@ class ViewHub:
                 v.t = frame.t
             if frame.verdict is not None and not v.over:
                 v.finish(frame.verdict, frame.t)
+            listeners = list(self._listeners)
+        for notify in listeners:
+            notify()
+
+    def listen(self, notify: Callable[[], None]) -> Callable[[], None]:
+        """Call `notify()` (on the feeding thread: it must only hand over) after every
+        frame; returns what stops it."""
+        with self._lock:
+            self._listeners.append(notify)
+
+        def stop() -> None:
+            with self._lock:
+                if notify in self._listeners:
+                    self._listeners.remove(notify)
+        return stop
 
     def push_history(self, events: Sequence[dict[str, Any]],
                      trail: Sequence[tuple[float, str, float, float]]) -> None:

@@ -10,6 +10,7 @@ takes no requests.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -90,6 +91,10 @@ class ReplaySource:
     def rev(self) -> int:
         with self._lock:
             return self._view.rev
+
+    def listen(self, notify: Callable[[], None]) -> Callable[[], None]:
+        """A recording does not change by itself: nothing to tell."""
+        return lambda: None
 
     def submit(self, doc: dict[str, Any], source: str) -> dict[str, Any]:
         raise NotAccepting("a replayed report takes no requests")

@@ -43,6 +43,7 @@ class SimulatedRun:
         self.result: MissionResult | None = None
         self.error: BaseException | None = None
         self.runtime: SimRuntime | None = None
+        self.feed: WorldFeed | None = None
         self.started = threading.Event()
         self.done = threading.Event()
         self._halt = threading.Event()
@@ -76,7 +77,7 @@ class SimulatedRun:
         self.source.dispatch = TeamDispatch(
             runtime, runtime.call_soon, self.mission,
             known_tasks=lambda: {t["id"] for t in self.hub.part("tasks")}, emit=monitor.emit)
-        feed = WorldFeed(lambda: (world, monitor), [self.hub.push])
+        feed = self.feed = WorldFeed(lambda: (world, monitor), [self.hub.push])
         self.started.set()
 
         def frame() -> None:

@@ -9,6 +9,7 @@ by frame, and a `Dispatch` that takes validated requests to the team. A finished
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -47,6 +48,8 @@ class Source(Protocol):
 
     def rev(self) -> int: ...
 
+    def listen(self, notify: Callable[[], None]) -> Callable[[], None]: ...
+
     def submit(self, doc: dict[str, Any], source: str) -> dict[str, Any]: ...
 
 
@@ -75,6 +78,9 @@ class HubSource:
 
     def rev(self) -> int:
         return self.hub.rev()
+
+    def listen(self, notify: Callable[[], None]) -> Callable[[], None]:
+        return self.hub.listen(notify)
 
     def submit(self, doc: dict[str, Any], source: str) -> dict[str, Any]:
         if self.dispatch is None:

@@ -198,6 +198,16 @@ class World:
     def alive(self, robot_id: str) -> bool:
         return self.robots[robot_id].alive
 
+    def pose_now(self, robot_id: str) -> Point:
+        """Where the robot is at this instant, part-way through its motion tick (what a
+        viewer draws; the state itself moves tick by tick)."""
+        r = self.robots[robot_id]
+        m = r.motion
+        if m is None or m.timer is None or m.step_len <= 0.0:
+            return r.position
+        budget = min(max(0.0, self.clock.now() - m.step_t0) * r.spec.speed, m.step_len)
+        return _advance(r.position, m.step[1:], budget)[0][-1]
+
     def condition_of(self, robot_id: str, skill: str) -> float | None:
         """The true P(K=Good) of a skill, or None while it is nominal (the table's prior holds).
 

@@ -1,0 +1,243 @@
+"""The operator's console benchmarks: request-to-award latency live, and the dashboard's pace.
+
+    python bench/console.py award --sizes 6,50 --requests 8      # live, router topology
+    python bench/console.py dashboard --robots 50 --seconds 20   # Chromium on a 50-robot run
+
+`award`: a generated centralized mission (`bench/live.py`'s, plus an anchor task released at
+t = 45 s so the mission outlasts the requests) launched with `start_team` through the router
+topology at speed 1, the world serving the console. Once the mission runs, `--requests` tasks
+are posted to `POST /api/tasks` two seconds apart. For each: the wall time just before the
+request (converted to mission time with the world's epoch), and the first receipt of the award
+by every robot (the `award_received` observation each robot's exchange agent files in its KB)
+of the first MRTA process that assigns the task. Reported: median / p90 / max over the
+requests of "request -> every robot has the award", and its two parts, request -> the
+announcement of that process and announcement -> every robot has the award.
+
+`dashboard`: a generated N-robot mission simulated on the wall clock (speed 1) in this
+process, its console on 127.0.0.1, and Debian's Chromium (Playwright, headless) on the page
+for `--seconds`. The page's harness (`window.bnmrtaStats`) counts the websocket messages it
+received, the sequence numbers it missed, the lag of each message (server send -> received)
+and of its drawing (server send -> the next animation frame drew it), and the page's frame
+rate; the server counts what it sent. Baseline in the same run: the frames the simulation made
+(one per 0.1 wall s is the target), which the websocket should pass on one message each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sqlite3
+import statistics
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from live import agents_mission, pct  # noqa: E402  (the sibling benchmark's mission)
+
+TOKEN = "bench-console-token-0123456789"
+AUTH = {"Authorization": f"Bearer {TOKEN}"}
+
+
+def _award_mission(n: int) -> dict[str, Any]:
+    doc = agents_mission(n, seed=1)
+    side = max(2, int(n ** 0.5 + 0.999))
+    doc["tasks"].append({"id": "ANCHOR", "robots": 1, "skills": ["driving", "camera"],
+                         "target": [float(10 * side), float(10 * side)],
+                         "release": "t=45", "priority": "low"})
+    doc["world"] = {"time_limit": 400.0}
+    return doc
+
+
+def _first_receipts(kb_dir: Path, robots: list[str]) -> dict[str, dict[str, float]]:
+    """process -> robot -> first receipt of its award (mission seconds)."""
+    first: dict[str, dict[str, float]] = {}
+    for rid in robots:
+        db = sqlite3.connect(f"file:{kb_dir / f'{rid}.sqlite'}?mode=ro", uri=True)
+        try:
+            rows = db.execute("SELECT t, data FROM observations "
+                              "WHERE kind = 'award_received'").fetchall()
+        finally:
+            db.close()
+        for t, data in rows:
+            got = first.setdefault(json.loads(data)["process"], {})
+            got[rid] = min(float(t), got.get(rid, float("inf")))
+    return first
+
+
+def award_run(n: int, requests: int, topology: str) -> dict[str, Any]:
+    from bnmrta.mission.team import free_loopback_port, start_team
+
+    doc = _award_mission(n)
+    robots = [r["id"] for r in doc["robots"]]
+    cams = [r for r in doc["robots"] if "camera" in r["skills"]]
+    with tempfile.TemporaryDirectory(prefix="bnmrta-bench-console-") as tmp:
+        path = Path(tmp) / "mission.json"
+        path.write_text(json.dumps(doc))
+        report = Path(tmp) / "report"
+        port = free_loopback_port()
+        team = start_team(path, report, speed=1.0, timeout=300.0, topology=topology,
+                          world_log=Path(tmp) / "world.log", console=("127.0.0.1", port),
+                          console_token=TOKEN)
+        posted: dict[str, float] = {}
+        try:
+            api = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10)
+            deadline = time.monotonic() + 180
+            while time.monotonic() < deadline:
+                try:
+                    if api.get("/api/processes").json():
+                        break
+                except httpx.HTTPError:
+                    pass
+                time.sleep(0.2)
+            time.sleep(2.0)
+            for k in range(requests):
+                tid = f"REQ{k + 1}"
+                near = cams[k % len(cams)]["position"]
+                body = {"id": tid, "skills": ["driving", "camera"], "priority": "high",
+                        "target": [near[0] + 3.0, near[1] + 3.0]}
+                posted[tid] = time.time()
+                r = api.post("/api/tasks", json=body, headers=AUTH)
+                if r.status_code != 202:
+                    raise RuntimeError(f"{tid}: {r.status_code} {r.text}")
+                time.sleep(2.0)
+            code = team.world.wait(timeout=400)
+        finally:
+            team.close()
+        live = json.loads((report / "live.json").read_text())
+        events = json.loads((report / "timeline.json").read_text())
+        first = _first_receipts(report / "kb", robots)
+    epoch = float(live["epoch"])
+    ann = {e["process"]: float(e["t"]) for e in events if e["kind"] == "announcement"}
+    total, to_ann, ann_award, reached = [], [], [], []
+    for tid, wall in posted.items():
+        t0 = wall - epoch                      # speed 1: mission seconds = wall seconds
+        proc = next((e["process"] for e in events if e["kind"] == "allocation"
+                     and tid in e["assignments"]), None)
+        if proc is None or proc not in first:
+            continue
+        last = max(first[proc].values())
+        total.append((last - t0) * 1000)
+        to_ann.append((ann[proc] - t0) * 1000)
+        ann_award.append((last - ann[proc]) * 1000)
+        reached.append(len(first[proc]))
+    return {"n": n, "topology": topology, "code": code, "verdict": live["verdict"],
+            "total": total, "to_announcement": to_ann, "announcement_to_award": ann_award,
+            "reached": reached, "requests": len(posted), "load": os.getloadavg()}
+
+
+def award_main(sizes: list[int], requests: int, topology: str, out: list[Any]) -> None:
+    print(f"request -> every robot has the award; live, topology {topology}, speed 1, "
+          f"{requests} requests per size")
+    print("| robots | requests measured | request -> every robot has the award "
+          "(median / p90 / max) | request -> announcement (median) "
+          "| announcement -> every robot has the award (median) | robots reached "
+          "| verdict | load average |")
+    print("|---|---|---|---|---|---|---|---|")
+    for n in sizes:
+        r = award_run(n, requests, topology)
+        out.append(r)
+        tot = r["total"]
+
+        def med(xs: list[float]) -> str:
+            return f"{statistics.median(xs):.0f} ms" if xs else "-"
+        main = (f"**{statistics.median(tot):.0f}** / {pct(tot, 0.9):.0f} / {max(tot):.0f} ms"
+                if tot else "-")
+        reached = f"{min(r['reached'])}-{max(r['reached'])} of {n}" if r["reached"] else "-"
+        print(f"| {n} | {len(tot)} of {r['requests']} | {main} | {med(r['to_announcement'])} "
+              f"| {med(r['announcement_to_award'])} | {reached} | {r['verdict']} "
+              f"| {' '.join(f'{x:.1f}' for x in r['load'])} |", flush=True)
+
+
+def dashboard_main(robots: int, seconds: float, out: list[Any]) -> None:
+    from playwright.sync_api import sync_playwright
+
+    from bnmrta.io.mission_file import mission_from_document
+    from bnmrta.serve.app import create_app
+    from bnmrta.serve.server import ConsoleServer
+    from bnmrta.serve.simulated import SimulatedRun
+
+    doc = agents_mission(robots, seed=1)
+    doc["tasks"].append({"id": "ANCHOR", "robots": 1, "skills": ["driving", "camera"],
+                         "target": [0.0, 0.0], "release": f"t={seconds + 30:g}"})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        mission = mission_from_document(doc, "bench")
+    run = SimulatedRun(mission, speed=1.0).start()
+    app = create_app(run.source, TOKEN)
+    server = ConsoleServer(app, port=0).start()
+    flags = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+             "--disable-component-update", "--no-first-run"]
+    try:
+        with sync_playwright() as p:
+            b = p.chromium.launch(executable_path="/usr/bin/chromium", headless=True,
+                                  args=flags)
+            page = b.new_page(viewport={"width": 1400, "height": 900})
+            page.goto(server.url + "/")
+            page.wait_for_selector(f"#robots tbody tr[data-id='R{robots}']", timeout=30_000)
+            s0 = page.evaluate("({...bnmrtaStats, lags: [], renders: [], pending: []})")
+            assert run.feed is not None
+            sent0, made0, w0 = app.state.stats["ws_sent"], run.feed.frames, time.monotonic()
+            time.sleep(seconds)
+            stats = page.evaluate("bnmrtaStats")
+            sent, wall = app.state.stats["ws_sent"] - sent0, time.monotonic() - w0
+            made = run.feed.frames - made0
+            b.close()
+    finally:
+        server.stop()
+        run.stop()
+    lags = [x * 1000 for x in stats["lags"][-(stats["received"] - s0["received"]):]]
+    renders = [x * 1000 for x in stats["renders"][-(stats["received"] - s0["received"]):]]
+    got = stats["received"] - s0["received"]
+    frames = stats["frames"] - s0["frames"]
+    r = {"robots": robots, "seconds": wall, "sent": sent, "received": got,
+         "missed": stats["missed"] - s0["missed"], "frames_per_s": made / wall,
+         "sent_per_s": sent / wall, "received_per_s": got / wall,
+         "lag_ms": [statistics.median(lags), pct(lags, 0.9), max(lags)],
+         "render_ms": [statistics.median(renders), pct(renders, 0.9), max(renders)],
+         "fps": frames / wall, "long_frames": stats["longFrames"] - s0["longFrames"],
+         "load": os.getloadavg()}
+    out.append(r)
+    print(f"dashboard, {robots} robots simulated at speed 1, {wall:.1f} s in headless Chromium")
+    print("| robots | frames made / updates sent / received per s | missed | receive lag "
+          "(median / p90 / max) | drawn lag (median / p90 / max) | page frames per s "
+          "| frames over 50 ms | load average |")
+    print("|---|---|---|---|---|---|---|---|")
+    print(f"| {robots} | {r['frames_per_s']:.1f} / {r['sent_per_s']:.1f} / "
+          f"{r['received_per_s']:.1f} "
+          f"| {r['missed']} | {' / '.join(f'{x:.0f}' for x in r['lag_ms'])} ms "
+          f"| {' / '.join(f'{x:.0f}' for x in r['render_ms'])} ms | {r['fps']:.0f} "
+          f"| {r['long_frames']} | {' '.join(f'{x:.1f}' for x in r['load'])} |", flush=True)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawTextHelpFormatter)
+    sub = p.add_subparsers(dest="what", required=True)
+    a = sub.add_parser("award")
+    a.add_argument("--sizes", default="6,50")
+    a.add_argument("--requests", type=int, default=8)
+    a.add_argument("--topology", choices=["mesh", "router"], default="router")
+    d = sub.add_parser("dashboard")
+    d.add_argument("--robots", type=int, default=50)
+    d.add_argument("--seconds", type=float, default=20.0)
+    for x in (a, d):
+        x.add_argument("--json", help="also write the raw numbers here")
+    args = p.parse_args()
+    out: list[Any] = []
+    if args.what == "award":
+        award_main([int(x) for x in args.sizes.split(",")], args.requests, args.topology, out)
+    else:
+        dashboard_main(args.robots, args.seconds, out)
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
