@@ -39,7 +39,7 @@ from typing import Any
 import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from live import agents_mission, pct  # noqa: E402  (the sibling benchmark's mission)
+from live import agents_mission, pct  # the sibling benchmark's mission
 
 TOKEN = "bench-console-token-0123456789"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
