@@ -10,18 +10,21 @@ import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rich.console import Console
 
 from bnmrta.cli.console import WORLD_TABLE_ROWS, DeferredPrinter, event_printer
 from bnmrta.cli.run import finish_report, print_verdict
-from bnmrta.cli.serve import ServeOptions, linger, start_console
 from bnmrta.core.domain import Mission
 from bnmrta.mission.robot_process import HardwareFactory, run_robot
 from bnmrta.mission.team import launch, run_router
 from bnmrta.mission.world_process import WorldProcess, run_world, write_live_summary
-from bnmrta.serve.live import WorldConsole
-from bnmrta.serve.server import ConsoleServer
+
+if TYPE_CHECKING:     # the web stack is imported only by a world that serves
+    from bnmrta.cli.serve import ServeOptions
+    from bnmrta.serve.live import WorldConsole
+    from bnmrta.serve.server import ConsoleServer
 
 
 def log_to_stderr() -> None:
@@ -62,6 +65,8 @@ def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = No
 
     def attach(console: WorldConsole) -> None:
         if serve is not None:
+            from bnmrta.cli.serve import start_console
+
             servers.append(start_console(console.source, serve, Console(highlight=False)))
     # no printer when quiet (rich would still render); big rate tables as assignments only
     printer = None if quiet else DeferredPrinter(
@@ -83,8 +88,11 @@ def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = No
             rep = Path(report)
             write_live_summary(outcome, rep / "live.json")
             finish_report(out, result, rep)
-        for server in servers:
-            linger(server, serve.linger if serve is not None else 0.0, out)
+        if servers and serve is not None:
+            from bnmrta.cli.serve import linger
+
+            for server in servers:
+                linger(server, serve.linger, out)
     finally:
         if printer is not None:
             printer.close()

@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rich.console import Console
 
 from bnmrta.cli.console import event_printer
-from bnmrta.cli.serve import ServeOptions, linger, start_console
 from bnmrta.core.domain import Mission
 from bnmrta.errors import InputError
 from bnmrta.io.mission_file import load_mission
@@ -24,7 +24,9 @@ from bnmrta.mission.records import store_records
 from bnmrta.mission.result import MissionResult
 from bnmrta.mission.simulate import run_mission
 from bnmrta.report.files import write_report
-from bnmrta.serve.simulated import SimulatedRun
+
+if TYPE_CHECKING:
+    from bnmrta.cli.serve import ServeOptions
 
 
 def print_verdict(out: Console, result: MissionResult) -> None:
@@ -78,6 +80,9 @@ def run_command(scenario_path: str | Path, report_dir: str | Path | None = None,
 def _served(mission: Mission, seed: int | None, kb: Path | None, rep: Path | None,
             out: Console, serve: ServeOptions, speed: float) -> int:
     """The run on the wall clock in a thread, the console in another, until it is over."""
+    from bnmrta.cli.serve import linger, start_console  # the web stack only when served
+    from bnmrta.serve.simulated import SimulatedRun
+
     run = SimulatedRun(mission, speed=speed, seed=seed, kb_dir=kb, on_event=event_printer(out))
     server = start_console(run.source, serve, out)
     try:

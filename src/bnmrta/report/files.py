@@ -24,9 +24,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from matplotlib.patches import Rectangle
 
-from bnmrta.report.animation import write_animation
-from bnmrta.report.mcap import write_mcap
-
 if TYPE_CHECKING:
     from bnmrta.mission.result import MissionResult
 
@@ -41,6 +38,9 @@ def write_report(result: MissionResult, out: Path) -> dict[str, Path]:
              "gantt": out / "gantt.png", "mcap": out / "run.mcap",
              "replay": out / "replay.gif", "summary": out / "summary.md"}
     write_timeline(result, files["timeline_json"], files["timeline_csv"])
+    from bnmrta.report.animation import write_animation  # only where reports are written
+    from bnmrta.report.mcap import write_mcap
+
     write_mcap(result, files["mcap"])
     write_animation(result, files["replay"])
     files["processes"].write_text(json.dumps([p.to_json_dict() for p in result.processes],

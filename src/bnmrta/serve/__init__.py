@@ -10,3 +10,10 @@ mission (`bnmrta serve`, `bnmrta run --serve`, `bnmrta launch --serve`).
 - `auth`, `app`, `server`: the bearer token, the FastAPI application, uvicorn on a thread;
 - `static/`: the page (plain HTML, CSS and JavaScript: no build step, no CDN).
 """
+
+import warnings
+
+# FastAPI's own import of OpenTelemetry warns about a module OpenTelemetry renamed: not ours to
+# act on, and a command's one-line error must stay one line.
+warnings.filterwarnings("ignore", message=r"The opentelemetry\._logs module is deprecated",
+                        category=DeprecationWarning)
