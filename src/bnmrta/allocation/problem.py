@@ -25,6 +25,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from bnmrta.core.numbers import parse_decimal
+
 if TYPE_CHECKING:
     from bnmrta.core.domain import Mission, Task
 
@@ -337,11 +339,18 @@ def _check_ids(kind: str, ids: Sequence[str]) -> None:
 def read_rates_csv(text: str) -> tuple[tuple[str, ...], tuple[str, ...], FloatMatrix]:
     """Parse a thesis-style rate table: header `robot,T1,T3,...`, one row per robot.
 
+    A cell is a decimal number in ASCII digits: Python's float() would also read other scripts'
+    digits, underscores, 'inf' and 'nan', none of which a rate table means.
+
     >>> robots, tasks, rates = read_rates_csv("robot,T1,T3\\nR1,0.669572,0.01\\n")
     >>> robots, tasks, rates.tolist()
     (('R1',), ('T1', 'T3'), [[0.669572, 0.01]])
     """
-    rows = [row for row in csv.reader(io.StringIO(text)) if row and any(c.strip() for c in row)]
+    reader = csv.reader(io.StringIO(text))
+    try:
+        rows = [row for row in reader if row and any(c.strip() for c in row)]
+    except csv.Error as e:
+        raise ValueError(f"rate table line {reader.line_num}: not valid CSV: {e}") from None
     if not rows:
         raise ValueError("rate table is empty")
     header = [c.strip() for c in rows[0]]
@@ -360,10 +369,10 @@ def read_rates_csv(text: str) -> tuple[tuple[str, ...], tuple[str, ...], FloatMa
         vals: list[float] = []
         for tid, cell in zip(tasks, cells[1:], strict=True):
             try:
-                vals.append(float(cell))
+                vals.append(parse_decimal(cell))
             except ValueError:
                 raise ValueError(f"rate table line {line}: robot {cells[0]}, task {tid}: "
-                                 f"{cell!r} is not a number") from None
+                                 f"{cell!r} is not a number (ASCII digits)") from None
         values.append(vals)
     _check_ids("robot", robots)
     matrix = np.array(values, dtype=np.float64).reshape(len(robots), len(tasks))
