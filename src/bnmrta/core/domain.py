@@ -806,7 +806,8 @@ def request_problem(request: Request, mission: Mission, known_tasks: Collection[
 
     >>> from bnmrta.core.domain import Mission
     >>> m = Mission.model_validate({"robots": [{"id": "R1", "skills": ["driving"],
-    ...     "battery": 3.3, "position": [0, 0]}], "tasks": []})
+    ...     "battery": 3.3, "position": [0, 0]}],
+    ...     "tasks": [{"id": "T1", "skills": ["driving"], "target": [1, 0]}]})
     >>> request_problem(RobotOut(robot="R2"), m, None)
     ('robot', "no robot 'R2' in mission 'mission'")
     """
