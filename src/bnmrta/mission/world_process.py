@@ -89,6 +89,9 @@ class WorldProcess:
         self.requests: RequestSender | None = None
         self._ending = False
         self._end_time = 0.0
+        #: called on the loop when the mission ends, before the robots are told (a console's
+        #: last frame)
+        self.before_end: list[Callable[[], None]] = []
         self._wall0 = time.monotonic()
         self._start_timer: TimerHandle | None = None
         rt.subscribe(CONTROL, READY, self._on_ready)
@@ -220,6 +223,8 @@ class WorldProcess:
         self._ending = True
         self.verdict = verdict
         self._end_time = max(0.0, self.rt.now())
+        for hook in self.before_end:
+            hook()
         if self.server is not None:
             self.server.stop()
         self.rt.publish(Message(Performative.INFORM, CONTROL, END, {"verdict": verdict}))

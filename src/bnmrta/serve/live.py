@@ -83,6 +83,7 @@ class WorldConsole:
         self.feed = WorldFeed(lambda: (wp.world, wp.monitor), [*sinks, self._broadcast])
         self.rt.subscribe(ENDPOINT, VIEW_SYNC, self._on_sync)
         self.rt.subscribe(ENDPOINT, LIVELINESS, self._on_presence)
+        wp.before_end.append(self._last_frame)
 
     def begin(self) -> None:
         """On the loop: the dispatch of this console's requests, and the frames."""
@@ -100,12 +101,19 @@ class WorldConsole:
 
     def final(self) -> None:
         """Once the world's loop stopped: the last events and the verdict, for this page."""
-        if self.serve and not self._ended:
+        if self.serve:      # what arrived after the last frame (the robots' final events)
             self.feed.sinks = [self.hub.push]
             self.feed(verdict=self.wp.verdict or "ended")
             self._ended = True
         if self.serve and not self.hub.view.over:
             self.hub.push(Frame(t=self.hub.view.t, verdict=self.wp.verdict or "ended"))
+
+    def _last_frame(self) -> None:
+        """The mission ends: its last events and the verdict, before the robots hear of it
+        (the loop may stop before another frame would be due)."""
+        if (self.serve or self.viewers) and not self._ended:
+            self.feed(verdict=self.wp.verdict or "ended")
+        self._ended = True
 
     def _tick(self) -> None:
         ending = self.wp.verdict if self.wp.ending else None
