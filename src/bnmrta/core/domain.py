@@ -699,12 +699,13 @@ class Mission(Frozen):
                                        obstacles=())
 
     def open_area_bounds(self) -> tuple[Point, Point]:
-        """The area planned over when the mission has no map: robots and targets (those of the
-        scheduled task additions included) with a margin of `OPEN_AREA_PAD` inches, on whole
-        inches (as `bnmrta.rates.mission_grid` builds it)."""
+        """The area planned over when the mission has no map: robots, targets and delivery
+        points (those of the scheduled task additions included) with a margin of
+        `OPEN_AREA_PAD` inches, on whole inches (`bnmrta.world.grid.mission_grid` plans on it)."""
         tasks = (*self.tasks, *self.scheduled_tasks)
-        xs = [r.position[0] for r in self.robots] + [t.target[0] for t in tasks]
-        ys = [r.position[1] for r in self.robots] + [t.target[1] for t in tasks]
+        points = [r.position for r in self.robots] + [t.target for t in tasks] + [
+            t.deliver_to for t in tasks if t.deliver_to is not None]
+        xs, ys = [p[0] for p in points], [p[1] for p in points]
         return ((math.floor(min(xs) - OPEN_AREA_PAD), math.floor(min(ys) - OPEN_AREA_PAD)),
                 (math.ceil(max(xs) + OPEN_AREA_PAD), math.ceil(max(ys) + OPEN_AREA_PAD)))
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import contextlib
 import tempfile
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +39,20 @@ from bnmrta.world.sim import World
 from bnmrta.world.travel import GridCache
 
 
+@dataclass(frozen=True)
+class Pace:
+    """Play the run on the wall clock (`SimRuntime.run_paced`) at `speed` simulated seconds per
+    wall second, watched while it runs: `watch(runtime, world, monitor)` is called once the team
+    has started (on the simulation's thread) and returns what to call every `frame` wall
+    seconds. The events, and so the result, are those of the unpaced run. `halt()` true ends
+    the run early (verdict "stopped")."""
+
+    speed: float
+    watch: Callable[[SimRuntime, World, Monitor], Callable[[], None]] | None = None
+    frame: float = 0.1
+    halt: Callable[[], bool] | None = None
+
+
 @dataclass
 class _Team:
     nodes: dict[str, RobotNode]
@@ -51,10 +65,12 @@ def run_mission(mission: Mission, seed: int | None = None, *,
                 settings: dict[str, float] | None = None,
                 crashes: Sequence[tuple[float, str]] = (),
                 kills: Sequence[tuple[float, str, str]] = (),
-                until: float | None = None, stall_limit: float = 300.0) -> MissionResult:
+                until: float | None = None, stall_limit: float = 300.0,
+                pace: Pace | None = None) -> MissionResult:
     """Simulate a mission to its end. `crashes` (time, robot) kill a robot's computer;
     `kills` (time, robot, agent) crash one agent (its backup should take over). `kb_dir` keeps
-    the robots' knowledge bases there (else in a temporary folder)."""
+    the robots' knowledge bases there (else in a temporary folder). `pace` plays it on the
+    wall clock for a viewer."""
     wall0 = time.perf_counter()
     seed = mission.seed if seed is None else seed
     runtime = SimRuntime(mission.network, seed=seed)
@@ -69,7 +85,9 @@ def run_mission(mission: Mission, seed: int | None = None, *,
                 schedule_requests(RequestSender(runtime, mission, SCHEDULED, emit=monitor.emit),
                                   mission.requests, runtime)
             _schedule_crashes(team, runtime, monitor, crashes, kills)
-            stalled = _run(mission, runtime, monitor, until, stall_limit)
+            on_frame = pace.watch(runtime, world, monitor) \
+                if pace is not None and pace.watch is not None else None
+            unfinished = _run(mission, runtime, monitor, until, stall_limit, pace, on_frame)
             end = runtime.now()
             for n in team.nodes.values():
                 n.stop()
@@ -79,7 +97,7 @@ def run_mission(mission: Mission, seed: int | None = None, *,
                 kb.close()
     st = runtime.stats
     return mission_result(
-        mission, seed, monitor, world, unfinished="stalled" if stalled else "time limit reached",
+        mission, seed, monitor, world, unfinished=unfinished,
         end_time=end, attempts=attempts,
         network={"sent": st.sent, "delivered": st.delivered, "dropped": st.dropped,
                  "duplicated": st.duplicated, "local": st.local},
@@ -137,18 +155,26 @@ def _schedule_crashes(team: _Team, runtime: SimRuntime, monitor: Monitor,
 
 
 def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float | None,
-         stall_limit: float) -> bool:
-    """Run the event loop to the end of the mission; True when it stalled."""
+         stall_limit: float, pace: Pace | None = None,
+         on_frame: Callable[[], None] | None = None) -> str:
+    """Run the event loop to the end of the mission; the verdict if it does not complete."""
     limit = mission.world.time_limit if until is None else min(mission.world.time_limit, until)
-    stalled = False
+    unfinished = "time limit reached"
 
     def stop() -> bool:
-        nonlocal stalled
+        nonlocal unfinished
         if monitor.done:
             return True
         if runtime.now() - monitor.last_progress > stall_limit:
-            stalled = True
+            unfinished = "stalled"
+            return True
+        if pace is not None and pace.halt is not None and pace.halt():
+            unfinished = "stopped"
             return True
         return False
-    runtime.run(until=limit, stop=stop)
-    return stalled
+    if pace is None:
+        runtime.run(until=limit, stop=stop)
+    else:
+        runtime.run_paced(pace.speed, until=limit, stop=stop, on_frame=on_frame,
+                          frame=pace.frame)
+    return unfinished
