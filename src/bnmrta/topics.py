@@ -47,6 +47,13 @@ TASKS = "info/tasks"
 #: a member of a multi-robot task arrived at its point
 COOP = "coop/arrived"
 
+# --- run-time requests from an operator (bnmrta.mission.requests, bnmrta.agents.information) --
+#: an operator's request (add or cancel a task, change a priority, a robot out of or back in
+#: service), to every robot, retried to each until it acknowledges
+OPS_REQUEST = "ops/request"
+#: a robot's acknowledgement of a request: applied, duplicate, deferred or refused
+OPS_ACK = "ops/ack"
+
 # --- the mission protocol between robot processes and the world process (bnmrta.mission) ----
 #: a robot process reports who it sees, until the mission starts
 READY = "mission/ready"
@@ -67,6 +74,13 @@ HW_DONE = "hw/done"
 #: the world: a robot's state changed
 HW_STATE = "hw/state"
 
+# --- consoles of other processes (bnmrta.serve.live, bnmrta.serve.join) ----------------------
+#: a console asks the world for the mission so far and to be sent its view from now on
+VIEW_SYNC = "console/sync"
+#: the world's view, to each console that asked: the history once, then a frame every tenth
+#: of a second (new events, every robot's true pose), addressed to that console only
+VIEW = "console/view"
+
 # --- presence (bnmrta.runtime) ------------------------------------------------------------------
 #: delivered by a runtime, never published: a process appeared or disappeared
 #: (content ``{"node": str, "alive": bool}``)
@@ -74,7 +88,10 @@ LIVELINESS = "liveliness"
 
 #: the world process's node name
 WORLD_NODE = "world"
+#: the node an operator's requests come from (endpoints ``operator/<name>``)
+OPERATOR_NODE = "operator"
 
 NETWORK_TOPICS: tuple[str, ...] = (
     CFP, BID, AWARD, EXECUTE, ACK, NEED, RELAY, BEAT, ELECTION, ALIVE, ANNOUNCE, POSE, MAP,
-    TASKS, COOP, READY, START, END, EVENTS, REPORT, HW_CMD, HW_DONE, HW_STATE, LIVELINESS)
+    TASKS, COOP, OPS_REQUEST, OPS_ACK, READY, START, END, EVENTS, REPORT, HW_CMD, HW_DONE,
+    HW_STATE, VIEW_SYNC, VIEW, LIVELINESS)

@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import math
 import re
+import uuid
 from collections import Counter
-from collections.abc import Iterable, Sequence
+from collections.abc import Collection, Iterable, Sequence
 from enum import StrEnum
 from typing import Annotated, Any, Literal
 
@@ -27,6 +28,7 @@ from pydantic import (
     ConfigDict,
     Field,
     Strict,
+    TypeAdapter,
     field_validator,
     model_validator,
 )
@@ -543,6 +545,75 @@ class WorldSpec(Frozen):
             else self.estimator.enabled
 
 
+def new_request_id() -> str:
+    """A fresh request id (the default of a request that names none)."""
+    return f"r{uuid.uuid4().hex[:12]}"
+
+
+class RequestBase(Frozen):
+    """What every run-time request carries: a unique `id`, and `at`, the mission time at which
+    a mission file's `requests:` entry is sent (absent in a request sent at run time)."""
+
+    id: Annotated[str, Field(pattern=_ID)] = Field(default_factory=new_request_id)
+    at: Annotated[Number, Field(ge=0.0)] | None = None
+
+
+class AddTask(RequestBase):
+    """Add a task to the running mission; `release: start` (the default) means "released when
+    received"."""
+
+    op: Literal["add_task"] = "add_task"
+    task: Task
+
+
+class CancelTask(RequestBase):
+    """Cancel a task: it is never completed after this, and whoever holds it stops."""
+
+    op: Literal["cancel_task"] = "cancel_task"
+    task: Annotated[str, Field(pattern=_ID)]
+
+
+class SetPriority(RequestBase):
+    """Change a task's priority (Rule VI) from the next MRTA process on."""
+
+    op: Literal["set_priority"] = "set_priority"
+    task: Annotated[str, Field(pattern=_ID)]
+    priority: Priority
+
+
+class RobotOut(RequestBase):
+    """Take a robot out of service: it drops its task and is offered none until returned."""
+
+    op: Literal["robot_out"] = "robot_out"
+    robot: Annotated[str, Field(pattern=_ID)]
+
+
+class RobotIn(RequestBase):
+    """Return a robot to service."""
+
+    op: Literal["robot_in"] = "robot_in"
+    robot: Annotated[str, Field(pattern=_ID)]
+
+
+Request = Annotated[AddTask | CancelTask | SetPriority | RobotOut | RobotIn,
+                    Field(discriminator="op")]
+"""A run-time request, told apart by its `op`."""
+
+REQUEST_OPS: tuple[str, ...] = ("add_task", "cancel_task", "set_priority", "robot_out",
+                                "robot_in")
+
+_REQUEST: TypeAdapter[Request] = TypeAdapter(Request)
+
+
+def validate_request(doc: Any) -> Request:
+    """A request from its JSON form (pydantic's `ValidationError` when it is not one).
+
+    >>> validate_request({"op": "robot_in", "robot": "R4", "id": "in-4"})
+    RobotIn(id='in-4', at=None, op='robot_in', robot='R4')
+    """
+    return _REQUEST.validate_python(doc)
+
+
 SystemKind = Literal["centralized", "decentralized", "distributed"]
 
 
@@ -605,6 +676,8 @@ class Mission(Frozen):
     costs: dict[str, dict[str, Annotated[Number, Field(ge=0.0)]]] = Field(default_factory=dict)
     system: SystemSpec = SystemSpec()
     faults: tuple[Fault, ...] = ()
+    #: run-time requests sent at their `at` (simulation and the live world: tests, replays)
+    requests: tuple[Request, ...] = ()
     network: NetworkSpec = NetworkSpec()
     world: WorldSpec = WorldSpec()
     seed: Annotated[Whole, Field(ge=0, le=MAX_SEED)] = 0
@@ -614,6 +687,16 @@ class Mission(Frozen):
     @classmethod
     def _sys(cls, v: Any) -> Any:
         return _system(v)
+
+    @field_validator("requests", mode="before")
+    @classmethod
+    def _request_ids(cls, v: Any) -> Any:
+        """A scheduled request without an id gets `scheduled-N` (N its place in the list), so
+        a mission file names the same requests every time it is loaded."""
+        if isinstance(v, list | tuple):
+            return [{**r, "id": f"scheduled-{i + 1}"} if isinstance(r, dict) and "id" not in r
+                    else r for i, r in enumerate(v)]
+        return v
 
     @model_validator(mode="after")
     def _consistent(self) -> Mission:
@@ -626,8 +709,7 @@ class Mission(Frozen):
         rids = _unique_ids("robots", [r.id for r in self.robots])
         tids = _unique_ids("tasks", [t.id for t in self.tasks])
         known = set(self.skills) if self.skills is not None else None
-        have = {s for r in self.robots for s in r.skills}
-        catalogue = known if known is not None else have | set(BUILTIN_SKILLS)
+        catalogue = self.skill_catalogue()
         if known is not None:
             for i, r in enumerate(self.robots):
                 for s in r.skills:
@@ -665,7 +747,38 @@ class Mission(Frozen):
             for tid in row:
                 if tid not in tids:
                     raise FieldError(("costs", rid, tid), f"costs.{rid}: unknown task {tid!r}")
+        self._check_requests()
         return self
+
+    def _check_requests(self) -> None:
+        """Scheduled requests: each has a time, ids are unique, and each is valid against the
+        mission and the tasks added before it (in time, then list order). Where an added task
+        lies is `check_geometry`'s."""
+        _unique_ids("requests", [r.id for r in self.requests])
+        known = {t.id for t in self.tasks}
+        order = sorted(range(len(self.requests)), key=lambda i: (self.requests[i].at or 0.0, i))
+        for i in order:
+            req = self.requests[i]
+            if req.at is None:
+                raise FieldError(("requests", i, "at"),
+                                 "a scheduled request needs 'at' (mission seconds)")
+            problem = request_problem(req, self, known, geometry=False)
+            if problem is not None:
+                raise FieldError(("requests", i, *problem[0].split(".")), problem[1])
+            if isinstance(req, AddTask):
+                known.add(req.task.id)
+
+    def skill_catalogue(self) -> set[str]:
+        """The skills a task may name: the mission's `skills:` catalogue, else every skill a
+        robot has and the thesis's four."""
+        if self.skills is not None:
+            return set(self.skills)
+        return {s for r in self.robots for s in r.skills} | set(BUILTIN_SKILLS)
+
+    @property
+    def scheduled_tasks(self) -> tuple[Task, ...]:
+        """The tasks that the mission file's scheduled `add_task` requests add."""
+        return tuple(r.task for r in self.requests if isinstance(r, AddTask))
 
     def check_geometry(self) -> None:
         """Raise `FieldError` unless every robot, target and delivery point lies on the planner's
@@ -684,6 +797,13 @@ class Mission(Frozen):
             if t.deliver_to is not None:
                 points.append(t.deliver_to)
                 where.append(("tasks", i, "deliver_to"))
+        for i, req in enumerate(self.requests):
+            if isinstance(req, AddTask):
+                points.append(req.task.target)
+                where.append(("requests", i, "task", "target"))
+                if req.task.deliver_to is not None:
+                    points.append(req.task.deliver_to)
+                    where.append(("requests", i, "task", "deliver_to"))
         spec = self.planning_map()
         ci, cj, inside = spec.lattice_cells(points)
         if not inside.all():
@@ -707,10 +827,13 @@ class Mission(Frozen):
                                        obstacles=())
 
     def open_area_bounds(self) -> tuple[Point, Point]:
-        """The area planned over when the mission has no map: robots and targets with a margin
-        of `OPEN_AREA_PAD` inches, on whole inches (as `bnmrta.rates.mission_grid` builds it)."""
-        xs = [r.position[0] for r in self.robots] + [t.target[0] for t in self.tasks]
-        ys = [r.position[1] for r in self.robots] + [t.target[1] for t in self.tasks]
+        """The area planned over when the mission has no map: robots, targets and delivery
+        points (those of the scheduled task additions included) with a margin of
+        `OPEN_AREA_PAD` inches, on whole inches (`bnmrta.world.grid.mission_grid` plans on it)."""
+        tasks = (*self.tasks, *self.scheduled_tasks)
+        points = [r.position for r in self.robots] + [t.target for t in tasks] + [
+            t.deliver_to for t in tasks if t.deliver_to is not None]
+        xs, ys = [p[0] for p in points], [p[1] for p in points]
         return ((math.floor(min(xs) - OPEN_AREA_PAD), math.floor(min(ys) - OPEN_AREA_PAD)),
                 (math.ceil(max(xs) + OPEN_AREA_PAD), math.ceil(max(ys) + OPEN_AREA_PAD)))
 
@@ -796,3 +919,77 @@ def _unique_ids(field: str, ids: Iterable[str]) -> dict[str, int]:
             raise FieldError((field, i, "id"), f"duplicate {kind} id {ident!r}")
         index[ident] = i
     return index
+
+
+def _unknown_skill(task: Task, catalogue: Collection[str]) -> str | None:
+    """Why a task names a skill outside the catalogue, or None."""
+    for s in task.skills:
+        if s not in catalogue:
+            return f"unknown skill {s!r}"
+    if task.robots.all_with is not None and task.robots.all_with not in catalogue:
+        return f"unknown skill {task.robots.all_with!r} in robots"
+    return None
+
+
+def request_problem(request: Request, mission: Mission, known_tasks: Collection[str] | None,
+                    *, geometry: bool = True) -> tuple[str, str] | None:
+    """What is wrong with a request against a mission and the task ids known so far (the
+    mission's and those added since): (field, message), or None when it is valid. With
+    `geometry`, an added task's points must lie on the planner's grid and outside the known
+    obstacles (`Mission.check_geometry` does it for a mission file's).
+
+    `known_tasks` None means that the tasks added at run time are not known here: a task id
+    outside the mission is then left for the robots to judge (they know what was added).
+
+    >>> m = Mission.model_validate({"robots": [{"id": "R1", "skills": ["driving"],
+    ...     "battery": 3.3, "position": [0, 0]}], "tasks": [{"id": "T1", "skills": ["driving"],
+    ...     "target": [3, 4]}]})
+    >>> request_problem(RobotOut(robot="R2"), m, None)
+    ('robot', "no robot 'R2' in mission 'mission'")
+    """
+    tasks = {t.id for t in mission.tasks} | set(known_tasks or ())
+    if isinstance(request, AddTask):
+        return _add_task_problem(request.task, mission, tasks, geometry)
+    if isinstance(request, CancelTask | SetPriority):
+        if request.task not in tasks and known_tasks is not None:
+            return "task", f"no task {request.task!r} in mission {mission.name!r} or added to it"
+        return None
+    if request.robot not in {r.id for r in mission.robots}:
+        return "robot", f"no robot {request.robot!r} in mission {mission.name!r}"
+    return None
+
+
+def _add_task_problem(task: Task, mission: Mission, tasks: Collection[str],
+                      geometry: bool) -> tuple[str, str] | None:
+    if task.id in tasks:
+        return "task.id", f"task {task.id!r} exists already"
+    problem = _unknown_skill(task, mission.skill_catalogue())
+    if problem is not None:
+        return "task.skills" if "in robots" not in problem else "task.robots", problem
+    detection = {c.partition(":")[2] for t in mission.tasks for c in t.release
+                 if c.startswith("found:")}
+    for c in task.release:
+        kind, _, dep = c.partition(":")
+        if dep and dep not in tasks:
+            return "task.release", f"names unknown task {dep!r}"
+        if kind == "found" and dep not in detection:
+            return "task.release", (f"found:{dep} needs a task the mission searches with "
+                                    f"(one another task's found: names)")
+    return _placement_problem(task, mission) if geometry else None
+
+
+def _placement_problem(task: Task, mission: Mission) -> tuple[str, str] | None:
+    """An added task's target or delivery point off the planner's grid or in a known
+    obstacle (the grid of the start: what the robots plan on)."""
+    named = [("target", task.target)] + (
+        [("deliver_to", task.deliver_to)] if task.deliver_to is not None else [])
+    spec = mission.planning_map()
+    ci, cj, inside = spec.lattice_cells([p for _, p in named])
+    blocked = spec.start_blocked()
+    for k, (name, p) in enumerate(named):
+        if not inside[k]:
+            return f"task.{name}", (f"{list(p)} is outside the map bounds "
+                                    f"{[list(b) for b in spec.bounds]}")
+        if blocked is not None and blocked[ci[k], cj[k]]:
+            return f"task.{name}", f"{list(p)} lies inside a known obstacle"
+    return None

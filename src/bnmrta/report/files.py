@@ -6,6 +6,8 @@ Everything is drawn from a `MissionResult`, with matplotlib's Agg backend (no di
 - ``processes.json``: each MRTA process with its rate table and allocation;
 - ``paths.png``: the robots' true paths over the map with its obstacles (Figs. 8.4, 9.6);
 - ``gantt.png``: which robot worked on which task when;
+- ``run.mcap``: the run as a recording with Foxglove's schemas (`bnmrta.report.mcap`);
+- ``replay.gif``: the paths in motion (`bnmrta.report.animation`);
 - ``summary.md``: the verdict, the MRTA processes with their rate tables, links to the rest.
 """
 
@@ -33,8 +35,14 @@ def write_report(result: MissionResult, out: Path) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
     files = {"timeline_json": out / "timeline.json", "timeline_csv": out / "timeline.csv",
              "processes": out / "processes.json", "paths": out / "paths.png",
-             "gantt": out / "gantt.png", "summary": out / "summary.md"}
+             "gantt": out / "gantt.png", "mcap": out / "run.mcap",
+             "replay": out / "replay.gif", "summary": out / "summary.md"}
     write_timeline(result, files["timeline_json"], files["timeline_csv"])
+    from bnmrta.report.animation import write_animation  # only where reports are written
+    from bnmrta.report.mcap import write_mcap
+
+    write_mcap(result, files["mcap"])
+    write_animation(result, files["replay"])
     files["processes"].write_text(json.dumps([p.to_json_dict() for p in result.processes],
                                              indent=1) + "\n")
     plot_paths(result, files["paths"])
@@ -110,12 +118,12 @@ def plot_paths(result: MissionResult, path: Path) -> None:
         ax.plot(*pts[0], "o", color=c, ms=7)
         ax.plot(*pts[-1], "s", color=c, ms=6)
     at: dict[tuple[float, float], list[str]] = {}
-    for t in m.tasks:
+    for t in result.tasks:
         at.setdefault((float(t.target[0]), float(t.target[1])), []).append(t.id)
     for point, ids in at.items():
         ax.plot(*point, "*", color="black", ms=12)
         ax.annotate("/".join(ids), point, textcoords="offset points", xytext=(6, 4))
-    for t in m.tasks:
+    for t in result.tasks:
         if t.deliver_to is not None and t.id in result.released:
             ax.annotate("", t.deliver_to, t.target,
                         arrowprops={"arrowstyle": "->", "color": "0.4", "ls": "--"})
@@ -133,7 +141,7 @@ def plot_paths(result: MissionResult, path: Path) -> None:
 def plot_gantt(result: MissionResult, path: Path) -> None:
     m = result.mission
     ivs = robot_intervals(result)
-    tids = [t.id for t in m.tasks]
+    tids = [t.id for t in result.tasks]
     fig, ax = plt.subplots(figsize=(9, 0.5 * len(m.robots) + 1.5))
     for row, r in enumerate(m.robots):
         for tid, t0, t1, how in ivs.get(r.id, []):
@@ -185,14 +193,18 @@ def summary_markdown(result: MissionResult, files: dict[str, Path]) -> str:
            "|---|---:|---:|---|---|"]
     done_by = {e["task"]: e.get("team", [e.get("robot")]) for e in result.events
                if e["kind"] == "task_completed"}
-    for t in m.tasks:
+    for t in result.tasks:
         rel = result.released.get(t.id)
         comp = result.completed.get(t.id)
-        out.append(f"| {t.id} | {'' if rel is None else f'{rel:.2f}'} | "
-                   f"{'' if not comp else f'{comp[0]:.2f}'} | "
+        cancelled = result.cancelled.get(t.id)
+        ended = f"{comp[0]:.2f}" if comp else (
+            "" if cancelled is None else f"cancelled at {cancelled:.2f}")
+        out.append(f"| {t.id}{' (added at run time)' if t.id in result.added else ''} | "
+                   f"{'' if rel is None else f'{rel:.2f}'} | {ended} | "
                    f"{', '.join(done_by.get(t.id, []))} | "
                    f"{'' if result.found.get(t.id) is None else result.found[t.id]} |")
     out += ["", "## Paths and schedule", "", f"![paths]({files['paths'].name})", "",
+            f"![replay]({files['replay'].name})", "",
             f"![gantt]({files['gantt'].name})", "", "## MRTA processes", ""]
     for i, p in enumerate(result.processes):
         alloc = ", ".join(f"{t}: {'+'.join(rs)}" for t, rs in p.assignments.items()) or "none"
@@ -211,6 +223,8 @@ def summary_markdown(result: MissionResult, files: dict[str, Path]) -> str:
     out += ["## Files", "", f"- [timeline.json]({files['timeline_json'].name}), "
             f"[timeline.csv]({files['timeline_csv'].name}): every event",
             f"- [processes.json]({files['processes'].name}): rate tables and allocations",
+            f"- [{files['mcap'].name}]({files['mcap'].name}): the run as an MCAP recording "
+            "(Foxglove's schemas: poses, map, tasks, events); `bnmrta serve` replays it",
             "- `kb/`: each robot's knowledge base (SQLite); `records.sqlite`: the mission's "
             "attempts as training records for `bnmrta train`", ""]
     return "\n".join(out)

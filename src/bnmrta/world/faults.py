@@ -107,7 +107,8 @@ def _arrivals(exponential: Callable[[float], float], rate: float,
 def _random_obstacles(mission: Mission, streams: Streams, horizon: float) -> list[Fault]:
     """Unknown obstacles at random free places: inside the map, clear of every obstacle of the
     mission and of earlier random ones, and at least one grid cell away from every robot's
-    start, task point and delivery point (what is free does not depend on the agents)."""
+    start, task point and delivery point, those of scheduled additions too (what is free does
+    not depend on the agents)."""
     rates = mission.world.fault_rates
     g = streams.get("fault", "obstacle")
     grid = mission_grid(mission)
@@ -116,9 +117,10 @@ def _random_obstacles(mission: Mission, streams: Streams, horizon: float) -> lis
     margin = grid.spec.resolution
     taken: list[Box] = list(mission.map.obstacles) if mission.map is not None else []
     taken += [f.obstacle for f in mission.faults if f.obstacle is not None]
+    tasks = mission.tasks + mission.scheduled_tasks
     keep: list[Point] = [r.position for r in mission.robots]
-    keep += [t.target for t in mission.tasks]
-    keep += [t.deliver_to for t in mission.tasks if t.deliver_to is not None]
+    keep += [t.target for t in tasks]
+    keep += [t.deliver_to for t in tasks if t.deliver_to is not None]
     out: list[Fault] = []
     for t in _arrivals(g.exponential, rates.obstacle, horizon):
         for _ in range(PLACEMENT_TRIES):
