@@ -4,9 +4,11 @@ The planning agent files one record per attempt (`KnowledgeBase.store_attempt`):
 of the task network when the robot started, and later the outcome. Besides the nodes a training
 record needs (A, B, C, D, E, and J per skill: the robot *has* the skill, whatever its condition,
 so a skill that failed is a skill in Bad condition, never one the robot lacks), it keeps what
-the robot believed: the P(K=Good|J) of each skill its bid used (its condition estimates), the
-rate it was awarded the task with (the bid, P(C=Yes, H=Yes | evidence), from the award's
-process) and P(H=Yes | C=Yes, evidence), the prediction the outcome of a held task can confirm.
+the robot believed: the P(K=Good|J) of each skill (its condition estimates, as its KB holds
+them when it sets off: those its bid used, unless an estimate was filed in the second between),
+the rate it was awarded the task with (its bid, P(C=Yes, H=Yes | evidence), from the award's
+process) and P(H=Yes | C=Yes, evidence) on the record's own evidence, the prediction the outcome
+of a held task can confirm.
 """
 
 from __future__ import annotations
