@@ -15,6 +15,7 @@ import pytest
 from bnmrta.core.domain import COORDINATE_LIMIT, Mission
 from bnmrta.errors import InputError, UnstaffableTaskWarning
 from bnmrta.io.mission_file import load_mission
+from bnmrta.world.grid import mission_grid
 
 BASE = """\
 name: hardening
@@ -131,9 +132,11 @@ def test_without_a_map_the_open_area_is_bounded_and_covers_deliveries(tmp_path: 
     assert e.field == "map"
     assert "lattice points in the planning grid of the open area around robots and targets " \
            "(no map given)" in e.message
-    e = error_of(tmp_path, NO_MAP.replace("deliver_to: [0, 0]", "deliver_to: [0, 99]"))
-    assert e.field == "tasks[T2].deliver_to"
-    assert e.message == "[0.0, 99.0] is outside the map bounds [[-25, -15], [25, 25]]"
+    # a delivery point widens the open area the planner covers, as targets do
+    far = load_mission(write(tmp_path, NO_MAP.replace("deliver_to: [0, 0]",
+                                                      "deliver_to: [0, 99]")))
+    assert far.planning_map().bounds == ((-25, -15), (25, 104))
+    assert mission_grid(far).spec.bounds == far.planning_map().bounds
 
 
 def test_json_is_as_strict_as_yaml(tmp_path: Path) -> None:
