@@ -220,6 +220,10 @@ def test_launch_command_leaves_no_process_behind(tmp_path: Path) -> None:
     assert "router" in (tmp_path / "rep" / "logs" / "router.log").read_text()
     logs = tmp_path / "rep" / "logs"
     assert all("zenoh mode client" in (logs / f"{r.id}.log").read_text() for r in m.robots)
+    router_log = (logs / "router.log").read_text()
+    endpoint = re.search(r"listening on (tcp/[0-9.]+:[0-9]+)", router_log)
+    assert endpoint is not None, router_log
     ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True, timeout=10)
     assert str(tmp_path) not in ps.stdout
-    assert "bnmrta router" not in ps.stdout
+    # this team's router (its own endpoint: other teams on the machine are not ours to judge)
+    assert f"router --listen {endpoint.group(1)}" not in ps.stdout
