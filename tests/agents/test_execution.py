@@ -64,7 +64,10 @@ def test_robots_learn_their_sensors_condition_and_bid_with_it(tmp_path: Path,
         uses = state["seen"]["uses"]["sensor"]
         assert uses > 150
         want_good = truth[rid]["sensor"] == "good"
-        assert conditions["sensor"] > 0.99 if want_good else conditions["sensor"] < 0.01
+        p = state["estimate"]["p_good"]["sensor"]
+        assert p > 0.999 if want_good else p < 0.001
+        # what the bids use: the KB's value, within the reporting step of the estimate
+        assert conditions["sensor"] == pytest.approx(p, abs=ring().world.estimator.report_step)
         # the bids of its later attempts carried its driving estimate, not the table's 0.8
         later = [a for a in r.attempts if a["robot"] == rid][-1]
         assert later["evidence"]["conditions"]["driving"] > 0.8

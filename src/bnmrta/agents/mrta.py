@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from bnmrta.agents.framework import AgencyKind, Agent
-from bnmrta.agents.information import fuse_statuses, send_via_exchange
+from bnmrta.agents.information import fuse_statuses, send_via_exchange, task_list
 from bnmrta.allocation import Allocation, AllocationProblem
 from bnmrta.allocation.result import make_allocation
 from bnmrta.core.domain import ALLOCATORS, Mission, Robot, Task
@@ -339,8 +339,7 @@ class AuctioneerAgent(Agent):
         offered = [r.task.id for r in self.kb.task_records("released")]
         if not offered:
             return
-        statuses = {r.task.id: [r.status, r.found]
-                    for r in self.kb.task_records(("released", "completed"))}
+        statuses = task_list(self.kb)
         everyone = self.kb.robot_ids()
         self.proc = {"pid": pid, "round": rnd, "reasons": reasons, "offered": offered,
                      "bids": {}, "replied": set(), "acks": set(), "exec_acks": set(),
@@ -389,7 +388,8 @@ class AuctioneerAgent(Agent):
         kept = self._kept_by_missing(missing, released, now)
         offered = [t for t in released if t not in kept]
         busy = {r for rs in kept.values() for r in rs}
-        bidders = [r for r in order if r in p["bids"] and r not in busy]
+        out = self.kb.out_of_service()          # an operator's request: offered nothing
+        bidders = [r for r in order if r in p["bids"] and r not in busy and r not in out]
         rates = self._bid_table(p, bidders, offered)
         assignments, info = self._allocate_bids(p, bidders, offered, rates)
         assignments.update(kept)
@@ -437,7 +437,7 @@ class AuctioneerAgent(Agent):
         for rid in missing:
             rec = self.kb.robot_record(rid)
             if rec.task and rec.task in offered and not self._silent(rid, now) \
-                    and not rec.failed:
+                    and not rec.failed and not rec.out_of_service:
                 holders = [h for h in self.kb.task_record(rec.task).holders or (rid,)]
                 kept[rec.task] = holders
         return kept
@@ -457,7 +457,7 @@ class AuctioneerAgent(Agent):
                        ) -> tuple[dict[str, list[str]], dict[str, Any]]:
         """Rules I-VI on the bid table, from the robot states the bids carried."""
         robots = [Robot.model_validate(p["bids"][r]["robot_state"]) for r in bidders]
-        tasks = [self.settings.task(t) for t in offered]
+        tasks = [self.kb.task(t) for t in offered]
         if tasks and robots:
             carried = {r: str(p["bids"][r]["carrying"]) for r in bidders
                        if p["bids"][r].get("carrying")}

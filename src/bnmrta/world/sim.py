@@ -24,13 +24,13 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from bnmrta.core.domain import Box, Mission, Point, Robot
+from bnmrta.core.domain import Box, Mission, Point, Robot, Task
 from bnmrta.core.tables import TableSet
 from bnmrta.errors import InputError
 from bnmrta.io.tables_file import load_tables
@@ -205,7 +205,8 @@ class World:
             self.obstacles.append(Obstacle(
                 index=len(self.obstacles), box=box, source="map", active=box.appears_at == 0.0,
                 known=box.known and box.appears_at == 0.0))
-        self.targets: dict[str, Target] = _place_targets(mission)
+        self.targets: dict[str, Target] = _place_targets((*mission.tasks,
+                                                          *mission.scheduled_tasks))
         self._sensed: set[tuple[str, int]] = set()
         self._maps: dict[str, Grid] = {}
         self._travelled: set[str] = set()
@@ -241,6 +242,16 @@ class World:
 
     def alive(self, robot_id: str) -> bool:
         return self.robots[robot_id].alive
+
+    def pose_now(self, robot_id: str) -> Point:
+        """Where the robot is at this instant, part-way through its motion tick (what a
+        viewer draws; the state itself moves tick by tick)."""
+        r = self.robots[robot_id]
+        m = r.motion
+        if m is None or m.timer is None or m.step_len <= 0.0:
+            return r.position
+        budget = min(max(0.0, self.clock.now() - m.step_t0) * r.spec.speed, m.step_len)
+        return _advance(r.position, m.step[1:], budget)[0][-1]
 
     def condition_of(self, robot_id: str, skill: str) -> float | None:
         """The true P(K=Good) of a skill, or None while it is nominal (the table's prior holds).
@@ -307,6 +318,14 @@ class World:
                     best is None or d < math.dist(best.position, p)):
                 best = t
         return best
+
+    def add_targets(self, tasks: Iterable[Task]) -> None:
+        """Targets at the points of tasks added at run time (as their `target_present` says),
+        where there is none yet."""
+        for tid, target in _place_targets(tasks).items():
+            if tid not in self.targets and not any(
+                    t.position == target.position for t in self.targets.values()):
+                self.targets[tid] = target
 
     def fault_log(self) -> list[WorldEvent]:
         return [e for e in self.events
@@ -491,9 +510,9 @@ class World:
         once there (F = Yes, H = No) fails the robot on arrival at its task's point."""
         draw = self.truth.pending.get(robot_id) if self.truth is not None else None
         r = self.robots[robot_id]
-        if (draw is not None and draw.cause in ("skill", "task") and m.carrying is None
-                and math.dist(r.position, self.mission.task(draw.task).target)
-                <= self.reach + 1e-9):
+        if (self.truth is not None and draw is not None and draw.cause in ("skill", "task")
+                and m.carrying is None
+                and math.dist(r.position, self.truth.targets[draw.task]) <= self.reach + 1e-9):
             self.fail_robot(robot_id, reason=f"truth:{draw.cause}")
             return
         self._finish(robot_id, m, True)
@@ -852,7 +871,7 @@ def _truth_tables(mission: Mission) -> TableSet:
     return tables
 
 
-def _place_targets(mission: Mission) -> dict[str, Target]:
+def _place_targets(tasks: Iterable[Task]) -> dict[str, Target]:
     """One target at each distinct task point, unless a task there says `target_present: false`.
 
     A delivery task (Tasks 2/4/6) shares its point with the detection task before it, so the
@@ -860,7 +879,7 @@ def _place_targets(mission: Mission) -> dict[str, Target]:
     """
     groups: dict[Point, list[bool]] = {}
     names: dict[Point, str] = {}
-    for t in mission.tasks:
+    for t in tasks:
         p = (float(t.target[0]), float(t.target[1]))
         groups.setdefault(p, []).append(t.target_present)
         names.setdefault(p, t.id)

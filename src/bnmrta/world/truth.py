@@ -110,7 +110,9 @@ class TruthModel:
         check_truth_tables(tables)
         self.tables = tables
         self.streams = streams
-        self.skills = {t.id: t.skills for t in mission.tasks}
+        tasks = mission.tasks + mission.scheduled_tasks
+        self.skills = {t.id: t.skills for t in tasks}
+        self.targets = {t.id: t.target for t in tasks}
         self.good: dict[tuple[str, str], bool] = {}
         for r in mission.robots:
             for s in r.skills:
