@@ -89,8 +89,14 @@ def test_the_report_has_its_figures(finished: tuple[Path, Path]) -> None:
     text = (out / "report.md").read_text()
     assert "# Campaign small" in text and "![success rate per policy](success.png)" in text
     assert "## Paired differences against exact/networks/expert" in text
-    for png in ("success.png", "paired.png"):
+    for png in ("success.png", "paired.png", "reliability.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # calibrated per table set: the networks policy's attempts, P(H=Yes | C=Yes, evidence)
+    a = pd.read_parquet(out / "attempts.parquet")
+    nets = a[a["policy"] == "exact/networks/expert"]
+    assert nets["p_success"].between(0, 1).all()
+    assert (nets["p_success"] >= nets["predicted"] - 1e-12).all()     # the joint is smaller
+    assert f"| expert | all | {len(nets)} |" in text
 
 
 def test_a_rerun_of_a_finished_campaign_runs_nothing(finished: tuple[Path, Path]) -> None:
