@@ -1,6 +1,6 @@
 # The study's second half: fresh missions (seeds 1000-1029), the expert tables against the
 # tables learned from the first half's attempts (campaigns/thesis-learned.yaml, written by
-#   bnmrta train results/thesis/attempts.parquet --out campaigns/thesis-learned.yaml).
+#   bnmrta train results/thesis/attempts.parquet --augment facts --out campaigns/thesis-learned.yaml).
 #   bnmrta evaluate campaigns/thesis-after.yaml --out results/thesis-after
 name: thesis-after
 seed: 1000

@@ -3,7 +3,7 @@
 # GA runs inside missions too, `allocation: ga`, but at 200 generations per MRTA process it
 # costs ~5 s of CPU a mission; it is left out here to keep the study within ~15 minutes.)
 #   bnmrta evaluate campaigns/thesis.yaml --out results/thesis
-#   bnmrta train results/thesis/attempts.parquet --out campaigns/thesis-learned.yaml
+#   bnmrta train results/thesis/attempts.parquet --augment facts --out campaigns/thesis-learned.yaml
 #   bnmrta evaluate campaigns/thesis-after.yaml --out results/thesis-after
 name: thesis
 seed: 0

@@ -324,3 +324,21 @@ def test_a_run_past_the_process_budget_is_a_failed_mission_saying_so() -> None:
     assert row["success"] is False and row["error"] is None
     assert row["verdict"] == "stopped after 1 MRTA processes (a re-allocation livelock)"
     assert capped.attempts == []
+
+
+def test_two_evaluations_of_one_folder_do_not_mix(small_campaign: Path, tmp_path: Path) -> None:
+    """The folder is locked while a campaign runs: a second one is refused, one line."""
+    from bnmrta.evaluation.results import ResultStore
+
+    out = tmp_path / "out"
+    c = load_campaign(small_campaign)
+    first = ResultStore(out, c.fingerprint(), {})
+    first.lock()
+    try:
+        res = CliRunner().invoke(app, ["evaluate", str(small_campaign), "--out", str(out),
+                                       "--workers", "1"])
+        assert res.exit_code == 2
+        assert _one_line(res.output) == (f"error: {out}: --out: another bnmrta evaluate is "
+                                         "running on this folder")
+    finally:
+        first.unlock()

@@ -16,8 +16,10 @@ parts; rows read twice (killed in between) are dropped by their key.
 
 from __future__ import annotations
 
+import fcntl
 import io
 import json
+import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -81,6 +83,7 @@ class ResultStore:
         self.campaign = campaign
         self._missions: list[dict[str, Any]] = []
         self._attempts: list[dict[str, Any]] = []
+        self._lock: int | None = None
 
     # ------------------------------------------------------------------ opening
     def check(self) -> None:
@@ -97,12 +100,32 @@ class ResultStore:
                 raise InputError(str(self.out), "--out", "holds the results of another "
                                  "campaign (or another version of this one); give a new "
                                  "folder")
-        elif self.out.exists() and any(self.out.iterdir()):
+        elif self.out.exists() and any(p.name != ".lock" for p in self.out.iterdir()):
             raise InputError(str(self.out), "--out", "is not empty and holds no campaign")
+
+    def lock(self) -> None:
+        """Hold the folder's lock until this process ends (or `unlock`): a second `bnmrta
+        evaluate` on the same folder is refused instead of mixing its rows in."""
+        self.out.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.out / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            raise InputError(str(self.out), "--out", "another bnmrta evaluate is running on "
+                                                     "this folder") from None
+        self._lock = fd
+
+    def unlock(self) -> None:
+        fd = self._lock
+        if fd is not None:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+            os.close(fd)
+            self._lock = None
 
     def open(self) -> None:
         """Create the folder and its campaign.json; drop attempts parts left without their
-        missions part."""
+        missions part (the folder must be locked)."""
         self.parts.mkdir(parents=True, exist_ok=True)
         meta = self.out / "campaign.json"
         if not meta.exists():

@@ -65,12 +65,16 @@ def evaluate(campaign: Campaign, out: Path, *, scheduler: str | None = None,
                for f in ("allocation", "rates")]
     with dask_client(scheduler, workers) as client:
         n_workers = check_workers(client, plugins, campaign.source)
-        store.open()
-        todo = pending_units(campaign, store.done())
-        total = len(campaign.units()) * len(campaign.policies)
-        runs = sum(len(ps) for _, ps in todo)
-        errors = _run(client, campaign, store, todo, total, con)
-    missions, attempts = store.compact()
+        store.lock()
+        try:
+            store.open()
+            todo = pending_units(campaign, store.done())
+            total = len(campaign.units()) * len(campaign.policies)
+            runs = sum(len(ps) for _, ps in todo)
+            errors = _run(client, campaign, store, todo, total, con)
+            missions, attempts = store.compact()
+        finally:
+            store.unlock()
     if report is not None:
         report(out)
     return Outcome(runs=runs, skipped=total - runs, errors=errors, workers=n_workers,

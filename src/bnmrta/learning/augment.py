@@ -69,7 +69,13 @@ class Augmentation:
 #: 1359, 1518 for Tasks 1-7).
 THESIS = Augmentation(fact1_repeats={3: 2, 2: 5})
 
-PRESETS: Mapping[str, Augmentation] = {"thesis": THESIS}
+#: Fact 1 alone, once per cost bin at one voltage per battery bin: for records that only ever show
+#: capable robots (a campaign's attempts: robots are awarded tasks they have the skills for), the
+#: one thing they cannot teach is that a robot lacking a skill fails; the assumptions and Fact 2
+#: are left out, and at ~300 rows a task the facts do not outweigh the records.
+FACTS = Augmentation(assumptions=False, fact2=False, voltages=(2.5, 3.5, 4.5))
+
+PRESETS: Mapping[str, Augmentation] = {"thesis": THESIS, "facts": FACTS}
 
 
 def lower_cost(bin_index: int, width: float = COST_BIN_WIDTH) -> float:
