@@ -11,6 +11,7 @@
   second of each, and the ratio.
 * throughput: N missions of the quick campaign's families (exact/networks/expert) on 2 workers;
   seconds, missions per second, and the time 10,000 would take at that rate.
+* profile (only with --only profile): where a mission's CPU time goes, per part.
 
 Every figure is measured in the same run as its baseline; the machine's load average is printed
 with them (the build machine is shared).
@@ -40,6 +41,8 @@ ROOT = Path(__file__).resolve().parent.parent
 SAR = Cell("search_rescue", "search_rescue", ())
 WAREHOUSE = Cell("warehouse", "warehouse", ())
 POLICY = PolicySpec()
+#: the shipped campaigns' budget of MRTA processes per run (a livelock is stopped there)
+BUDGET = 60
 
 
 def _median_ms(fn: object, repeat: int) -> tuple[float, float]:
@@ -74,6 +77,63 @@ def bench_mission(repeat: int) -> None:
               f"{base[0] / worker[0]:.2f} |")
 
 
+def bench_profile(repeat: int) -> None:
+    """CPU time per part of a mission: wrappers around the agents' and the world's busiest
+    methods (the outermost wrapped call counts; the rest is runtime machinery)."""
+    import collections
+    import functools
+
+    import bnmrta.agents.decision as dec
+    import bnmrta.agents.execution as ex
+    import bnmrta.agents.framework as fw
+    import bnmrta.agents.mrta as mrta
+    import bnmrta.world.sim as ws
+
+    acc: collections.Counter[str] = collections.Counter()
+    depth = [0]
+
+    def wrap(obj: object, name: str, label: str) -> None:
+        f = getattr(obj, name)
+
+        @functools.wraps(f)
+        def g(*a: object, **k: object) -> object:
+            if depth[0]:
+                return f(*a, **k)
+            depth[0] += 1
+            t0 = time.process_time()
+            try:
+                return f(*a, **k)
+            finally:
+                acc[label] += time.process_time() - t0
+                depth[0] -= 1
+        setattr(obj, name, g)
+
+    for obj, name, label in (
+            (mrta, "allocate", "allocator"), (dec.SuccessRateAgent, "_compute", "bids"),
+            (dec.ReallocationAgent, "_recheck", "re-allocation checks"),
+            (dec.ReallocationAgent, "_map", "re-allocation on map change"),
+            (ws.World, "_apply_step", "world motion ticks"), (ex.SensorAgent, "_scan",
+                                                              "range scans and map updates"),
+            (ex.ConditionAgent, "check", "condition checks and estimates"),
+            (fw.Agent, "_heartbeat", "heartbeats"), (fw.BackupAgent, "_check", "backup checks")):
+        wrap(obj, name, label)
+    warnings.simplefilter("ignore")
+    for label, m in (("Chapter 9", load_mission(ROOT / "missions" /
+                                                "ch9_search_and_rescue.yaml")),
+                     ("search_rescue seed 4", generate("search_rescue", 4))):
+        tables = mission_tables(m) if label == "Chapter 9" else expert_tables()
+        run_policy(m, tables)
+        acc.clear()
+        t0 = time.process_time()
+        for _ in range(repeat):
+            r = run_policy(m, tables)
+        total = (time.process_time() - t0) / repeat
+        parts = ", ".join(f"{k} {1000 * v / repeat:.0f} ms" for k, v in acc.most_common())
+        rest = 1000 * (total - sum(acc.values()) / repeat)
+        print(f"- {label} ({r.events_run} events): {1000 * total:.0f} ms of CPU: {parts}, "
+              f"the rest (runtime, messages, other agents) {rest:.0f} ms")
+
+
 def _units(n: int, start: int = 0) -> list[Unit]:
     cells = (SAR, WAREHOUSE)
     return [Unit(cells[i % 2], start + i // 2) for i in range(n)]
@@ -88,10 +148,11 @@ def _on_cluster(workers: int, units: list[Unit]) -> float:
         # warm every worker (imports, caches) before timing
         client.gather(client.map(run_unit, _units(workers, 10_000), pure=False,
                                  policies=[POLICY], tables=shared, table_refs=["expert"],
-                                 campaign="warm", world={}))
+                                 campaign="warm", world={}, max_processes=BUDGET))
         t0 = time.perf_counter()
         futs = client.map(run_unit, units, pure=False, policies=[POLICY], tables=shared,
-                          table_refs=["expert"], campaign="bench", world={})
+                          table_refs=["expert"], campaign="bench", world={},
+                          max_processes=BUDGET)
         client.gather(futs)
         return time.perf_counter() - t0
 
@@ -113,9 +174,9 @@ def bench_throughput(n: int) -> None:
 
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", choices=("mission", "scaling", "throughput"))
+    ap.add_argument("--only", choices=("mission", "scaling", "throughput", "profile"))
     ap.add_argument("--repeat", type=int, default=7)
-    ap.add_argument("--scaling", type=int, default=40, help="missions for the scaling test")
+    ap.add_argument("--scaling", type=int, default=80, help="missions for the scaling test")
     ap.add_argument("--throughput", type=int, default=200, help="missions for throughput")
     args = ap.parse_args(argv)
     if args.only in (None, "mission"):
@@ -126,6 +187,8 @@ def main(argv: list[str]) -> int:
     if args.only in (None, "throughput"):
         print()
         bench_throughput(args.throughput)
+    if args.only == "profile":
+        bench_profile(args.repeat)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"\nMachine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"load average {load:.1f} at the end, Python {platform.python_version()}")

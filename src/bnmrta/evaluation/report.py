@@ -172,6 +172,10 @@ def _reliability_png(rows: list[dict[str, Any]]) -> bytes:
             if pts:
                 ax.plot([p for p, _, _ in pts], [o for _, o, _ in pts], marker="o",
                         color=colour, label=label)
+                if what == "calibration":      # how many attempts each bin holds
+                    for p, o, n in pts:
+                        ax.annotate(str(n), (p, o), textcoords="offset points",
+                                    xytext=(4, -10), fontsize=6, color=colour)
         ax.set_xlim(0, 1)
         ax.set_ylim(0, 1)
         ax.set_xlabel("predicted")
