@@ -136,3 +136,28 @@ def test_cli_bad_cpts_exit_2(tmp_path: Path) -> None:
                         "nonesuch"], capture_output=True, text=True, check=False)
     assert r.returncode == 2
     assert r.stderr.startswith("error: nonesuch: cpts: no table set of that name")
+
+
+
+CYCLIC = """\
+robots:
+  - {id: R1, skills: [driving], battery: 3.3, position: [0, 0]}
+tasks:
+  - {id: T1, skills: [driving], target: [6, 8]}
+  - {id: T2, skills: [driving], target: [3, 8], release: [t=2, "completed:T3"]}
+  - {id: T3, skills: [driving], target: [3, 2], release: "found:T2"}
+  - {id: T4, skills: [driving], target: [1, 2], release: "released:T3"}
+"""
+
+
+def test_a_release_cycle_is_one_line_and_exit_2_before_any_run(tmp_path: Path) -> None:
+    # T2 waits on T3 and T3 on T2: before the check `bnmrta run` said "all tasks completed"
+    p = write(tmp_path, CYCLIC)
+    with pytest.raises(InputError) as e:
+        load_mission(p)
+    assert str(e.value) == f"{p}: tasks[T2].release: T2 -> T3 -> T2 can never be released"
+    r = subprocess.run([sys.executable, "-m", "bnmrta.cli", "run", str(p), "--report",
+                        str(tmp_path / "rep")], capture_output=True, text=True, check=False)
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.strip().splitlines() == [f"error: {e.value}"]
+    assert list(tmp_path.iterdir()) == [p]

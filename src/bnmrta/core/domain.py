@@ -517,6 +517,7 @@ class Mission(Frozen):
                 if dep not in tids:
                     raise FieldError(("tasks", i, "release"),
                                      f"task {t.id}: release names unknown task {dep!r}")
+        _check_release_cycles(self.tasks, tids)
         if self.system.controller is not None and self.system.controller not in rids:
             raise FieldError(("system", "controller"),
                              f"system: unknown robot {self.system.controller!r}")
@@ -653,6 +654,34 @@ class Mission(Frozen):
                 out.append((i, f"task {t.id} needs {_robots(n)} with {', '.join(t.skills)}; "
                                f"{has} them"))
         return out
+
+
+def _check_release_cycles(tasks: Sequence[Task], index: dict[str, int]) -> None:
+    """Refuse a task whose release waits, directly or through others, on itself: it could never
+    be released, and neither could anything waiting on it. Iterative depth-first search, linear
+    in tasks and conditions; the error names the first task of the cycle and the cycle."""
+    state = [0] * len(tasks)  # 0 unvisited, 1 on the current path, 2 finished
+    for root in range(len(tasks)):
+        if state[root]:
+            continue
+        path = [root]
+        stack = [iter(tasks[root].release_dependencies())]
+        state[root] = 1
+        while stack:
+            dep = next(stack[-1], None)
+            if dep is None:
+                state[path.pop()] = 2
+                stack.pop()
+                continue
+            j = index[dep]
+            if state[j] == 1:
+                cycle = [tasks[k].id for k in path[path.index(j):]] + [dep]
+                raise FieldError(("tasks", j, "release"),
+                                 f"{' -> '.join(cycle)} can never be released")
+            if state[j] == 0:
+                state[j] = 1
+                path.append(j)
+                stack.append(iter(tasks[j].release_dependencies()))
 
 
 def _robots(n: int) -> str:

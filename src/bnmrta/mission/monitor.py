@@ -67,9 +67,13 @@ class Monitor:
             self.clock.call_later(tp - self.clock.now(), self.tick_releases)
 
     def releasable(self, tid: str, seen: frozenset[str] = frozenset()) -> bool:
-        """Could the task still be released (False once a condition can never hold)?"""
+        """Could the task still be released? False only once one of its conditions is known
+        never to hold: it waits on a `found:` task that was completed without finding its
+        target, or on a task that is itself ruled out. Waiting on itself (a release cycle: the
+        loader refuses one, a mission built in code may have it) rules nothing out, so such a
+        task is never counted as resolved and the mission does not end in success."""
         if tid in self.released or tid in seen:
-            return tid in self.released
+            return True
         for c in self.mission.task(tid).release:
             kind, _, dep = c.partition(":")
             if kind == "found" and dep in self.completed and self.found.get(dep) is False:
@@ -111,6 +115,7 @@ class Monitor:
         return True
 
     def _resolved(self, tid: str) -> bool:
+        """Done with: completed, or never to be released because a condition failed."""
         return tid in self.completed or not self.releasable(tid)
 
 
