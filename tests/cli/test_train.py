@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import os
 from pathlib import Path
 
 import numpy as np
@@ -123,3 +124,76 @@ def test_the_app_turns_bad_input_into_one_line(tmp_path: Path) -> None:
                                                  "--out", str(tmp_path / "o.yaml")])
     assert res.exit_code == 2
     assert "line 2, column C" in res.output and "Traceback" not in res.output
+
+
+def small_inputs(tmp_path: Path) -> tuple[Path, Path]:
+    recs = tmp_path / "r.csv"
+    recs.write_text("task,A,B,C,D,E,H,driving,camera\nT7,0,ST,Y,3,3.3,Y,1,1\n"
+                    "T7,0,ST,Y,30,3.3,N,1,1\n")
+    return recs, write_mission(tmp_path / "m.yaml", cpts="expert")
+
+
+@pytest.mark.parametrize("where", ["plot under a file", "out under a file", "out is a folder",
+                                   "plot is a folder"])
+def test_an_output_that_cannot_be_written_writes_nothing(tmp_path: Path, where: str) -> None:
+    recs, mission = small_inputs(tmp_path)
+    blocker = tmp_path / "bad"
+    blocker.write_text("a file, not a folder")
+    (tmp_path / "dir.png").mkdir()
+    out, plot = tmp_path / "ok.yaml", tmp_path / "p.png"
+    option, path, message = {
+        "plot under a file": ("--plot", blocker / "p.png", f"cannot write under {blocker}: it is "
+                                                           "a file, not a folder"),
+        "out under a file": ("--out", blocker / "ok.yaml", f"cannot write under {blocker}: it is "
+                                                           "a file, not a folder"),
+        "out is a folder": ("--out", tmp_path / "dir.png", "is a folder; give a file name"),
+        "plot is a folder": ("--plot", tmp_path / "dir.png", "is a folder; give a file name"),
+    }[where]
+    if option == "--plot":
+        plot = path
+    else:
+        out = path
+    before = sorted(p.name for p in tmp_path.iterdir())
+    with pytest.raises(InputError) as e:
+        run(recs, mission, out, None, None, None, 3, plot)
+    assert str(e.value) == f"{path}: {option}: {message}"
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    assert blocker.read_text() == "a file, not a folder"
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write into any folder")
+def test_an_unwritable_plot_folder_writes_nothing(tmp_path: Path) -> None:
+    recs, mission = small_inputs(tmp_path)
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        with pytest.raises(InputError, match=r"--plot: cannot write into .*permission denied"):
+            run(recs, mission, tmp_path / "ok.yaml", None, None, None, 3, locked / "p.png")
+    finally:
+        locked.chmod(0o700)
+    assert not (tmp_path / "ok.yaml").exists() and list(locked.iterdir()) == []
+
+
+def test_tables_and_plot_are_written_together_or_not_at_all(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the tables' folder turns into a file after the check (another process did it): neither
+    # output is replaced, the earlier plot stays as it was (before: the plot was replaced, then
+    # writing the tables failed)
+    import bnmrta.cli.train as train_module
+
+    recs, mission = small_inputs(tmp_path)
+    out, plot = tmp_path / "tables" / "ok.yaml", tmp_path / "p.png"
+    plot.write_bytes(b"earlier plot")
+    real = train_module.render_log_likelihood
+
+    def render_then_block(*args: object, **kwargs: object) -> bytes:
+        data = real(*args, **kwargs)  # type: ignore[arg-type]
+        out.parent.write_text("now a file")
+        return data
+
+    monkeypatch.setattr(train_module, "render_log_likelihood", render_then_block)
+    with pytest.raises(InputError, match="cannot write"):
+        run(recs, mission, out, None, None, None, 3, plot)
+    assert plot.read_bytes() == b"earlier plot"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.yaml", "p.png", "r.csv", "tables"]

@@ -72,9 +72,12 @@ def tables(
     out_path: Annotated[Path | None, typer.Option("--out", help="Write it to a file.")] = None,
 ) -> None:
     """Validate a table set and print it (or write it to a file, to edit)."""
+    from bnmrta.io.outputs import check_output_file
     from bnmrta.io.tables_file import load_tables, save_tables
 
     def body() -> None:
+        if out_path is not None:
+            check_output_file(out_path, "--out")
         ts = load_tables(ref)
         if out_path is None:
             sys.stdout.write(json.dumps(ts.to_dict(), indent=1) + "\n")

@@ -11,6 +11,7 @@ from bnmrta.errors import InputError
 from bnmrta.io.export import FORMATS, UnnormalisedExportError, render
 from bnmrta.io.files import write_atomic
 from bnmrta.io.mission_file import load_mission
+from bnmrta.io.outputs import check_output_file
 from bnmrta.io.tables_file import mission_tables
 from bnmrta.world.grid import mission_grid
 from bnmrta.world.travel import travel_seconds
@@ -25,6 +26,7 @@ def network_command(mission_path: str | Path, task_id: str, robot_id: str, fmt: 
     Bad input raises `InputError`; returns the exit code (0).
     """
     source = str(mission_path)
+    check_output_file(out_path, "--out")
     if fmt not in FORMATS:
         raise InputError(source, "format", f"unknown format {fmt!r} (one of "
                                            f"{', '.join(FORMATS)})")

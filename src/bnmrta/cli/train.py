@@ -1,14 +1,14 @@
 """`bnmrta train`: learn a table set from records and write it where missions load it (`cpts:`).
 
 The mission says which skills each task needs and, through its `cpts:`, the tables EM starts
-from. Bad input raises `InputError` (one line, exit 2 in the app); records of tasks the mission
-does not have are skipped with a note.
+from. Bad input raises `InputError` (one line, exit 2 in the app) before anything is written;
+records of tasks the mission does not have are skipped with a note; the tables and the plot
+are written together or not at all.
 """
 
 from __future__ import annotations
 
 import io
-import os
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -19,9 +19,10 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from bnmrta.core.domain import Mission
 from bnmrta.core.tables import TableSet
 from bnmrta.errors import InputError
-from bnmrta.io.files import write_atomic
+from bnmrta.io.files import write_atomic, write_together
 from bnmrta.io.mission_file import load_mission
-from bnmrta.io.tables_file import UnnormalisedTablesWarning, mission_tables, save_tables
+from bnmrta.io.outputs import check_output_file
+from bnmrta.io.tables_file import UnnormalisedTablesWarning, mission_tables, tables_text
 from bnmrta.learning.augment import PRESETS, Augmentation
 from bnmrta.learning.augment import augment as augment_records
 from bnmrta.learning.em import EMLearner, task_skills
@@ -132,18 +133,12 @@ def train_command(records_path: Path, mission_path: Path, out_path: Path, augmen
 
 def _check_outputs(out_path: Path, plot_path: Path | None) -> None:
     """Refuse outputs that could not be written, before any training (or writing) starts."""
+    check_output_file(out_path, "--out")
     if plot_path is not None:
         _plot_format(plot_path)
-    for path, field in ((out_path, "--out"), (plot_path, "--plot")):
-        if path is None:
-            continue
-        if path.is_dir():
-            raise InputError(str(path), field, "is a folder; give a file name")
-        parent = path.parent
-        while not parent.exists() and parent != parent.parent:
-            parent = parent.parent
-        if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-            raise InputError(str(path), field, f"cannot write into {parent}")
+        check_output_file(plot_path, "--plot")
+        if plot_path.resolve() == out_path.resolve():
+            raise InputError(str(plot_path), "--plot", "is the --out file too")
 
 
 def _augmentation(augment: str | None) -> Augmentation | None:
@@ -203,18 +198,19 @@ def _fit_with_progress(learner: EMLearner, records: list[Record],
 
 def _write_outputs(learner: EMLearner, out_path: Path, plot_path: Path | None,
                    until_ll: float | None) -> None:
-    """The learned tables and the plot, each atomically; the plot is drawn before either is
-    written, so a failure leaves nothing half done."""
+    """The learned tables and the plot, together (`write_together`): both are drawn and
+    written in full beside their destinations before either is moved into place."""
     if not learner.tables_.normalised:
         raise InputError(str(out_path), None, "the learned tables are not normalised (H was "
                                               "not learned and the initial H is not); a "
                                               "mission could not load them")
     plot = None if plot_path is None else render_log_likelihood(
         learner.log_likelihood_, _plot_format(plot_path), threshold=until_ll)
+    files: dict[Path, str | bytes] = {out_path: tables_text(learner.tables_, out_path)}
+    if plot_path is not None and plot is not None:
+        files[plot_path] = plot
     try:
-        if plot_path is not None and plot is not None:
-            write_atomic(plot_path, plot)
-        save_tables(learner.tables_, out_path)
+        write_together(files)
     except OSError as e:
         raise InputError(str(e.filename or out_path), None,
                          f"cannot write: {e.strerror or e}") from None

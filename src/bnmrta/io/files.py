@@ -12,7 +12,7 @@ import json
 import os
 import re
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -169,9 +169,37 @@ def write_atomic(path: str | Path, data: str | bytes) -> None:
     ...     print(read_document(Path(d) / "new" / "m.yaml"))
     {'robots': ['R1', 'R2']}
     """
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=p.parent)
+    write_together({Path(path): data})
+
+
+def write_together(files: Mapping[Path, str | bytes]) -> None:
+    """Write several files all or nothing: each is written to a temporary file beside it and
+    synced before any is renamed into place, so a full disk or an unwritable folder for the
+    last leaves the first untouched (only a failing rename, in a folder just written to, could
+    part them).
+
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     a, b = Path(d) / "a.txt", Path(d) / "b.txt"
+    ...     write_together({a: "one", b: b"two"})
+    ...     print(a.read_text(), b.read_text())
+    one two
+    """
+    staged: list[tuple[str, Path]] = []
+    try:
+        for path, data in files.items():
+            staged.append((_staged_file(path, data), path))
+        for tmp, path in staged:
+            os.replace(tmp, path)
+    finally:
+        for tmp, _ in staged:
+            Path(tmp).unlink(missing_ok=True)
+
+
+def _staged_file(path: Path, data: str | bytes) -> str:
+    """`data` in a synced temporary file in `path`'s folder (made if missing); its name."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     umask = os.umask(0)
     os.umask(umask)
     try:
@@ -180,7 +208,7 @@ def write_atomic(path: str | Path, data: str | bytes) -> None:
             f.write(data.encode("utf-8") if isinstance(data, str) else data)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, p)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return tmp

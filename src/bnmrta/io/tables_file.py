@@ -102,11 +102,13 @@ def mission_tables(mission: Mission, override: str | None = None) -> TableSet:
 
 def save_tables(tables: TableSet, path: str | Path) -> None:
     """Write a table set as YAML (or JSON for a .json path), atomically."""
-    p = Path(path)
+    write_atomic(path, tables_text(tables, path))
+
+
+def tables_text(tables: TableSet, path: str | Path) -> str:
+    """A table set's file content: JSON for a .json path, else YAML."""
     data = tables.to_dict()
-    if p.suffix.lower() == ".json":
-        text = json.dumps(data, indent=1)
-    else:
-        text = ("# bnmrta table set (docs/tables-format.md)\n"
-                + yaml.safe_dump(data, default_flow_style=None, sort_keys=False, width=110))
-    write_atomic(p, text)
+    if Path(path).suffix.lower() == ".json":
+        return json.dumps(data, indent=1)
+    return ("# bnmrta table set (docs/tables-format.md)\n"
+            + yaml.safe_dump(data, default_flow_style=None, sort_keys=False, width=110))
