@@ -5,6 +5,11 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -71,3 +76,130 @@ def test_bad_input_raises_input_error(tmp_path: Path) -> None:
     bad.write_text("robots: []\ntasks: []\n")
     with pytest.raises(InputError):
         run_command(bad)
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    """Every file under `folder`, by relative path, with its bytes."""
+    return {str(p.relative_to(folder)): p.read_bytes()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def quiet() -> Console:
+    return Console(file=io.StringIO(), width=120)
+
+
+def test_a_second_run_into_a_report_is_refused_and_overwrite_leaves_one_run(
+        tmp_path: Path) -> None:
+    rep = tmp_path / "rep"
+    assert run_command(MISSIONS / "ch8_distributed.yaml", rep, 0, console=quiet()) == 0
+    before = snapshot(rep)
+    with pytest.raises(InputError) as e:
+        run_command(MISSIONS / "ch8_distributed.yaml", rep, 1, console=quiet())
+    assert str(e.value) == (f"{rep}: --report: already holds a run's report; give --overwrite "
+                            "to replace it, or another folder")
+    assert snapshot(rep) == before
+    # with --overwrite the folder holds the second run only: its records, not both runs'
+    assert run_command(MISSIONS / "ch8_distributed.yaml", rep, 1, console=quiet(),
+                       overwrite=True) == 0
+    assert "- Seed 1;" in (rep / "summary.md").read_text()
+    assert "- Seed 0;" in before["summary.md"].decode()
+    assert len(read_records(rep / "records.sqlite")) == 8
+    assert len(read_records(rep / "kb" / "R3.sqlite")) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
+
+
+@pytest.mark.parametrize(("make", "message"), [
+    (lambda p: p.write_text("x"), "is a file, not a folder"),
+    (lambda p: (p / "notes.txt").parent.mkdir() or (p / "notes.txt").write_text("mine"),
+     "is not empty and holds no report; give a new or empty folder"),
+])
+def test_a_destination_that_is_not_a_report_folder_is_refused(
+        tmp_path: Path, make: object, message: str) -> None:
+    rep = tmp_path / "rep"
+    make(rep)  # type: ignore[operator]
+    before = snapshot(tmp_path)
+    for overwrite in (False, True):
+        with pytest.raises(InputError) as e:
+            run_command(MISSIONS / "ch8_distributed.yaml", rep, 0, console=quiet(),
+                        overwrite=overwrite)
+        assert str(e.value) == f"{rep}: --report: {message}"
+    assert snapshot(tmp_path) == before
+
+
+def test_a_report_under_a_file_is_refused_before_the_run(tmp_path: Path) -> None:
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    out = io.StringIO()
+    with pytest.raises(InputError) as e:
+        run_command(MISSIONS / "ch8_distributed.yaml", blocker / "rep", 0,
+                    console=Console(file=out))
+    assert str(e.value) == (f"{blocker / 'rep'}: --report: cannot write under {blocker}: it is "
+                            "a file, not a folder")
+    assert out.getvalue() == "" and sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write into any folder")
+def test_an_unwritable_parent_is_refused_before_the_run(tmp_path: Path) -> None:
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        with pytest.raises(InputError, match="permission denied"):
+            run_command(MISSIONS / "ch8_distributed.yaml", locked / "rep", 0, console=quiet())
+    finally:
+        locked.chmod(0o700)
+    assert list(locked.iterdir()) == []
+
+
+@pytest.mark.parametrize("failure", [RuntimeError("disk trouble"), KeyboardInterrupt()])
+def test_a_run_that_fails_while_writing_leaves_the_previous_report_as_it_was(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, failure: BaseException) -> None:
+    import bnmrta.cli.run as run_module
+
+    rep = tmp_path / "rep"
+    assert run_command(MISSIONS / "ch8_distributed.yaml", rep, 0, console=quiet()) == 0
+    before = snapshot(rep)
+    real = run_module.write_report
+
+    def half_then_fail(result: object, out: Path) -> object:
+        real(result, out)  # type: ignore[arg-type]
+        (out / "summary.md").unlink()   # as if it died before the summary
+        raise failure
+
+    monkeypatch.setattr(run_module, "write_report", half_then_fail)
+    with pytest.raises(type(failure)):
+        run_command(MISSIONS / "ch8_distributed.yaml", rep, 1, console=quiet(), overwrite=True)
+    assert snapshot(rep) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]   # no staging folder left
+
+
+def test_sigkill_mid_run_leaves_the_earlier_report_byte_for_byte(tmp_path: Path) -> None:
+    rep = tmp_path / "rep"
+    mission = MISSIONS / "ch9_search_and_rescue.yaml"
+    assert run_command(mission, rep, 0, console=quiet()) in (0, 1)
+    before = snapshot(rep)
+    assert {"summary.md", "records.sqlite", "timeline.json"} <= before.keys()
+    proc = subprocess.Popen([sys.executable, "-m", "bnmrta", "run", str(mission), "--report",
+                             str(rep), "--overwrite", "--seed", "3"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        # mid-run: the staged knowledge bases exist, so the simulation has started
+        while not list(tmp_path.glob(".rep.partial-*/kb/*.sqlite")):
+            assert proc.poll() is None, "the run ended before it could be killed"
+            assert time.monotonic() < deadline
+            time.sleep(0.005)
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGKILL
+    assert snapshot(rep) == before
+    left = list(tmp_path.glob(".rep.partial-*"))
+    assert len(left) == 1
+    # the next run into the folder removes what the killed one left, and replaces the report
+    assert run_command(mission, rep, 3, console=quiet(), overwrite=True) in (0, 1)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
+    assert snapshot(rep)["timeline.json"] != before["timeline.json"]

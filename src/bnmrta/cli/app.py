@@ -42,6 +42,8 @@ def guarded(fn: Callable[[], T]) -> T:
 
 
 MissionArg = Annotated[Path, typer.Argument(help="Mission file (YAML or JSON).")]
+Overwrite = Annotated[bool, typer.Option(help="Replace a report already in --report (once the "
+                                              "new one is complete).")]
 
 
 @app.command()
@@ -145,11 +147,12 @@ def run(
     scenario: Annotated[Path, typer.Argument(help="Mission file to simulate.")],
     report: Annotated[Path | None, typer.Option(help="Write a report folder here.")] = None,
     seed: Annotated[int | None, typer.Option(help="Random seed (default: the mission's).")] = None,
+    overwrite: Overwrite = False,
 ) -> None:
     """Run a whole mission in simulation, with live progress and a report."""
     from bnmrta.cli.run import run_command
 
-    code = guarded(lambda: run_command(scenario, report, seed))
+    code = guarded(lambda: run_command(scenario, report, seed, overwrite=overwrite))
     raise typer.Exit(code)
 
 
@@ -201,6 +204,10 @@ def world(
     timeout: Annotated[float | None, typer.Option(help="Wall-clock bound, seconds.")] = None,
     mode: Mode = None,
     start_timeout: StartTimeout = 120.0,
+    overwrite: Overwrite = False,
+    report_in_place: Annotated[bool, typer.Option(hidden=True, help="--report is a folder "
+                                                  "`launch` staged: write into it as it is.")]
+    = False,
 ) -> None:
     """Serve the simulated world to robot processes, watch the mission, write the report."""
     from bnmrta.cli.live import world_command
@@ -209,7 +216,8 @@ def world(
                                          key_file=key_file, zenoh_config=zenoh_config,
                                          report=report, seed=seed, speed=speed,
                                          timeout=timeout, mode=mode,
-                                         start_timeout=start_timeout))
+                                         start_timeout=start_timeout, overwrite=overwrite,
+                                         report_in_place=report_in_place))
     raise typer.Exit(code)
 
 
@@ -235,12 +243,13 @@ def launch(
     topology: Annotated[str, typer.Option(help="mesh (peer to peer) or router (every "
                                                "process a client of one zenoh router).")]
     = "mesh",
+    overwrite: Overwrite = False,
 ) -> None:
     """Start the world and the whole team as processes on loopback and run the mission."""
     from bnmrta.cli.live import launch_command
 
     code = guarded(lambda: launch_command(scenario, report, speed=speed, timeout=timeout,
-                                          topology=topology))
+                                          topology=topology, overwrite=overwrite))
     raise typer.Exit(code)
 
 

@@ -1,7 +1,12 @@
 """`bnmrta robot`, `world`, `router`, `launch`: a mission as live processes over zenoh.
 
 Thin bodies over `bnmrta.mission` (robot_process, world_process, team): they set up logging,
-print to the terminal and write the report; the mission layer does the rest.
+print to the terminal and write the report; the mission layer does the rest. A report goes
+where `bnmrta run` puts one, the same way (`bnmrta.report.folder`): its destination checked
+before anything starts, the whole folder staged beside it and moved into place when complete.
+`launch` stages the team's folder (knowledge bases, logs) and its world writes into it in
+place (`--report-in-place`); a launch whose world wrote no report leaves the destination as
+it was.
 """
 
 from __future__ import annotations
@@ -14,11 +19,12 @@ from pathlib import Path
 from rich.console import Console
 
 from bnmrta.cli.console import WORLD_TABLE_ROWS, DeferredPrinter, event_printer
-from bnmrta.cli.run import finish_report, print_verdict
+from bnmrta.cli.run import print_report, print_verdict, write_run_report
 from bnmrta.core.domain import Mission
 from bnmrta.mission.robot_process import HardwareFactory, run_robot
 from bnmrta.mission.team import launch, run_router
-from bnmrta.mission.world_process import WorldProcess, run_world, write_live_summary
+from bnmrta.mission.world_process import WorldOutcome, WorldProcess, run_world, write_live_summary
+from bnmrta.report.folder import IncompleteReport, check_report_destination, staged_report
 
 
 def log_to_stderr() -> None:
@@ -47,9 +53,15 @@ def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = No
                   zenoh_config: str | Path | None = None, report: str | Path | None = None,
                   seed: int | None = None, speed: float = 1.0, start_timeout: float = 120.0,
                   timeout: float | None = None, quiet: bool = False,
-                  mode: str | None = None) -> int:
+                  mode: str | None = None, overwrite: bool = False,
+                  report_in_place: bool = False) -> int:
     """`bnmrta world`: serve the world, watch the mission, write the report. 0 when the
-    mission succeeded, 1 when it failed or timed out; InputError on bad input."""
+    mission succeeded, 1 when it failed or timed out; InputError on bad input.
+
+    `report_in_place`: `report` is a folder a launcher staged (`launch`), written as it is."""
+    rep = None if report is None else Path(report)
+    if rep is not None and not report_in_place:
+        check_report_destination(rep, "--report", overwrite=overwrite)
     log_to_stderr()
     out = Console(highlight=False, quiet=quiet)
     # no printer when quiet (rich would still render); big rate tables as assignments only
@@ -70,11 +82,20 @@ def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = No
             printer.close()
     result = outcome.result
     print_verdict(out, result)
-    if report is not None:
-        rep = Path(report)
-        write_live_summary(outcome, rep / "live.json")
-        finish_report(out, result, rep)
+    if rep is not None:
+        if report_in_place:
+            n = _write_live_report(outcome, rep)
+        else:
+            with staged_report(rep, "--report", overwrite=overwrite) as stage:
+                n = _write_live_report(outcome, stage)
+        print_report(out, rep, n)
     return 0 if result.success else 1
+
+
+def _write_live_report(outcome: WorldOutcome, folder: Path) -> int:
+    """`live.json` and the report of `bnmrta run`, its summary last."""
+    write_live_summary(outcome, folder / "live.json")
+    return write_run_report(outcome.result, folder)
 
 
 def router_command(listen: Sequence[str] | None = None, *,
@@ -85,7 +106,18 @@ def router_command(listen: Sequence[str] | None = None, *,
 
 def launch_command(scenario: str | Path, report: str | Path | None = None, *,
                    speed: float = 1.0, timeout: float | None = None,
-                   topology: str = "mesh") -> int:
-    """`bnmrta launch`: the whole team as processes on loopback (`bnmrta.mission.team`)."""
+                   topology: str = "mesh", overwrite: bool = False) -> int:
+    """`bnmrta launch`: the whole team as processes on loopback (`bnmrta.mission.team`). 0
+    when the mission succeeded, 1 otherwise (the report then left as it was when the world
+    wrote none); InputError on bad input, before any process starts."""
     log_to_stderr()
-    return launch(scenario, report, speed=speed, timeout=timeout, topology=topology)
+    if report is None:
+        return launch(scenario, None, speed=speed, timeout=timeout, topology=topology)
+    try:
+        with staged_report(Path(report), "--report", overwrite=overwrite) as stage:
+            code = launch(scenario, stage, speed=speed, timeout=timeout, topology=topology)
+    except IncompleteReport as e:
+        Console(stderr=True, highlight=False).print(f"error: {e}", markup=False,
+                                                    soft_wrap=True)
+        return 1
+    return code

@@ -26,6 +26,7 @@ from bnmrta.agents.framework import RobotNode
 from bnmrta.agents.settings import Settings
 from bnmrta.core.domain import Mission
 from bnmrta.core.tables import TableSet
+from bnmrta.errors import InputError
 from bnmrta.io.tables_file import mission_tables
 from bnmrta.kb import KnowledgeBase
 from bnmrta.mission.monitor import EventSink, Monitor
@@ -84,9 +85,14 @@ def run_mission(mission: Mission, seed: int | None = None, *,
 @contextlib.contextmanager
 def _kb_folder(kb_dir: str | Path | None) -> Iterator[tuple[Path, bool]]:
     """The folder of the robots' KBs and whether it is kept (a simulated fleet's temporary KBs
-    may as well live in memory, /dev/shm)."""
+    may as well live in memory, /dev/shm). A kept folder must be new or empty: a run never
+    deletes or extends the knowledge bases of another (`bnmrta run` gives its staging
+    folder's, `bnmrta.report.folder`)."""
     if kb_dir is not None:
         base = Path(kb_dir)
+        if base.is_dir() and any(base.iterdir()):
+            raise InputError(str(base), "kb_dir", "is not empty: a run writes its knowledge "
+                                                  "bases into a new or empty folder")
         base.mkdir(parents=True, exist_ok=True)
         yield base, True
         return
@@ -103,7 +109,7 @@ def _assemble_team(mission: Mission, runtime: SimRuntime, world: World, cfg: Set
     for r in mission.robots:
         robot = assemble_robot(mission, r.id, runtime, world.hardware(r.id), monitor.emit,
                                kb_path=base / f"{r.id}.sqlite", settings=cfg, grids=grids,
-                               fresh=True, durable=False)
+                               fresh=False, durable=False)  # a new folder: nothing to rejoin
         team.nodes[r.id], team.kbs[r.id] = robot.node, robot.kb
     return team
 

@@ -168,7 +168,7 @@ def start_team(mission_path: str | Path, report: Path, *, speed: float = 1.0,
                      "--mode", "client"]
         else:
             wargs = ["world", "--mission", str(mission_path), "--listen", endpoint]
-        wargs += ["--report", str(report), "--speed", str(speed),
+        wargs += ["--report", str(report), "--report-in-place", "--speed", str(speed),
                   "--start-timeout", str(start_timeout)]
         if timeout is not None:
             wargs += ["--timeout", str(timeout)]

@@ -7,11 +7,15 @@ Everything is drawn from a `MissionResult`, with matplotlib's Agg backend (no di
 - ``paths.png``: the robots' true paths over the map with its obstacles (Figs. 8.4, 9.6);
 - ``gantt.png``: which robot worked on which task when;
 - ``summary.md``: the verdict, the MRTA processes with their rate tables, links to the rest.
+
+Each file is written atomically (`bnmrta.io.files.write_atomic`), the summary last; a run
+writes them into a staging folder that is moved into place whole (`bnmrta.report.folder`).
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -20,7 +24,11 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
+
+from bnmrta.io.files import write_atomic
+from bnmrta.report.folder import SUMMARY
 
 if TYPE_CHECKING:
     from bnmrta.mission.result import MissionResult
@@ -29,17 +37,18 @@ _COLORS = [f"C{i}" for i in range(10)]
 
 
 def write_report(result: MissionResult, out: Path) -> dict[str, Path]:
-    """Write the report folder; returns the files by role."""
+    """Write the report's files into `out`, each atomically, the summary last; returns the
+    files by role."""
     out.mkdir(parents=True, exist_ok=True)
     files = {"timeline_json": out / "timeline.json", "timeline_csv": out / "timeline.csv",
              "processes": out / "processes.json", "paths": out / "paths.png",
-             "gantt": out / "gantt.png", "summary": out / "summary.md"}
+             "gantt": out / "gantt.png", "summary": out / SUMMARY}
     write_timeline(result, files["timeline_json"], files["timeline_csv"])
-    files["processes"].write_text(json.dumps([p.to_json_dict() for p in result.processes],
-                                             indent=1) + "\n")
+    write_atomic(files["processes"], json.dumps([p.to_json_dict() for p in result.processes],
+                                                indent=1) + "\n")
     plot_paths(result, files["paths"])
     plot_gantt(result, files["gantt"])
-    files["summary"].write_text(summary_markdown(result, files))
+    write_atomic(files["summary"], summary_markdown(result, files))
     return files
 
 
@@ -55,14 +64,25 @@ def _jsonable(v: Any) -> Any:
 
 def write_timeline(result: MissionResult, json_path: Path, csv_path: Path) -> None:
     events = [_jsonable(e) for e in result.events]
-    json_path.write_text(json.dumps(events, indent=1) + "\n")
-    with open(csv_path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["t", "kind", "robot", "task", "details"])
-        for e in events:
-            details = {k: v for k, v in e.items() if k not in ("t", "kind", "robot", "task")}
-            w.writerow([f"{float(e.get('t', 0.0)):.3f}", e["kind"], e.get("robot") or "",
-                        e.get("task") or "", json.dumps(details, sort_keys=True)])
+    write_atomic(json_path, json.dumps(events, indent=1) + "\n")
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    w.writerow(["t", "kind", "robot", "task", "details"])
+    for e in events:
+        details = {k: v for k, v in e.items() if k not in ("t", "kind", "robot", "task")}
+        w.writerow([f"{float(e.get('t', 0.0)):.3f}", e["kind"], e.get("robot") or "",
+                    e.get("task") or "", json.dumps(details, sort_keys=True)])
+    write_atomic(csv_path, buf.getvalue())
+
+
+def _save_figure(fig: Figure, path: Path) -> None:
+    """A figure as a PNG, written atomically; the figure is closed."""
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, format="png", dpi=110)
+    finally:
+        plt.close(fig)
+    write_atomic(path, buf.getvalue())
 
 
 def robot_intervals(result: MissionResult) -> dict[str, list[tuple[str, float, float, str]]]:
@@ -126,8 +146,7 @@ def plot_paths(result: MissionResult, path: Path) -> None:
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save_figure(fig, path)
 
 
 def plot_gantt(result: MissionResult, path: Path) -> None:
@@ -149,8 +168,7 @@ def plot_gantt(result: MissionResult, path: Path) -> None:
     ax.set_xlabel("mission time (s); dotted: MRTA processes; hatched: abandoned or failed")
     ax.set_title(f"{m.name}: tasks per robot")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save_figure(fig, path)
 
 
 def rate_table_markdown(result: MissionResult, index: int) -> str:
