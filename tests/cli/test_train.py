@@ -197,3 +197,25 @@ def test_tables_and_plot_are_written_together_or_not_at_all(
         run(recs, mission, out, None, None, None, 3, plot)
     assert plot.read_bytes() == b"earlier plot"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.yaml", "p.png", "r.csv", "tables"]
+
+
+def test_several_sources_and_report_folders(tmp_path: Path,
+                                            appendix_records: list[Record]) -> None:
+    # Appendix A split over two report folders trains exactly as the whole file does
+    mission = write_mission(tmp_path / "ch9.yaml", cpts="expert")
+    half = len(appendix_records) // 2
+    for name, part in (("run1", appendix_records[:half]), ("run2", appendix_records[half:])):
+        append_records(tmp_path / name / "records.sqlite", part, source=name)
+    code, text = run([tmp_path / "run1", tmp_path / "run2"], mission, tmp_path / "two.yaml",
+                     None, None, None, 3, None)
+    assert code == 0 and "on 219 records" in text
+    run(APPENDIX, mission, tmp_path / "one.yaml", None, None, None, 3, None)
+    two, one = (load_tables(str(tmp_path / f)).to_dict() for f in ("two.yaml", "one.yaml"))
+    assert two.pop("name") == "two" and one.pop("name") == "one" and two == one
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(InputError) as e:
+        run([tmp_path / "run1", tmp_path / "empty"], mission, tmp_path / "x.yaml", None, None,
+            None, 3, None)
+    assert str(e.value) == f"{tmp_path / 'empty'}: a folder, but not a report folder (no " \
+                           "records.sqlite)"
+    assert not (tmp_path / "x.yaml").exists()

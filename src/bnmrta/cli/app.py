@@ -123,7 +123,8 @@ def allocate(
 
 @app.command()
 def train(
-    records: Annotated[Path, typer.Argument(help="Records CSV or knowledge-base file.")],
+    records: Annotated[list[Path], typer.Argument(help="Records: CSV, knowledge-base file or "
+                                                       "report folder (several: all of them).")],
     mission: Annotated[Path, typer.Option("--mission", help="Mission whose tasks the records "
                                                             "belong to.")],
     out_path: Annotated[Path, typer.Option("--out", help="Learned table-set file.")],

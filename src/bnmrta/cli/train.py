@@ -1,9 +1,11 @@
 """`bnmrta train`: learn a table set from records and write it where missions load it (`cpts:`).
 
-The mission says which skills each task needs and, through its `cpts:`, the tables EM starts
-from. Bad input raises `InputError` (one line, exit 2 in the app) before anything is written;
-records of tasks the mission does not have are skipped with a note; the tables and the plot
-are written together or not at all.
+The records come from one or more sources (records CSVs, knowledge bases, report folders: a
+report holds one run, so several runs are several folders). The mission says which skills
+each task needs and, through its `cpts:`, the tables EM starts from. Bad input raises
+`InputError` (one line, exit 2 in the app) before anything is written; records of tasks the
+mission does not have are skipped with a note; the tables and the plot are written together or
+not at all.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from bnmrta.learning.augment import augment as augment_records
 from bnmrta.learning.em import EMLearner, task_skills
 from bnmrta.learning.records import Record
 from bnmrta.learning.store import load_records
+from bnmrta.mission.records import records_source
 
 #: Iteration cap when only a threshold or a tolerance is given (or nothing at all).
 DEFAULT_MAX_ITER = 1000
@@ -91,10 +94,12 @@ def render_log_likelihood(history: Sequence[float], fmt: str, *,
     return buf.getvalue()
 
 
-def train_command(records_path: Path, mission_path: Path, out_path: Path, augment: str | None,
-                  until_ll: float | None, tol: float | None, max_iter: int | None,
-                  plot_path: Path | None, *, console: Console | None = None) -> int:
-    """Train the mission's tables on the records; write them to `out_path`. Returns 0.
+def train_command(records_path: Path | Sequence[Path], mission_path: Path, out_path: Path,
+                  augment: str | None, until_ll: float | None, tol: float | None,
+                  max_iter: int | None, plot_path: Path | None, *,
+                  console: Console | None = None) -> int:
+    """Train the mission's tables on the records (one source or several); write them to
+    `out_path`. Returns 0.
 
     Progress and notes go to `console` (stderr by default); bad input raises `InputError`
     before anything is written, and nothing is written unless every output can be.
@@ -110,7 +115,9 @@ def train_command(records_path: Path, mission_path: Path, out_path: Path, augmen
     mission = load_mission(mission_path)
     init = _initial_tables(mission, say)
     tasks = task_skills(mission.tasks)
-    mine = _mission_records(Path(records_path), tasks, say)
+    sources = [Path(records_path)] if isinstance(records_path, str | Path) else \
+        [Path(p) for p in records_path]
+    mine = _mission_records(sources, tasks, say)
     if spec is not None:
         before = len(mine)
         mine = augment_records(mine, tasks, spec, bin_width=init.cost_bin_width,
@@ -118,7 +125,7 @@ def train_command(records_path: Path, mission_path: Path, out_path: Path, augmen
         say(f"augmented {before} records to {len(mine)} ({augment})")
     learner = EMLearner(init, until_ll=until_ll, tol=tol, max_iter=cap,
                         name=Path(out_path).stem)
-    _fit_with_progress(learner, mine, tasks, Path(records_path), cap, con)
+    _fit_with_progress(learner, mine, tasks, ", ".join(map(str, sources)), cap, con)
     _write_outputs(learner, Path(out_path), None if plot_path is None else Path(plot_path),
                    until_ll)
     why = {"until_ll": f"log-likelihood reached {until_ll:g}" if until_ll is not None else "",
@@ -162,13 +169,14 @@ def _initial_tables(mission: Mission, say: Callable[[str], None]) -> TableSet:
     return init
 
 
-def _mission_records(records_path: Path, tasks: Mapping[str, Sequence[str]],
+def _mission_records(sources: Sequence[Path], tasks: Mapping[str, Sequence[str]],
                      say: Callable[[str], None]) -> list[Record]:
-    """The records of the mission's tasks (others are skipped with a note)."""
-    records = load_records(records_path)
+    """The records of the mission's tasks from every source, in order (others are skipped
+    with a note)."""
+    records = [r for p in sources for r in load_records(records_source(p))]
     mine = [r for r in records if r.task in tasks]
     if not mine:
-        raise InputError(str(records_path), None,
+        raise InputError(", ".join(map(str, sources)), None,
                          f"no records of the mission's tasks ({', '.join(tasks)})")
     if len(mine) < len(records):
         other = sorted({r.task for r in records if r.task not in tasks})
@@ -178,7 +186,7 @@ def _mission_records(records_path: Path, tasks: Mapping[str, Sequence[str]],
 
 
 def _fit_with_progress(learner: EMLearner, records: list[Record],
-                       tasks: Mapping[str, Sequence[str]], records_path: Path, cap: int,
+                       tasks: Mapping[str, Sequence[str]], source: str, cap: int,
                        con: Console) -> None:
     with Progress(TextColumn("training"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("log-likelihood {task.fields[ll]}"), TimeElapsedColumn(),
@@ -191,7 +199,7 @@ def _fit_with_progress(learner: EMLearner, records: list[Record],
         try:
             learner.fit(records, tasks, callback=step)
         except ValueError as e:
-            raise InputError(str(records_path), None, str(e)) from None
+            raise InputError(source, None, str(e)) from None
         progress.update(bar, total=learner.n_iter_, completed=learner.n_iter_,
                         ll=f"{learner.log_likelihood_[-1]:.2f}")
 
