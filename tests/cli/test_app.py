@@ -26,6 +26,7 @@ COMMANDS = [
      "file"),
     (["tables", "expert", "--out", "{out}"], "--out", "file"),
     (["network", M, "--task", "T1", "--robot", "R1", "--out", "{out}"], "--out", "file"),
+    (["robot", "--mission", M, "--id", "R1", "--kb", "{out}"], "--kb", "file"),
 ]
 
 

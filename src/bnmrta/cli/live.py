@@ -21,6 +21,7 @@ from rich.console import Console
 from bnmrta.cli.console import WORLD_TABLE_ROWS, DeferredPrinter, event_printer
 from bnmrta.cli.run import print_report, print_verdict, write_run_report
 from bnmrta.core.domain import Mission
+from bnmrta.io.outputs import check_output_file
 from bnmrta.mission.robot_process import HardwareFactory, run_robot
 from bnmrta.mission.team import launch, run_router
 from bnmrta.mission.world_process import WorldOutcome, WorldProcess, run_world, write_live_summary
@@ -41,6 +42,8 @@ def robot_command(mission_path: str | Path, robot_id: str, *,
                   fresh: bool = False, hardware: HardwareFactory | None = None,
                   mode: str | None = None) -> int:
     """`bnmrta robot`: 0 when the mission ended, 1 otherwise; InputError on bad input."""
+    if kb is not None:
+        check_output_file(kb, "--kb")
     log_to_stderr()
     return run_robot(mission_path, robot_id, connect=connect, listen=listen, kb=kb,
                      key_file=key_file, zenoh_config=zenoh_config, speed=speed,
