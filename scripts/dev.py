@@ -49,7 +49,9 @@ def main(argv: list[str]) -> int:
         return _run(BIN / "python", *rest)
     if what == "run":
         ensure_env("test")
-        mission = rest or ["missions/ch9_search_and_rescue.yaml", "--report", "report"]
+        # the demo replaces its own earlier report (only once the new one is complete)
+        mission = rest or ["missions/ch9_search_and_rescue.yaml", "--report", "report",
+                           "--overwrite"]
         return _run(BIN / "bnmrta", "run", *mission)
     if what == "bnmrta":
         ensure_env("test")
