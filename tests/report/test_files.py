@@ -37,7 +37,8 @@ def test_the_summary_is_written_last(tmp_path: Path, result: MissionResult,
     with pytest.raises(OSError):
         write_report(result, tmp_path / "rep")
     assert sorted(p.name for p in (tmp_path / "rep").iterdir()) == [
-        "paths.png", "processes.json", "timeline.csv", "timeline.json"]
+        "paths.png", "processes.json", "replay.gif", "run.mcap", "timeline.csv",
+        "timeline.json"]
 
 
 FULL_DISK = """
