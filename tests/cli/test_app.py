@@ -68,3 +68,13 @@ def test_a_report_folder_holding_a_run_needs_overwrite(tmp_path: Path,
         f"error: {rep}: --report: already holds a run's report; give --overwrite to replace "
         "it, or another folder"]
     assert [p.name for p in tmp_path.rglob("*")] == ["rep", "summary.md"]
+
+
+def test_a_folder_written_in_place_must_not_hold_a_report(tmp_path: Path) -> None:
+    # `launch` gives its world the folder it staged; any other folder with a report is refused
+    (tmp_path / "summary.md").write_text("# an earlier run")
+    res = CliRunner().invoke(app, ["world", "--mission", M, "--report", str(tmp_path),
+                                   "--report-in-place"])
+    assert res.exit_code == 2
+    assert res.output.strip().splitlines() == [
+        f"error: {tmp_path}: --report-in-place: already holds a report"]

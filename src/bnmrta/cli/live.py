@@ -22,11 +22,17 @@ from rich.console import Console
 from bnmrta.cli.console import WORLD_TABLE_ROWS, DeferredPrinter, event_printer
 from bnmrta.cli.run import print_report, print_verdict, write_run_report
 from bnmrta.core.domain import Mission
+from bnmrta.errors import InputError
 from bnmrta.io.outputs import check_output_file
 from bnmrta.mission.robot_process import HardwareFactory, run_robot
 from bnmrta.mission.team import launch, run_router
 from bnmrta.mission.world_process import WorldOutcome, WorldProcess, run_world, write_live_summary
-from bnmrta.report.folder import IncompleteReport, check_report_destination, staged_report
+from bnmrta.report.folder import (
+    SUMMARY,
+    IncompleteReport,
+    check_report_destination,
+    staged_report,
+)
 
 if TYPE_CHECKING:     # the web stack is imported only by a world that serves
     from bnmrta.cli.serve import ServeOptions
@@ -72,6 +78,8 @@ def world_command(mission_path: str | Path, *, listen: Sequence[str] | None = No
     rep = None if report is None else Path(report)
     if rep is not None and not report_in_place:
         check_report_destination(rep, "--report", overwrite=overwrite)
+    if rep is not None and report_in_place and (rep / SUMMARY).exists():
+        raise InputError(str(rep), "--report-in-place", "already holds a report")
     log_to_stderr()
     if serve is not None:
         serve = serve.checked()
