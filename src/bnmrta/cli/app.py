@@ -34,6 +34,9 @@ def guarded(fn: Callable[[], T]) -> T:
     """Run a command body: warnings become one line each, bad input one line and exit 2."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
+        # a library's deprecation notice (FastAPI importing OpenTelemetry's renamed module) is
+        # not the user's to act on: "default" above would otherwise print it beside any error
+        warnings.simplefilter("ignore", DeprecationWarning)
         try:
             return fn()
         except (InputError, TableError) as e:
