@@ -78,3 +78,18 @@ def test_a_folder_written_in_place_must_not_hold_a_report(tmp_path: Path) -> Non
     assert res.exit_code == 2
     assert res.output.strip().splitlines() == [
         f"error: {tmp_path}: --report-in-place: already holds a report"]
+
+
+@pytest.mark.parametrize("command", [["run", M], ["world", "--mission", M], ["launch", M]])
+def test_a_fresh_process_prints_the_one_line_only(tmp_path: Path, command: list[str]) -> None:
+    # a library's deprecation notice (FastAPI importing OpenTelemetry) came with it before
+    import subprocess
+    import sys
+
+    (tmp_path / "f").write_text("x")
+    r = subprocess.run([sys.executable, "-m", "bnmrta", *command, "--report",
+                        str(tmp_path / "f")], capture_output=True, text=True, check=False,
+                       timeout=120)
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.splitlines() == [f"error: {tmp_path / 'f'}: --report: is a file, not a "
+                                     "folder"]
