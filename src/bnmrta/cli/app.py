@@ -48,8 +48,9 @@ def guarded(fn: Callable[[], T]) -> T:
 
 
 MissionArg = Annotated[Path, typer.Argument(help="Mission file (YAML or JSON).")]
-Overwrite = Annotated[bool, typer.Option(help="Replace a report already in --report (once the "
-                                              "new one is complete).")]
+Overwrite = Annotated[bool, typer.Option("--overwrite", help="Replace a report already in "
+                                                           "--report (once the new one is "
+                                                           "complete).")]
 
 
 @app.command()
@@ -274,7 +275,8 @@ def world(
     token_file: TokenFile = None,
     linger: Linger = 0.0,
     overwrite: Overwrite = False,
-    report_in_place: Annotated[bool, typer.Option(hidden=True, help="--report is a folder "
+    report_in_place: Annotated[bool, typer.Option("--report-in-place", hidden=True,
+                                                  help="--report is a folder "
                                                   "`launch` staged: write into it as it is.")]
     = False,
 ) -> None:
