@@ -34,6 +34,9 @@ def guarded(fn: Callable[[], T]) -> T:
     """Run a command body: warnings become one line each, bad input one line and exit 2."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
+        # a library's deprecation notice (FastAPI importing OpenTelemetry's renamed module) is
+        # not the user's to act on: "default" above would otherwise print it beside any error
+        warnings.simplefilter("ignore", DeprecationWarning)
         try:
             return fn()
         except (InputError, TableError) as e:
@@ -45,6 +48,9 @@ def guarded(fn: Callable[[], T]) -> T:
 
 
 MissionArg = Annotated[Path, typer.Argument(help="Mission file (YAML or JSON).")]
+Overwrite = Annotated[bool, typer.Option("--overwrite", help="Replace a report already in "
+                                                           "--report (once the new one is "
+                                                           "complete).")]
 
 
 @app.command()
@@ -75,9 +81,12 @@ def tables(
     out_path: Annotated[Path | None, typer.Option("--out", help="Write it to a file.")] = None,
 ) -> None:
     """Validate a table set and print it (or write it to a file, to edit)."""
+    from bnmrta.io.outputs import check_output_file
     from bnmrta.io.tables_file import load_tables, save_tables
 
     def body() -> None:
+        if out_path is not None:
+            check_output_file(out_path, "--out")
         ts = load_tables(ref)
         if out_path is None:
             sys.stdout.write(json.dumps(ts.to_dict(), indent=1) + "\n")
@@ -121,8 +130,10 @@ def allocate(
 
 @app.command()
 def train(
-    records: Annotated[Path, typer.Argument(help="Records CSV, knowledge-base file, or a "
-                                                 "campaign's attempts.parquet.")],
+    records: Annotated[list[Path], typer.Argument(help="Records: CSV, knowledge-base file, "
+                                                       "report folder or a campaign's "
+                                                       "attempts.parquet (several: all of "
+                                                       "them).")],
     out_path: Annotated[Path, typer.Option("--out", help="Learned table-set file.")],
     mission: Annotated[Path | None, typer.Option("--mission", help="Mission whose tasks the "
                                                                    "records belong to (not "
@@ -131,7 +142,8 @@ def train(
     = None,
     cpts: Annotated[str | None, typer.Option(help="Table set EM starts from (default: the "
                                                   "mission's, or expert).")] = None,
-    augment: Annotated[str | None, typer.Option(help="Augmentation preset (thesis).")] = None,
+    augment: Annotated[str | None, typer.Option(help="Augmentation preset (thesis, "
+                                                     "facts).")] = None,
     until_ll: Annotated[float | None, typer.Option(help="Stop once the log-likelihood "
                                                         "exceeds this.")] = None,
     tol: Annotated[float | None, typer.Option(help="Stop on this relative improvement.")] = None,
@@ -175,13 +187,14 @@ def run(
     port: Port = 8765,
     token_file: TokenFile = None,
     linger: Linger = 0.0,
+    overwrite: Overwrite = False,
 ) -> None:
     """Run a whole mission in simulation, with live progress and a report."""
     from bnmrta.cli.run import run_command
 
     code = guarded(lambda: run_command(
         scenario, report, seed, serve=_serve_options(serve, host, port, token_file, linger),
-        speed=speed))
+        speed=speed, overwrite=overwrite))
     raise typer.Exit(code)
 
 
@@ -303,6 +316,11 @@ def world(
     port: Port = 8765,
     token_file: TokenFile = None,
     linger: Linger = 0.0,
+    overwrite: Overwrite = False,
+    report_in_place: Annotated[bool, typer.Option("--report-in-place", hidden=True,
+                                                  help="--report is a folder "
+                                                  "`launch` staged: write into it as it is.")]
+    = False,
 ) -> None:
     """Serve the simulated world to robot processes, watch the mission, write the report."""
     from bnmrta.cli.live import world_command
@@ -313,7 +331,8 @@ def world(
                                          timeout=timeout, mode=mode,
                                          start_timeout=start_timeout,
                                          serve=_serve_options(serve, host, port, token_file,
-                                                              linger)))
+                                                              linger),
+                                         overwrite=overwrite, report_in_place=report_in_place))
     raise typer.Exit(code)
 
 
@@ -344,13 +363,14 @@ def launch(
     port: Port = 8765,
     token_file: TokenFile = None,
     linger: Linger = 0.0,
+    overwrite: Overwrite = False,
 ) -> None:
     """Start the world and the whole team as processes on loopback and run the mission."""
     from bnmrta.cli.live import launch_command
 
     code = guarded(lambda: launch_command(
         scenario, report, speed=speed, timeout=timeout, topology=topology,
-        serve=_serve_options(serve, host, port, token_file, linger)))
+        serve=_serve_options(serve, host, port, token_file, linger), overwrite=overwrite))
     raise typer.Exit(code)
 
 

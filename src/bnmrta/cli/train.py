@@ -1,15 +1,17 @@
 """`bnmrta train`: learn a table set from records and write it where missions load it (`cpts:`).
 
-The mission says which skills each task needs and, through its `cpts:`, the tables EM starts
-from; a campaign's attempts.parquet says both itself (its tasks' skills; `--cpts`, expert by
-default). Bad input raises `InputError` (one line, exit 2 in the app); records of tasks the mission
-does not have are skipped with a note.
+The records come from one or more sources (records CSVs, knowledge bases, report folders: a
+report holds one run, so several runs are several folders; a campaign's attempts.parquet). The
+mission says which skills each task needs and, through its `cpts:`, the tables EM starts from;
+a campaign's attempts say both themselves (the skills each task needed; `--cpts`, expert by
+default). Bad input raises `InputError` (one line, exit 2 in the app) before anything is
+written; records of tasks the mission does not have are skipped with a note; the tables and the
+plot are written together or not at all.
 """
 
 from __future__ import annotations
 
 import io
-import os
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -20,19 +22,21 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from bnmrta.core.domain import Mission
 from bnmrta.core.tables import TableSet
 from bnmrta.errors import InputError
-from bnmrta.io.files import write_atomic
+from bnmrta.io.files import write_atomic, write_together
 from bnmrta.io.mission_file import load_mission
+from bnmrta.io.outputs import check_output_file
 from bnmrta.io.tables_file import (
     UnnormalisedTablesWarning,
     load_tables,
     mission_tables,
-    save_tables,
+    tables_text,
 )
 from bnmrta.learning.augment import PRESETS, Augmentation
 from bnmrta.learning.augment import augment as augment_records
 from bnmrta.learning.em import EMLearner, task_skills
 from bnmrta.learning.records import Record
 from bnmrta.learning.store import attempt_tasks, is_parquet, load_records
+from bnmrta.mission.records import records_source
 
 #: Iteration cap when only a threshold or a tolerance is given (or nothing at all).
 DEFAULT_MAX_ITER = 1000
@@ -96,11 +100,16 @@ def render_log_likelihood(history: Sequence[float], fmt: str, *,
     return buf.getvalue()
 
 
-def train_command(records_path: Path, mission_path: Path | None, out_path: Path,
-                  augment: str | None, until_ll: float | None, tol: float | None,
-                  max_iter: int | None, plot_path: Path | None, *,
+def train_command(records_path: Path | Sequence[Path], mission_path: Path | None,
+                  out_path: Path, augment: str | None, until_ll: float | None,
+                  tol: float | None, max_iter: int | None, plot_path: Path | None, *,
                   console: Console | None = None, cpts: str | None = None) -> int:
-    """Train the mission's tables on the records; write them to `out_path`. Returns 0.
+    """Train the mission's tables on the records (one source or several); write them to
+    `out_path`. Returns 0.
+
+    Without a mission every source must be a campaign's attempts.parquet: the tasks (and the
+    skills each needs) come from the attempts, the initial tables from `cpts` (expert by
+    default).
 
     Without a mission the records must be a campaign's attempts.parquet: its tasks (and the
     skills each needs) come from the attempts, the initial tables from `cpts` (expert by
@@ -115,17 +124,15 @@ def train_command(records_path: Path, mission_path: Path | None, out_path: Path,
     _check_outputs(Path(out_path), None if plot_path is None else Path(plot_path))
     until_ll, tol, cap = stopping(until_ll, tol, max_iter)
     spec = _augmentation(augment)
+    sources = [Path(records_path)] if isinstance(records_path, str | Path) else \
+        [Path(p) for p in records_path]
     if mission_path is not None:
         mission = load_mission(mission_path)
         init = _initial_tables(mission, say, cpts)
         tasks = task_skills(mission.tasks)
     else:
-        if not is_parquet(records_path):
-            raise InputError(str(records_path), "--mission", "records other than a "
-                             "campaign's attempts.parquet need the mission they belong to")
-        init = load_tables(cpts or "expert")
-        tasks = attempt_tasks(records_path)
-    mine = _mission_records(Path(records_path), tasks, say)
+        init, tasks = _campaign_tasks(sources, cpts)
+    mine = _mission_records(sources, tasks, say)
     if spec is not None:
         before = len(mine)
         mine = augment_records(mine, tasks, spec, bin_width=init.cost_bin_width,
@@ -133,7 +140,7 @@ def train_command(records_path: Path, mission_path: Path | None, out_path: Path,
         say(f"augmented {before} records to {len(mine)} ({augment})")
     learner = EMLearner(init, until_ll=until_ll, tol=tol, max_iter=cap,
                         name=Path(out_path).stem)
-    _fit_with_progress(learner, mine, tasks, Path(records_path), cap, con)
+    _fit_with_progress(learner, mine, tasks, ", ".join(map(str, sources)), cap, con)
     _write_outputs(learner, Path(out_path), None if plot_path is None else Path(plot_path),
                    until_ll)
     why = {"until_ll": f"log-likelihood reached {until_ll:g}" if until_ll is not None else "",
@@ -148,18 +155,12 @@ def train_command(records_path: Path, mission_path: Path | None, out_path: Path,
 
 def _check_outputs(out_path: Path, plot_path: Path | None) -> None:
     """Refuse outputs that could not be written, before any training (or writing) starts."""
+    check_output_file(out_path, "--out")
     if plot_path is not None:
         _plot_format(plot_path)
-    for path, field in ((out_path, "--out"), (plot_path, "--plot")):
-        if path is None:
-            continue
-        if path.is_dir():
-            raise InputError(str(path), field, "is a folder; give a file name")
-        parent = path.parent
-        while not parent.exists() and parent != parent.parent:
-            parent = parent.parent
-        if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-            raise InputError(str(path), field, f"cannot write into {parent}")
+        check_output_file(plot_path, "--plot")
+        if plot_path.resolve() == out_path.resolve():
+            raise InputError(str(plot_path), "--plot", "is the --out file too")
 
 
 def _augmentation(augment: str | None) -> Augmentation | None:
@@ -170,6 +171,23 @@ def _augmentation(augment: str | None) -> Augmentation | None:
         raise InputError("--augment", None, f"unknown preset {augment!r} (known: none, "
                                             f"{', '.join(PRESETS)})")
     return spec
+
+
+def _campaign_tasks(sources: Sequence[Path], cpts: str | None
+                    ) -> tuple[TableSet, dict[str, tuple[str, ...]]]:
+    """The initial tables and the tasks (with their skills) of campaign attempts."""
+    tasks: dict[str, tuple[str, ...]] = {}
+    for p in sources:
+        if not is_parquet(records_source(p)):
+            raise InputError(str(p), "--mission", "records other than a campaign's "
+                                                  "attempts.parquet need the mission they "
+                                                  "belong to")
+        for tid, skills in attempt_tasks(p).items():
+            if tasks.setdefault(tid, skills) != skills:
+                raise InputError(str(p), f"task {tid}", f"needs {list(skills)} here and "
+                                 f"{list(tasks[tid])} in another source; train per family "
+                                 "(--mission)")
+    return load_tables(cpts or "expert"), tasks
 
 
 def _initial_tables(mission: Mission, say: Callable[[str], None],
@@ -185,13 +203,14 @@ def _initial_tables(mission: Mission, say: Callable[[str], None],
     return init
 
 
-def _mission_records(records_path: Path, tasks: Mapping[str, Sequence[str]],
+def _mission_records(sources: Sequence[Path], tasks: Mapping[str, Sequence[str]],
                      say: Callable[[str], None]) -> list[Record]:
-    """The records of the mission's tasks (others are skipped with a note)."""
-    records = load_records(records_path)
+    """The records of the mission's tasks from every source, in order (others are skipped
+    with a note)."""
+    records = [r for p in sources for r in load_records(records_source(p))]
     mine = [r for r in records if r.task in tasks]
     if not mine:
-        raise InputError(str(records_path), None,
+        raise InputError(", ".join(map(str, sources)), None,
                          f"no records of the mission's tasks ({', '.join(tasks)})")
     if len(mine) < len(records):
         other = sorted({r.task for r in records if r.task not in tasks})
@@ -201,7 +220,7 @@ def _mission_records(records_path: Path, tasks: Mapping[str, Sequence[str]],
 
 
 def _fit_with_progress(learner: EMLearner, records: list[Record],
-                       tasks: Mapping[str, Sequence[str]], records_path: Path, cap: int,
+                       tasks: Mapping[str, Sequence[str]], source: str, cap: int,
                        con: Console) -> None:
     with Progress(TextColumn("training"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("log-likelihood {task.fields[ll]}"), TimeElapsedColumn(),
@@ -214,25 +233,26 @@ def _fit_with_progress(learner: EMLearner, records: list[Record],
         try:
             learner.fit(records, tasks, callback=step)
         except ValueError as e:
-            raise InputError(str(records_path), None, str(e)) from None
+            raise InputError(source, None, str(e)) from None
         progress.update(bar, total=learner.n_iter_, completed=learner.n_iter_,
                         ll=f"{learner.log_likelihood_[-1]:.2f}")
 
 
 def _write_outputs(learner: EMLearner, out_path: Path, plot_path: Path | None,
                    until_ll: float | None) -> None:
-    """The learned tables and the plot, each atomically; the plot is drawn before either is
-    written, so a failure leaves nothing half done."""
+    """The learned tables and the plot, together (`write_together`): both are drawn and
+    written in full beside their destinations before either is moved into place."""
     if not learner.tables_.normalised:
         raise InputError(str(out_path), None, "the learned tables are not normalised (H was "
                                               "not learned and the initial H is not); a "
                                               "mission could not load them")
     plot = None if plot_path is None else render_log_likelihood(
         learner.log_likelihood_, _plot_format(plot_path), threshold=until_ll)
+    files: dict[Path, str | bytes] = {out_path: tables_text(learner.tables_, out_path)}
+    if plot_path is not None and plot is not None:
+        files[plot_path] = plot
     try:
-        if plot_path is not None and plot is not None:
-            write_atomic(plot_path, plot)
-        save_tables(learner.tables_, out_path)
+        write_together(files)
     except OSError as e:
         raise InputError(str(e.filename or out_path), None,
                          f"cannot write: {e.strerror or e}") from None

@@ -97,11 +97,17 @@ class Monitor:
             self.clock.call_later(tp - self.clock.now(), self.tick_releases)
 
     def releasable(self, tid: str, seen: frozenset[str] = frozenset()) -> bool:
-        """Could the task still be released (False once a condition can never hold)?"""
-        if tid in self.released or tid in seen:
-            return tid in self.released
+        """Could the task still be released? False only once one of its conditions is known
+        never to hold: it waits on a `found:` task that was completed without finding its
+        target, or on a task that is itself ruled out. Waiting on itself (a release cycle: the
+        loader refuses one, a mission built in code may have it) rules nothing out, so such a
+        task is never counted as resolved and the mission does not end in success."""
+        if tid in self.released:
+            return True
         if tid in self.cancelled:
             return False
+        if tid in seen:
+            return True    # a cycle: no condition on the way is known to fail
         task = self.tasks.get(tid)
         if task is None:
             return True    # named by a task added at run time, itself not heard of yet
@@ -150,6 +156,8 @@ class Monitor:
         return True
 
     def _resolved(self, tid: str) -> bool:
+        """Done with: completed, cancelled, or never to be released because a condition
+        failed."""
         return tid in self.completed or tid in self.cancelled or not self.releasable(tid)
 
 
