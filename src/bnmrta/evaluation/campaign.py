@@ -23,6 +23,10 @@ run under every policy with the same mission and the same seed: common random nu
 policies' differences are paired. `load_campaign` checks everything a run would need (families,
 parameters, policies and their plug-ins, table sets) and names the file and field of the first
 problem; nothing is run or written before it passes.
+
+>>> c = load_campaign("campaigns/quick.yaml")
+>>> len(c.cells), len(c.units()), [p.id for p in c.policies]
+(2, 16, ['exact/networks/expert', 'exact/cost', 'greedy/networks/expert'])
 """
 
 from __future__ import annotations

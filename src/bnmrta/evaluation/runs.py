@@ -5,6 +5,14 @@ parameters and seed; each policy runs it with the same seed (so the same world: 
 numbers), its own allocator and rate model and its table set. A policy whose run raises is a row
 with the error, never a missing row. Rows are plain dicts (`MISSION_COLUMNS`, `ATTEMPT_COLUMNS`)
 that `bnmrta.evaluation.results` writes as Parquet.
+
+>>> from bnmrta.core.tables import expert_tables
+>>> from bnmrta.evaluation.campaign import Cell, PolicySpec
+>>> unit = Unit(Cell("search_rescue", "search_rescue", (("robots", 3), ("sites", 1))), 2)
+>>> rows = run_unit(unit, [PolicySpec(rates="cost")], {"expert": expert_tables()}, ["expert"],
+...                 "doc", {})
+>>> [(r["policy"], r["success"], r["tasks"]) for r in rows.missions]
+[('exact/cost', True, 3)]
 """
 
 from __future__ import annotations
