@@ -16,7 +16,7 @@ from __future__ import annotations
 import contextlib
 import tempfile
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,10 +48,13 @@ def run_mission(mission: Mission, seed: int | None = None, *,
                 settings: dict[str, float] | None = None,
                 crashes: Sequence[tuple[float, str]] = (),
                 kills: Sequence[tuple[float, str, str]] = (),
-                until: float | None = None, stall_limit: float = 300.0) -> MissionResult:
+                until: float | None = None, stall_limit: float = 300.0,
+                budget: EventBudget | None = None) -> MissionResult:
     """Simulate a mission to its end. `crashes` (time, robot) kill a robot's computer;
     `kills` (time, robot, agent) crash one agent (its backup should take over). `kb_dir` keeps
-    the robots' knowledge bases there (else in a temporary folder)."""
+    the robots' knowledge bases there (else in a temporary folder). The run ends at the time
+    limit (or `until`) whatever the agents do, and earlier when it exceeds `budget` (default
+    `EventBudget.for_team`), with that as its verdict."""
     wall0 = time.perf_counter()
     seed = mission.seed if seed is None else seed
     runtime = SimRuntime(mission.network, seed=seed)
@@ -63,7 +66,8 @@ def run_mission(mission: Mission, seed: int | None = None, *,
         try:
             _start(team, runtime, monitor)
             _schedule_crashes(team, runtime, monitor, crashes, kills)
-            stalled = _run(mission, runtime, monitor, until, stall_limit)
+            stopped = _run(mission, runtime, monitor, until, stall_limit,
+                           budget or EventBudget.for_team(len(mission.robots)))
             end = runtime.now()
             for n in team.nodes.values():
                 n.stop()
@@ -73,7 +77,7 @@ def run_mission(mission: Mission, seed: int | None = None, *,
                 kb.close()
     st = runtime.stats
     return mission_result(
-        mission, seed, monitor, world, unfinished="stalled" if stalled else "time limit reached",
+        mission, seed, monitor, world, unfinished=stopped or "time limit reached",
         end_time=end, attempts=attempts,
         network={"sent": st.sent, "delivered": st.delivered, "dropped": st.dropped,
                  "duplicated": st.duplicated, "local": st.local},
@@ -130,19 +134,73 @@ def _schedule_crashes(team: _Team, runtime: SimRuntime, monitor: Monitor,
         runtime.call_later(t, kill)
 
 
-def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float | None,
-         stall_limit: float) -> bool:
-    """Run the event loop to the end of the mission; True when it stalled."""
-    limit = mission.world.time_limit if until is None else min(mission.world.time_limit, until)
-    stalled = False
+@dataclass(frozen=True)
+class EventBudget:
+    """What a simulated run may hold and do, so it ends whatever its agents do: at most
+    `max_queued` entries on the event heap (memory) and `max_rate` events run within one
+    simulated second (a storm of messages answering each other, or a loop at zero delay, would
+    otherwise freeze the clock short of the time limit).
+
+    The defaults (`for_team`) sit far above what healthy missions need: the shipped missions
+    queue under 200 events and run under 500 per simulated second; the 200-robot benchmark
+    queues about 5,700 and runs about 18,000 per second.
+
+    >>> EventBudget.for_team(6)
+    EventBudget(max_queued=53000, max_rate=32000)
+    """
+
+    max_queued: int
+    max_rate: int
+
+    @classmethod
+    def for_team(cls, robots: int) -> EventBudget:
+        return cls(max_queued=50_000 + 500 * robots, max_rate=20_000 + 2_000 * robots)
+
+
+def run_bounded(runtime: SimRuntime, limit: float, budget: EventBudget,
+                done: Callable[[], str | None]) -> str | None:
+    """Run the event loop until `done()` gives a verdict, the clock reaches `limit` (None is
+    returned) or the budget is exceeded (a verdict that says which bound and by how much).
+
+    >>> rt = SimRuntime()
+    >>> def spin() -> None:               # an agent answering itself at zero delay
+    ...     rt.call_later(0.0, spin)
+    >>> _ = rt.call_later(1.5, spin)
+    >>> run_bounded(rt, 3600.0, EventBudget(max_queued=100, max_rate=1000), lambda: None)
+    'event storm: more than 1000 events within one simulated second (at t=1.50 s)'
+    """
+    verdict: str | None = None
+    window = [-1, runtime.events_run]      # the simulated second counted, events before it
 
     def stop() -> bool:
-        nonlocal stalled
-        if monitor.done:
+        nonlocal verdict
+        verdict = done()
+        if verdict is not None:
             return True
-        if runtime.now() - monitor.last_progress > stall_limit:
-            stalled = True
-            return True
-        return False
+        second = int(runtime.now())
+        if second != window[0]:
+            window[0], window[1] = second, runtime.events_run
+        elif runtime.events_run - window[1] > budget.max_rate:
+            verdict = (f"event storm: more than {budget.max_rate} events within one simulated "
+                       f"second (at t={runtime.now():.2f} s)")
+        elif runtime.queued > budget.max_queued:
+            verdict = (f"event storm: more than {budget.max_queued} events queued "
+                       f"(at t={runtime.now():.2f} s)")
+        return verdict is not None
     runtime.run(until=limit, stop=stop)
-    return stalled
+    return verdict
+
+
+def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float | None,
+         stall_limit: float, budget: EventBudget) -> str | None:
+    """Run the event loop to the end of the mission: None when it completed or reached its
+    time limit, else why it stopped (stalled, an event storm)."""
+    limit = mission.world.time_limit if until is None else min(mission.world.time_limit, until)
+
+    def done() -> str | None:
+        if monitor.done:
+            return ""
+        if runtime.now() - monitor.last_progress > stall_limit:
+            return "stalled"
+        return None
+    return run_bounded(runtime, limit, budget, done) or None

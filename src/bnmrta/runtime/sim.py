@@ -146,6 +146,11 @@ class SimRuntime:
     def pending(self) -> int:
         return sum(1 for e in self._heap if not e[2].cancelled)
 
+    @property
+    def queued(self) -> int:
+        """Entries on the event heap, cancelled ones included (what it holds in memory)."""
+        return len(self._heap)
+
     def step(self) -> bool:
         """Run the next event; False when none is left."""
         while self._heap:
