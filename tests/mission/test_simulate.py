@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import tracemalloc
 
+from bnmrta.core.domain import NetworkSpec
 from bnmrta.mission import run_mission
 from bnmrta.mission.simulate import EventBudget, run_bounded
 from bnmrta.runtime.sim import SimRuntime
@@ -59,6 +60,21 @@ def test_the_time_limit_stops_a_run_and_ordinary_runs_stay_within_the_budget() -
     assert run_bounded(rt, 30.0, EventBudget.for_team(6), lambda: None) is None
     assert rt.now() == 30.0
     assert 2_990 <= rt.events_run <= 3_002
+
+
+def test_duplicated_messages_no_longer_freeze_search_and_rescue() -> None:
+    """Reproduces item 1: Chapter 9's mission with `network: {duplicate: 0.2}`, seed 0, froze
+    at 41.8 s: two members of Task 5 that had both finished answered each other's arrival
+    messages forever, and every duplicate started another chain (with the budget alone, the
+    run ends in an event storm instead of completing)."""
+    m = mission("ch9_search_and_rescue")
+    m = m.model_copy(update={"network": NetworkSpec(duplicate=0.2)})
+    r = run_mission(m, seed=0)
+    assert r.success, r.verdict
+    assert r.violations == []
+    assert r.network["duplicated"] > 100
+    assert r.end_time < 60.0
+    assert r.events_run < 20_000     # the clean run takes about 9,500
 
 
 def test_a_storm_ends_the_mission_with_its_verdict() -> None:

@@ -317,11 +317,15 @@ class CoordinationAgent(Agent):
                 self.send(Performative.INFORM, COOP, {"task": tid, "robot": self.robot_id}, r)
 
     def _peer_arrived(self, msg: Message) -> None:
+        """A member arrived. A finished member answers a waiting one so it can finish too; an
+        answer is never answered (two finished members would otherwise answer each other
+        forever, and every duplicated copy would start another such chain)."""
         tid = str(msg.content["task"])
         rid = str(msg.content["robot"])
         self.arrived.setdefault(tid, set()).add(rid)
-        if tid in self.done:   # answer a late member so it can finish too
-            self.send(Performative.INFORM, COOP, {"task": tid, "robot": self.robot_id}, rid)
+        if tid in self.done and not msg.content.get("answer"):
+            self.send(Performative.INFORM, COOP, {"task": tid, "robot": self.robot_id,
+                                                  "answer": True}, rid)
         self._check(tid)
 
     def _check(self, tid: str) -> None:
