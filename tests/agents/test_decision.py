@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from bnmrta.core.domain import Box, MapSpec
 from bnmrta.runtime.base import Performative
 from bnmrta.topics import AWARD, COOP, EXECUTE
 from tests.mission.conftest import mission
@@ -15,6 +16,29 @@ from .conftest import award
 def _execute(solo: Any, process: str) -> None:
     solo.tell(EXECUTE, {"process": process, "reply_to": "R1/task_allocation"},
               performative=Performative.REQUEST)
+
+
+def test_a_replayed_execute_does_not_restart_a_failed_task(solo: Any) -> None:
+    """Robot 3 cannot reach Task 1 (walls all around its point) and gives it up; a copy of
+    the execute signal arriving afterwards used to start it again, without any award."""
+    m = mission("ch8_centralized")
+    walls = (((17, 17), (23, 18)), ((17, 22), (23, 23)), ((17, 18), (18, 22)),
+             ((22, 18), (23, 22)))
+    m = m.model_copy(update={"map": MapSpec(bounds=m.map.bounds if m.map else
+                                            ((-30, -30), (30, 30)),
+                                            obstacles=tuple(Box(min=a, max=b)
+                                                            for a, b in walls))})
+    r3 = solo(m, "R3")
+    r3.tell(AWARD, award("1:R1", {"T1": ["R3"]}), performative=Performative.ACCEPT)
+    r3.run(0.5)
+    _execute(r3, "1:R1")
+    r3.run(2.0)
+    assert len(r3.kinds("task_started", task="T1")) == 1
+    assert [e["reason"][:7] for e in r3.kinds("task_failed", task="T1")] == ["no path"]
+    _execute(r3, "1:R1")          # the copy
+    r3.run(4.0)
+    assert len(r3.kinds("task_started", task="T1")) == 1
+    assert len(r3.kinds("task_failed", task="T1")) == 1
 
 
 def _arm_team(solo: Any) -> Any:
@@ -45,3 +69,18 @@ def test_a_finished_member_answers_an_arrival_but_never_an_answer(solo: Any) -> 
     r5.tell(COOP, {"task": "T4", "robot": "R4"}, sender="R4/coordination")
     r5.run(13.0)
     assert answers() == [{"task": "T4", "robot": "R5", "answer": True}]   # a late arrival is
+
+
+def test_an_award_of_a_part_already_done_is_not_done_again(solo: Any) -> None:
+    """Robot 5 has done its part of Task 4, which waits for Robot 4 to declare it; a later
+    process awards Task 4 to both again. Robot 5 used to drive there and finish again: a
+    second success attempt of one part in the training records."""
+    r5 = _arm_team(solo)
+    r5.tell(AWARD, award("2:R1", {"T4": ["R4", "R5"]}), performative=Performative.ACCEPT)
+    r5.run(11.5)
+    _execute(r5, "2:R1")
+    r5.run(14.0)
+    assert len(r5.kinds("task_started", task="T4")) == 1
+    assert len(r5.kinds("robot_done", task="T4")) == 1
+    assert [a["task"] for a in r5.kb.attempts()] == ["T4"]
+    assert r5.kb.robot_record("R5").task is None

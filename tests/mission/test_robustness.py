@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+from collections import Counter
+
 import pytest
 
 from bnmrta.core.domain import NetworkSpec
-from bnmrta.mission import MissionResult, run_mission
+from bnmrta.mission import MissionResult, run_mission, simulate
+from bnmrta.runtime.base import Message, node_of
+from bnmrta.runtime.sim import SimRuntime
 
-from .conftest import mission
+from .conftest import MISSIONS, mission
 
 LOSSY = NetworkSpec(delay=0.01, jitter=0.03, drop=0.2, duplicate=0.1)
 
@@ -76,3 +80,50 @@ def test_lossy_network_in_the_search_and_rescue_and_abnormal_runs(name: str, see
     assert set(r.completed) == set(r.released)
     assert all(len(ts) == 1 for ts in r.completed.values())
     assert r.end_time < 100.0
+
+
+class ReplayingRuntime(SimRuntime):
+    """A simulated network that delivers every message between robots twice: the copy
+    `LAG` seconds later under a new message id, as a sender's retransmission or a replay the
+    receivers cannot tell from a new message."""
+
+    LAG = 0.3
+
+    def publish(self, msg: Message) -> None:
+        super().publish(msg)
+        if not msg.topic.startswith("local/") and (
+                msg.receiver is None or node_of(msg.receiver) != node_of(msg.sender)):
+            self.call_later(self.LAG, lambda: SimRuntime.publish(self, msg))
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in MISSIONS.glob("*.yaml")))
+def test_every_handler_is_idempotent_under_replayed_messages(
+        name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Reproduces a replay bug of item 1: in the decentralized mission a replayed trigger
+    started a process that re-awarded Task 5 to Robot 6, whose part of it was done, and Robot 6
+    did it again (a second success attempt in the training records)."""
+    monkeypatch.setattr(simulate, "SimRuntime", ReplayingRuntime)
+    r = run_mission(mission(name))
+    assert r.success and r.violations == [], r.verdict
+    done = Counter((e["robot"], e["task"]) for e in r.events if e["kind"] == "robot_done")
+    assert [k for k, n in done.items() if n > 1] == []
+    wins = Counter((a["robot"], a["task"]) for a in r.attempts if a["success"])
+    assert [k for k, n in wins.items() if n > 1] == []
+
+
+@pytest.mark.parametrize("name", ["ch8_distributed", "ch8_centralized", "ch8_decentralized",
+                                  "ch9_search_and_rescue"])
+def test_every_message_twice_changes_nothing(name: str) -> None:
+    """With every message between robots duplicated (no jitter: the copy arrives right after
+    the original), the run is the clean run: same allocations, same executions."""
+    m = mission(name)
+    clean = run_mission(m)
+    twice = run_mission(m.model_copy(update={"network": m.network.model_copy(
+        update={"duplicate": 1.0})}))
+    assert twice.network["duplicated"] == twice.network["sent"] - twice.network["dropped"]
+    assert twice.allocation_sequence() == clean.allocation_sequence()
+
+    def executed(r: MissionResult) -> list[tuple[str, str, str, float]]:
+        return [(e["kind"], e["robot"], e["task"], round(e["t"], 9)) for e in r.events
+                if e["kind"] in ("task_started", "robot_done", "task_completed")]
+    assert executed(twice) == executed(clean)

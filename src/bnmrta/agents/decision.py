@@ -79,11 +79,19 @@ class PlanningAgent(Agent):
             self._abort("reassigned")
 
     def _execute(self, msg: Message) -> None:
+        """Begin the awarded task once per award: a retried or replayed execute signal of a
+        process already begun (the task may be done by now) changes nothing."""
         award = self.kb.get_meta("award") or {}
-        if award.get("process") != msg.content.get("process"):
+        pid = msg.content.get("process")
+        if award.get("process") != pid or self.kb.get_meta("executed") == pid:
             return
+        self.kb.set_meta("executed", pid)
         tid = award.get("task")
-        if tid and tid != self.executing:
+        if tid and tid in (self.kb.get_meta("parts_done") or []):
+            # this robot has done its part of the (multi-robot) task, which waits for its
+            # declaration: doing it again would record a second attempt; it is free
+            self.kb.update_robot(self.robot_id, task=None, set_task=True)
+        elif tid and tid != self.executing:
             self._begin(str(tid))
 
     def _begin(self, tid: str, resumed: bool = False) -> None:
@@ -243,6 +251,7 @@ class PlanningAgent(Agent):
         tid = self.executing
         assert tid is not None
         self._finish_attempt(True, "")
+        self._part_done(tid)
         self.emit("robot_done", task=tid, found=self.found)
         if declare:
             self.local("task/done", {"task": tid, "found": self.found, "team": team},
@@ -250,10 +259,17 @@ class PlanningAgent(Agent):
         self.kb.update_robot(self.robot_id, task=None, set_task=True)
         self._clear()
 
+    def _part_done(self, tid: str) -> None:
+        """Remember (in the KB, for a backup too) that this robot's part of `tid` is done."""
+        done = list(self.kb.get_meta("parts_done") or [])
+        if tid not in done:
+            self.kb.set_meta("parts_done", [*done, tid])
+
     def _completed_elsewhere(self, msg: Message) -> None:
         if self.executing in msg.content.get("tasks", []):
             if self.phase == "wait_team":
                 self._finish_attempt(True, "")
+                self._part_done(str(self.executing))
                 self.emit("robot_done", task=self.executing, found=None)
                 self._clear()
             else:

@@ -91,6 +91,11 @@ class ExchangeAgent(Agent):
         if held is not None and tuple(held) > key:
             self.send(Performative.AGREE, ACK, {**ack, "stale": True}, reply)
             return
+        if held is not None and tuple(held) == key:
+            # a retried or replayed copy of the award already adopted: only acknowledge it
+            # (adopting it again would restore a task this robot has finished since)
+            self.send(Performative.AGREE, ACK, ack, reply)
+            return
         mine, team = None, []
         for tid, robots in c["assignments"].items():
             if self.robot_id in robots:

@@ -221,6 +221,8 @@ class SelectionAgent(Agent):
                        to="task_allocation")
 
     def _cfp_seen(self, msg: Message) -> None:
+        if int(msg.content.get("round", 0)) < int(self.kb.get_meta("round_seen", 0)):
+            return      # an old announcement (a late copy): its auctioneer may be long gone
         self.pending = None
         who = str(msg.content["auctioneer"])
         if who != self.coordinator and self.settings.rank(who) < self.settings.rank(
