@@ -58,6 +58,8 @@ END = "mission/end"
 EVENTS = "mission/events"
 #: a robot's attempts and counters, answered to END
 REPORT = "mission/report"
+#: the world to one robot process: a scripted `crash` fault, the process kills itself (SIGKILL)
+CRASH = "mission/crash"
 
 # --- the hardware seam (bnmrta.world.remote) --------------------------------------------------
 #: a robot process asks the world to act (drive, stop, detect, move a target, scan)
@@ -77,4 +79,4 @@ WORLD_NODE = "world"
 
 NETWORK_TOPICS: tuple[str, ...] = (
     CFP, BID, AWARD, EXECUTE, ACK, NEED, RELAY, BEAT, ELECTION, ALIVE, ANNOUNCE, POSE, MAP,
-    TASKS, COOP, READY, START, END, EVENTS, REPORT, HW_CMD, HW_DONE, HW_STATE, LIVELINESS)
+    TASKS, COOP, READY, START, END, EVENTS, REPORT, CRASH, HW_CMD, HW_DONE, HW_STATE, LIVELINESS)

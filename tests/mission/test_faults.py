@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import warnings
+from pathlib import Path
+
 import pytest
 
 from bnmrta.core.domain import Box, Fault, Mission
+from bnmrta.io.mission_file import load_mission
 from bnmrta.mission import run_mission
 
-from .conftest import mission
+from .conftest import MISSIONS, mission
 from .test_robustness import assert_invariants
 
 
@@ -88,3 +92,28 @@ def test_shipped_abnormal_mission_table_8_14() -> None:
         for tid, want in zip(tasks, rows[rid], strict=True):
             assert p.rate(rid, tid) == pytest.approx(want, abs=5e-7), (rid, tid)
     assert all("R6" not in rs for q in r.processes[1:] for rs in q.assignments.values())
+
+
+def test_a_crash_fault_in_the_mission_file_kills_the_robot_s_computer(tmp_path: Path) -> None:
+    """`{at: 2, kind: crash, robot: R6}` does what `run_mission(crashes=[(2, "R6")])` does: the
+    node dies (no more messages), its body stops where it is, its task is offered again."""
+    path = tmp_path / "crash.yaml"
+    path.write_text((MISSIONS / "ch8_distributed.yaml").read_text()
+                    + "faults: [{at: 2, kind: crash, robot: R6}]\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = load_mission(path)
+    assert m.faults == (Fault(at=2.0, kind="crash", robot="R6"),)
+    r = run_mission(m)
+    assert_invariants(r)
+    assert [(e["t"], e["robot"]) for e in r.events if e["kind"] == "node_crashed"] == [
+        (2.0, "R6")]
+    last = max((p for p in r.trajectory if p[1] == "R6"), key=lambda p: p[0])
+    assert last[0] == pytest.approx(2.0) and last[2:] != (20.0, 0.0)    # stopped on its way
+    assert not any(e.get("robot") == "R6" for e in r.events if e["t"] > 2.0
+                   and e["kind"] not in ("robots_silent",))
+    t3 = [p.assignments["T3"] for p in r.processes if "T3" in p.new_assignments()]
+    assert t3[0] == ("R6",) and "R6" not in t3[-1]
+    same = run_mission(m.model_copy(update={"faults": ()}), crashes=[(2.0, "R6")])
+    assert same.allocation_sequence() == r.allocation_sequence()
+    assert same.completed == r.completed

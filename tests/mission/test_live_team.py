@@ -223,3 +223,35 @@ def test_launch_command_leaves_no_process_behind(tmp_path: Path) -> None:
     ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True, timeout=10)
     assert str(tmp_path) not in ps.stdout
     assert "bnmrta router" not in ps.stdout
+
+
+def test_a_crash_fault_kills_the_robot_s_process_at_its_mission_time(
+    tmp_path: Path, team_box: list[Team]
+) -> None:
+    """`{at: 3, kind: crash, robot: R3}` in the mission file: at mission time 3 the world has
+    Robot 3's process killed (SIGKILL: no report, no cleanup), the team notices through
+    liveliness and another camera robot does Task 1."""
+    import json
+
+    src, _ = mission("ch8_centralized.yaml")
+    path = tmp_path / "crash.yaml"
+    path.write_text(src.read_text() + "faults: [{at: 3, kind: crash, robot: R3}]\n")
+    report = tmp_path / "report"
+    team = start_team(path, report, speed=SPEED, timeout=70.0, world_log=tmp_path / "world.log")
+    team_box.append(team)
+    summary = finish(team, report)
+    assert summary["exit_code"] == 0 and summary["success"], summary["verdict"]
+    assert team.robots["R3"].wait(timeout=5) == -9
+    assert list(summary["crashed"]) == ["R3"]
+    (crashed_at,) = summary["crashed"]["R3"]
+    assert 3.0 <= crashed_at < 3.0 + 2.0 * SPEED      # mission seconds; 2 wall s of slack
+    assert "crash fault: killing this process" in (report / "logs" / "R3.log").read_text()
+    assert summary["allocation_sequence"][0]["T1"] == ["R3"]
+    t1 = [step["T1"] for step in summary["allocation_sequence"] if "T1" in step]
+    assert t1[-1] != ["R3"]
+    assert summary["completed"]["T1"] and all(
+        len(times) == 1 for times in summary["completed"].values())
+    events = json.loads((report / "timeline.json").read_text())
+    events = events["events"] if isinstance(events, dict) else events
+    assert not any(e["kind"] == "task_started" and e.get("robot") == "R3" and e["t"] > 3.5
+                   for e in events)

@@ -251,11 +251,16 @@ class Fault(Frozen):
     """Something that happens to the world at a given mission time (Sec. 8.6, 9.4, 9.5).
 
     robot_failure: `robot` stops for good; skill_degradation: `robot`'s `skill` condition drops
-    to `condition`; obstacle: `obstacle` appears (unknown to the robots until sensed).
+    to `condition`; obstacle: `obstacle` appears (unknown to the robots until sensed); crash:
+    `robot`'s computer dies (its agents with it, its body stops where it is, and it says
+    nothing more: in `bnmrta launch` its process is killed).
+
+    >>> Fault(at=5, kind="crash", robot="R1").robot
+    'R1'
     """
 
     at: Annotated[float, Field(ge=0.0)]
-    kind: Literal["robot_failure", "skill_degradation", "obstacle"]
+    kind: Literal["robot_failure", "skill_degradation", "obstacle", "crash"]
     robot: str | None = None
     skill: str | None = None
     condition: Annotated[float, Field(ge=0.0, le=1.0)] | None = None
@@ -264,7 +269,7 @@ class Fault(Frozen):
     @model_validator(mode="after")
     def _fields(self) -> Fault:
         need = {"robot_failure": ("robot",), "skill_degradation": ("robot", "skill", "condition"),
-                "obstacle": ("obstacle",)}[self.kind]
+                "obstacle": ("obstacle",), "crash": ("robot",)}[self.kind]
         for name in need:
             if getattr(self, name) is None:
                 raise ValueError(f"a {self.kind} fault needs {name!r}")

@@ -9,6 +9,8 @@ starting afresh. `run_robot` is the whole process: up, wait for the start, run, 
 from __future__ import annotations
 
 import logging
+import os
+import signal
 import threading
 import time
 import warnings
@@ -25,7 +27,7 @@ from bnmrta.mission.protocol import CONTROL, MONITOR, mission_key, plain, robot_
 from bnmrta.mission.session import load_live_mission, on_signals, team_key, transport
 from bnmrta.runtime.base import Message, Performative, TimerHandle, node_of
 from bnmrta.runtime.live import LiveRuntime
-from bnmrta.topics import END, EVENTS, LIVELINESS, READY, REPORT, START, WORLD_NODE
+from bnmrta.topics import CRASH, END, EVENTS, LIVELINESS, READY, REPORT, START, WORLD_NODE
 from bnmrta.world.hardware import Hardware
 from bnmrta.world.remote import RemoteHardware
 from bnmrta.world.travel import GridCache
@@ -68,6 +70,7 @@ class RobotProcess:
         self.events_sent = 0
         rt.subscribe(self.me, START, self._on_start)
         rt.subscribe(self.me, END, self._on_end)
+        rt.subscribe(self.me, CRASH, self._on_crash)
         rt.subscribe(self.me, LIVELINESS, self._on_presence)
 
     def _emit(self, kind: str, data: dict[str, Any]) -> None:
@@ -126,6 +129,16 @@ class RobotProcess:
                  delay / self.rt.speed, " (rejoining from the knowledge base)"
                  if self.rejoined else "")
         self.rt.call_later(delay, self.node.start)
+
+    def _on_crash(self, msg: Message) -> None:
+        """A scripted crash fault: this computer dies now, as under kill -9 (no cleanup, no
+        report; the knowledge base is what it was)."""
+        if node_of(msg.sender) != WORLD_NODE or msg.content.get("robot") != self.robot_id:
+            return
+        log.warning("%s: crash fault: killing this process", self.robot_id)
+        for h in logging.getLogger().handlers:
+            h.flush()
+        os.kill(os.getpid(), signal.SIGKILL)
 
     def _on_end(self, msg: Message) -> None:
         if node_of(msg.sender) != WORLD_NODE or self.ending:

@@ -50,11 +50,11 @@ def run_mission(mission: Mission, seed: int | None = None, *,
                 kills: Sequence[tuple[float, str, str]] = (),
                 until: float | None = None, stall_limit: float = 300.0,
                 budget: EventBudget | None = None) -> MissionResult:
-    """Simulate a mission to its end. `crashes` (time, robot) kill a robot's computer;
-    `kills` (time, robot, agent) crash one agent (its backup should take over). `kb_dir` keeps
-    the robots' knowledge bases there (else in a temporary folder). The run ends at the time
-    limit (or `until`) whatever the agents do, and earlier when it exceeds `budget` (default
-    `EventBudget.for_team`), with that as its verdict."""
+    """Simulate a mission to its end. `crashes` (time, robot) kill a robot's computer, as the
+    mission's `crash` faults do; `kills` (time, robot, agent) crash one agent (its backup should
+    take over). `kb_dir` keeps the robots' knowledge bases there (else in a temporary folder).
+    The run ends at the time limit (or `until`) whatever the agents do, and earlier when it
+    exceeds `budget` (default `EventBudget.for_team`), with that as its verdict."""
     wall0 = time.perf_counter()
     seed = mission.seed if seed is None else seed
     runtime = SimRuntime(mission.network, seed=seed)
@@ -65,7 +65,9 @@ def run_mission(mission: Mission, seed: int | None = None, *,
         team = _assemble_team(mission, runtime, world, cfg, monitor, base)
         try:
             _start(team, runtime, monitor)
-            _schedule_crashes(team, runtime, monitor, crashes, kills)
+            scripted = [(f.at, f.robot) for f in mission.faults
+                        if f.kind == "crash" and f.robot is not None]
+            _schedule_crashes(team, runtime, world, monitor, [*crashes, *scripted], kills)
             stopped = _run(mission, runtime, monitor, until, stall_limit,
                            budget or EventBudget.for_team(len(mission.robots)))
             end = runtime.now()
@@ -118,13 +120,16 @@ def _start(team: _Team, runtime: SimRuntime, monitor: Monitor) -> None:
     monitor.schedule_releases()
 
 
-def _schedule_crashes(team: _Team, runtime: SimRuntime, monitor: Monitor,
+def _schedule_crashes(team: _Team, runtime: SimRuntime, world: World, monitor: Monitor,
                       crashes: Sequence[tuple[float, str]],
                       kills: Sequence[tuple[float, str, str]]) -> None:
+    """A crash kills the robot's computer: its agents, its network, and the body's motion
+    (the body stays where it is)."""
     for t, rid in crashes:
         def crash(rid: str = rid) -> None:
             team.nodes[rid].crash()
             runtime.set_node_down(rid)
+            world.stop(rid)
             monitor.emit("node_crashed", {"t": runtime.now(), "robot": rid})
         runtime.call_later(t, crash)
     for t, rid, agent in kills:

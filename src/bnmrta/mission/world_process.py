@@ -10,6 +10,7 @@ uses, ends the mission when it is over, and gathers the robots' attempts from th
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import threading
@@ -37,7 +38,7 @@ from bnmrta.mission.result import MissionResult, mission_result
 from bnmrta.mission.session import load_live_mission, on_signals, team_key, transport
 from bnmrta.runtime.base import Message, Performative, TimerHandle, node_of
 from bnmrta.runtime.live import LiveRuntime
-from bnmrta.topics import END, EVENTS, LIVELINESS, READY, REPORT, START, WORLD_NODE
+from bnmrta.topics import CRASH, END, EVENTS, LIVELINESS, READY, REPORT, START, WORLD_NODE
 from bnmrta.world.remote import HardwareServer
 from bnmrta.world.sim import World
 
@@ -158,6 +159,9 @@ class WorldProcess:
         for ev in self.extra_events:
             self.monitor.emit(ev["kind"], {k: v for k, v in ev.items() if k != "kind"})
         self.monitor.schedule_releases()
+        for f in self.mission.faults:
+            if f.kind == "crash" and f.robot is not None:
+                clock.call_later(f.at, functools.partial(self._crash, f.robot))
         for rid in self.robots:
             self.server.push(rid, force=True)
         self._send_start(None)
@@ -165,6 +169,16 @@ class WorldProcess:
         clock.call_later(0.0, self._watch)
         log.info("world: mission %s starts (robots %s)", self.mission.name,
                  ", ".join(sorted(self.alive)))
+
+    def _crash(self, rid: str) -> None:
+        """A scripted `crash` fault: the robot's process is told to die at once (SIGKILL, no
+        cleanup); the world has stopped its body (`world.faults`), and liveliness tells the
+        team it is gone, as after any kill -9."""
+        if self._ending:
+            return
+        log.info("world: crash fault: %s's computer dies", rid)
+        self.rt.publish(Message(Performative.INFORM, CONTROL, CRASH, {"robot": rid},
+                                receiver=robot_control(rid)))
 
     def _send_start(self, rid: str | None) -> None:
         self.rt.publish(Message(Performative.INFORM, CONTROL, START,

@@ -3,7 +3,9 @@
 Each fault is one timer on the runtime's clock, set when the world is built, so a fault happens at
 its mission time whatever the agents do. The world only changes its true state and logs it; the
 robots learn of it through their hardware (a failed robot's calls fail, a degraded skill's
-self-test reports its condition, a new obstacle shows up in range scans).
+self-test reports its condition, a new obstacle shows up in range scans). Of a `crash` (the
+robot's computer dies) the world does the body's part, stopping it; the runner kills the
+robot's agents (`bnmrta.mission.simulate`) or its process (`bnmrta.mission.world_process`).
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ def apply_fault(world: World, fault: Fault) -> None:
         world.degrade_skill(fault.robot, fault.skill, fault.condition)
     elif fault.kind == "obstacle" and fault.obstacle is not None:
         world.add_obstacle(fault.obstacle)
+    elif fault.kind == "crash" and fault.robot is not None:
+        world.stop(fault.robot)     # its computer died: the body stops where it is
 
 
 def schedule(world: World, mission: Mission) -> None:
