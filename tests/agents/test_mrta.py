@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from bnmrta.runtime.base import Performative
-from bnmrta.topics import ANNOUNCE, CFP
+from bnmrta.core.domain import Mission
+from bnmrta.runtime.base import Message, Performative
+from bnmrta.topics import ANNOUNCE, BID, CFP
 from tests.mission.conftest import mission
 
 
@@ -33,3 +34,35 @@ def test_a_late_copy_of_an_old_announcement_does_not_bring_back_its_auctioneer(
     r3.tell(CFP, _cfp(1, "R1"), performative=Performative.CFP, to_all=True)   # the late copy
     r3.run(0.8)
     assert r3.kb.get_meta("coordinator") == "R2"
+
+
+def _bid(m: Mission, rid: str, process: str, tasks: list[str], **extra: Any) -> dict[str, Any]:
+    return {"robot": rid, "tasks": tasks, "rates": [0.5] * len(tasks),
+            "robot_state": m.robot(rid).model_dump(mode="json"), "holding": None,
+            "statuses": {}, **extra}
+
+
+def test_a_new_auctioneer_learns_from_the_bids_who_holds_what(solo: Any) -> None:
+    """Robot 2, elected after Robot 1 fell silent, missed Robot 1's last award (Robot 4 holds
+    Task 3). Robot 4's bid is missing from Robot 2's first process: Robot 4 is out of touch, not
+    known to be dead, so Task 3 must stay with it; before, Robot 2 offered it to the bidders
+    (and two robots would have driven to it)."""
+    m = mission("ch8_distributed")
+    r2 = solo(m, "R2")
+    cfps: list[Message] = []
+    r2.rt.subscribe("R3/test", CFP, cfps.append)
+    r2.run(4.6)
+    assert r2.kinds("auctioneer_elected")
+    (cfp,) = cfps
+    pid, tasks = cfp.content["process"], list(cfp.content["tasks"])
+    assert "T3" in tasks and r2.kb.robot_record("R4").task is None
+    for rid in ("R3", "R5", "R6"):
+        extra = {"award_key": [3, 0], "held": {"R4": "T3"}} if rid == "R3" else {}
+        r2.tell(BID, {"process": pid, "bids": [_bid(m, rid, pid, tasks, **extra)]},
+                sender=f"{rid}/exchange", performative=Performative.PROPOSE)
+    r2.run(6.0)
+    (alloc,) = r2.kinds("allocation")
+    assert alloc["missing"] == ["R1", "R4"]
+    assert alloc["kept"] == {"T3": ["R4"]}
+    assert alloc["assignments"]["T3"] == ["R4"]
+    assert r2.kb.robot_record("R4").task == "T3"

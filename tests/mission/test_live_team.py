@@ -255,3 +255,28 @@ def test_a_crash_fault_kills_the_robot_s_process_at_its_mission_time(
     events = events["events"] if isinstance(events, dict) else events
     assert not any(e["kind"] == "task_started" and e.get("robot") == "R3" and e["t"] > 3.5
                    for e in events)
+
+
+def test_the_auctioneer_s_crash_ends_as_in_simulation(
+    tmp_path: Path, team_box: list[Team]
+) -> None:
+    """Item 2, live: Robot 1 (the auctioneer, holding Task 2) crashes at 5 s. Live and
+    simulated, the mission completes, Task 2 done by another robot."""
+    src, m = mission("ch8_distributed.yaml")
+    path = tmp_path / "crash.yaml"
+    path.write_text(src.read_text() + "faults: [{at: 5, kind: crash, robot: R1}]\n")
+    report = tmp_path / "report"
+    team = start_team(path, report, speed=SPEED, timeout=80.0, world_log=tmp_path / "world.log")
+    team_box.append(team)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*thesis-as-run.*")
+        sim = run_mission(load_mission(path))
+    assert sim.success, sim.verdict
+    summary = finish(team, report, timeout=85.0)
+    assert summary["exit_code"] == 0 and summary["success"], summary["verdict"]
+    assert list(summary["crashed"]) == ["R1"]
+    for seq in (summary["allocation_sequence"],
+                [{t: list(rs) for t, rs in s.items()} for s in sim.allocation_sequence()]):
+        t2 = [step["T2"] for step in seq if "T2" in step]
+        assert t2[0] == ["R1"] and t2[-1] != ["R1"]
+    assert set(summary["completed"]) == set(sim.completed) == {t.id for t in m.tasks}

@@ -6,7 +6,7 @@ from collections import Counter
 
 import pytest
 
-from bnmrta.core.domain import NetworkSpec
+from bnmrta.core.domain import Fault, NetworkSpec
 from bnmrta.mission import MissionResult, run_mission, simulate
 from bnmrta.runtime.base import Message, node_of
 from bnmrta.runtime.sim import SimRuntime
@@ -127,3 +127,23 @@ def test_every_message_twice_changes_nothing(name: str) -> None:
         return [(e["kind"], e["robot"], e["task"], round(e["t"], 9)) for e in r.events
                 if e["kind"] in ("task_started", "robot_done", "task_completed")]
     assert executed(twice) == executed(clean)
+
+
+def test_the_auctioneer_s_own_task_is_offered_again_when_its_computer_dies() -> None:
+    """Reproduces item 2: Robot 1, the elected auctioneer, holds Task 2 when its computer dies
+    at 5 s. The mission stalled at 313 s with Tasks 2, 5 and 6 never done: the new auctioneer
+    had never heard from Robot 1 (an auctioneer's poses went to itself) and a robot counted as
+    silent only once it had been heard from."""
+    m = mission("ch8_distributed").model_copy(update={"faults": (
+        Fault(at=5.0, kind="crash", robot="R1"),)})
+    r = run_mission(m)
+    assert_invariants(r)
+    t2 = [(p.t, p.auctioneer, p.assignments["T2"]) for p in r.processes
+          if "T2" in p.new_assignments()]
+    assert t2[0][1:] == ("R1", ("R1",))
+    assert t2[-1][1] == "R2" and t2[-1][2] != ("R1",)
+    silent = next(e for e in r.events if e["kind"] == "robots_silent")
+    elected = next(e for e in r.events if e["kind"] == "auctioneer_elected")
+    assert silent["robot"] == "R2" and silent["robots"] == ["R1"]
+    # counted from the election: no pose of Robot 1 ever reached Robot 2
+    assert silent["t"] - elected["t"] == pytest.approx(7.0, abs=2.1)

@@ -357,6 +357,14 @@ class CoordinationAgent(Agent):
                                          "team": team}, to="planning")
 
 
+def held_view(agent: Agent, tids: list[str]) -> dict[str, Any]:
+    """Who holds the offered tasks as far as this robot knows, and from which award (its key):
+    what a newly elected auctioneer, which may have missed that award, learns from the bids."""
+    offered = set(tids)
+    held = {r.spec.id: r.task for r in agent.kb.robot_records() if r.task in offered}
+    return {"award_key": agent.kb.get_meta("award_key"), "held": held}
+
+
 class SuccessRateAgent(Agent):
     """Computes the robot's success rates from its own KB and submits them (the bidder)."""
 
@@ -384,7 +392,7 @@ class SuccessRateAgent(Agent):
         statuses = {t: [states[t][0], states[t][1]] for t in tids if states[t][0] != "released"}
         bid = {"robot": self.robot_id, "tasks": tids, "rates": [float(x) for x in rates],
                "robot_state": robot.model_dump(mode="json"), "holding": rec.task,
-               "statuses": statuses}
+               "statuses": statuses, **held_view(self, tids)}
         send_via_exchange(self, Performative.PROPOSE, BID,
                           {"process": cfp["process"], "bids": [bid]},
                           str(msg.content["reply_to"]))

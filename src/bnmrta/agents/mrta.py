@@ -75,6 +75,8 @@ class SelectionAgent(Agent):
                                                                          else ""))
         self.term = int(self.kb.get_meta("term", 0))
         self.kb.set_meta("coordinator", self.coordinator)
+        if self.kb.get_meta("coordinator_since") is None:
+            self.kb.set_meta("coordinator_since", self.now())
         self.last_beat = self.now()
         self.electing = False
         self.got_alive = False
@@ -102,6 +104,9 @@ class SelectionAgent(Agent):
             was = self.coordinator
             self.coordinator, self.term = who, max(term, self.term)
             self.kb.set_meta("coordinator", who)
+            if who != was:
+                # since when the robots' poses go to `who` (how long one can have been silent)
+                self.kb.set_meta("coordinator_since", self.now())
             self.kb.set_meta("term", self.term)
             if was == self.robot_id and who != self.robot_id:
                 self.emit("auctioneer_stepped_down", to=who)
@@ -253,16 +258,19 @@ class AuctioneerAgent(Agent):
             self.after(0.0, lambda: self._queue(["resumed after takeover"]))
 
     def _liveness(self) -> None:
-        """As auctioneer, notice robots that hold a task but fell silent (robot failure)."""
+        """As auctioneer, notice robots that hold a task but fell silent (robot failure),
+        those never heard from since this robot became the auctioneer included (the old
+        auctioneer's poses went to itself)."""
         if self.kb.get_meta("coordinator") != self.robot_id:
             return
         now = self.now()
         silent = []
         for rec in self.kb.robot_records():
-            if (rec.spec.id != self.robot_id and rec.task and rec.seen_at is not None
-                    and now - rec.seen_at > self.settings.liveness_timeout
-                    and rec.spec.id not in self.reported_silent):
-                silent.append(rec.spec.id)
+            rid = rec.spec.id
+            if rid == self.robot_id or not self._silent(rid, now):
+                self.reported_silent.discard(rid)       # heard again: it may fall silent again
+            elif rec.task and rid not in self.reported_silent:
+                silent.append(rid)
         if silent:
             self.reported_silent.update(silent)
             self.emit("robots_silent", robots=silent)
@@ -348,6 +356,7 @@ class AuctioneerAgent(Agent):
         order = self.kb.robot_ids()
         missing = [r for r in order if r not in p["bids"]]
         now = self.now()
+        self._learn_holders(p, missing)
         kept = self._kept_by_missing(missing, released, now)
         offered = [t for t in released if t not in kept]
         busy = {r for rs in kept.values() for r in rs}
@@ -390,6 +399,26 @@ class AuctioneerAgent(Agent):
         if fuse_statuses(self, merged):
             # completions the auctioneer had missed: its task list may release tasks now
             self.local("tasks/fuse", {"statuses": merged, "evaluate": True}, to="task_list")
+
+    def _learn_holders(self, p: dict[str, Any], missing: list[str]) -> None:
+        """The holders of the offered tasks from the latest award any bidder knows, when it is
+        later than the one this auctioneer knows (a new auctioneer that missed the last award
+        of the old one): a missing robot's task must be known to be kept (or released)."""
+        own = self.kb.get_meta("award_key")
+        best = None
+        for bid in p["bids"].values():
+            key = bid.get("award_key")
+            if key is not None and (best is None or tuple(key) > tuple(best["award_key"])):
+                best = bid
+        if best is None or (own is not None and tuple(best["award_key"]) <= tuple(own)):
+            return
+        held: dict[str, str] = best.get("held", {})
+        teams: dict[str, list[str]] = {}
+        for r, t in held.items():
+            teams.setdefault(t, []).append(r)
+        with self.kb.transaction():
+            self.kb.set_holders(teams)
+            self.kb.set_robot_tasks({r: held[r] for r in missing if r in held})
 
     def _kept_by_missing(self, missing: list[str], offered: list[str],
                          now: float) -> dict[str, list[str]]:
@@ -451,8 +480,12 @@ class AuctioneerAgent(Agent):
             self._send_phase("award")
 
     def _silent(self, rid: str, now: float) -> bool:
+        """Not heard from for `liveness_timeout`, counting from when this robot became the
+        auctioneer at the earliest (poses go to the auctioneer only)."""
         seen = self.kb.robot_record(rid).seen_at
-        return seen is not None and now - seen > self.settings.liveness_timeout
+        since = float(self.kb.get_meta("coordinator_since", 0.0))
+        last = since if seen is None else max(seen, since)
+        return now - last > self.settings.liveness_timeout
 
     # ------------------------------------------------------------------ award and execute
     def _targets(self, phase: str) -> set[str]:
