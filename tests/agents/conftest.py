@@ -26,17 +26,17 @@ from bnmrta.world.sim import World
 class Solo:
     """Robot `rid` of `mission`, started at t=0; every message it sends is in `sent`."""
 
-    def __init__(self, mission: Mission, rid: str, folder: Path) -> None:
+    def __init__(self, mission: Mission, rid: str, folder: Path, **settings: float) -> None:
         self.rid = rid
         self.rt = SimRuntime(mission.network, seed=0)
         self.world = World(mission, self.rt, np.random.default_rng(0))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            settings = Settings.from_mission(mission, mission_tables(mission))
+            cfg = Settings.from_mission(mission, mission_tables(mission), **settings)
         self.events: list[dict[str, Any]] = []
         robot = assemble_robot(mission, rid, self.rt, self.world.hardware(rid),
                                lambda k, d: self.events.append({"kind": k, **d}),
-                               kb_path=folder / f"{rid}.sqlite", settings=settings,
+                               kb_path=folder / f"{rid}.sqlite", settings=cfg,
                                durable=False)
         self.node: RobotNode = robot.node
         self.kb: KnowledgeBase = robot.kb
@@ -70,8 +70,8 @@ class Solo:
 def solo(tmp_path: Path) -> Iterator[Any]:
     made: list[Solo] = []
 
-    def make(mission: Mission, rid: str) -> Solo:
-        s = Solo(mission, rid, tmp_path)
+    def make(mission: Mission, rid: str, **settings: float) -> Solo:
+        s = Solo(mission, rid, tmp_path, **settings)
         made.append(s)
         return s
     yield make

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from bnmrta.agents.decision import point_ahead
 from bnmrta.core.domain import Box, MapSpec
 from bnmrta.runtime.base import Performative
 from bnmrta.topics import AWARD, COOP, EXECUTE
@@ -84,3 +85,15 @@ def test_an_award_of_a_part_already_done_is_not_done_again(solo: Any) -> None:
     assert len(r5.kinds("robot_done", task="T4")) == 1
     assert [a["task"] for a in r5.kb.attempts()] == ["T4"]
     assert r5.kb.robot_record("R5").task is None
+
+
+def test_a_bump_marks_the_step_the_robot_was_taking_not_the_path_s_start() -> None:
+    """Item 3's phantom: blocked at (17.5, 17.5) on its way from (10, 10) to (20, 20), Robot 3
+    (no range sensor) marked a cell around (10, 10), behind it, where it had set off."""
+    path = [(10.0 + k, 10.0 + k) for k in range(11)]
+    assert point_ahead(path, (17.5, 17.5)) == (18.0, 18.0)
+    assert point_ahead(path, (17.0, 17.0)) == (18.0, 18.0)      # on a waypoint: the next
+    assert point_ahead(path, (10.0, 10.0)) == (11.0, 11.0)
+    assert point_ahead(path, (20.0, 20.0)) is None
+    bent = [(0.0, 0.0), (0.0, 5.0), (5.0, 5.0)]
+    assert point_ahead(bent, (2.0, 5.0)) == (5.0, 5.0)

@@ -6,7 +6,7 @@ from typing import Any
 
 from bnmrta.core.domain import Mission
 from bnmrta.runtime.base import Message, Performative
-from bnmrta.topics import ANNOUNCE, BID, CFP
+from bnmrta.topics import ANNOUNCE, BID, CFP, NEED
 from tests.mission.conftest import mission
 
 
@@ -66,3 +66,24 @@ def test_a_new_auctioneer_learns_from_the_bids_who_holds_what(solo: Any) -> None
     assert alloc["kept"] == {"T3": ["R4"]}
     assert alloc["assignments"]["T3"] == ["R4"]
     assert r2.kb.robot_record("R4").task == "T3"
+
+
+def test_mrta_processes_are_rate_limited(solo: Any) -> None:
+    """A trigger every 0.1 s for 20 s (what a task failing at once on every award makes):
+    at most `process_burst` processes start within any `process_window` seconds, the other
+    triggers merged into them. Item 3's livelock ran one process every 0.08 s."""
+    r1 = solo(mission("ch8_centralized"), "R1", process_burst=4, process_window=10.0)
+    for k in range(200):
+        r1.rt.call_later(0.1 * k, lambda k=k: r1.tell(
+            NEED, {"reason": f"task failure {k}", "origin": "R2"}, sender="R2/exchange",
+            performative=Performative.REQUEST))
+    r1.run(20.0)
+    starts = [e["t"] for e in r1.kinds("announcement")]
+    assert len(starts) == 8
+    assert all(b - a >= 10.0 - 1e-9 for a, b in zip(starts, starts[4:], strict=False))
+    assert r1.kinds("processes_throttled")
+    def failures(reasons: list[str]) -> list[str]:
+        return [r for r in reasons if r.startswith("task failure")]
+    merged = [r for e in r1.kinds("announcement") for r in failures(e["reasons"])]
+    waiting = failures(r1.node.agent("task_allocation").queue)     # for the next start
+    assert len(merged) + len(waiting) == 200 and len(waiting) < 70    # merged, none dropped

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from collections import Counter
 from pathlib import Path
 
 import pytest
@@ -117,3 +118,26 @@ def test_a_crash_fault_in_the_mission_file_kills_the_robot_s_computer(tmp_path: 
     same = run_mission(m.model_copy(update={"faults": ()}), crashes=[(2.0, "R6")])
     assert same.allocation_sequence() == r.allocation_sequence()
     assert same.completed == r.completed
+
+
+def test_an_obstacle_on_a_target_leaves_no_phantom_and_no_livelock() -> None:
+    """Reproduces item 3: a box appears at 2 s over Task 1's point. Robot 3 (no range sensor)
+    bumped into it and marked a cell at its path's start, behind it, at (10, 10); fused into
+    Robot 6's map, that phantom trapped Robot 6, and Task 1, which nobody can reach, was
+    re-awarded to Robot 3 every 0.08 s (44,935 MRTA processes, more than 15 minutes)."""
+    box = Box(min=(18.0, 18.0), max=(22.0, 22.0))
+    m = mission("ch8_distributed").model_copy(update={"faults": (
+        Fault(at=2.0, kind="obstacle", obstacle=box),)})
+    early = run_mission(m, until=60.0)
+    assert len(early.processes) < 20                  # before: over 700 in 60 s
+    r = run_mission(m)
+    assert r.violations == []
+    assert r.verdict == "stalled" and r.end_time < 400.0
+    assert sorted(r.completed) == ["T2", "T3", "T4"]  # T5, T6 wait on T1, which cannot be
+    bumps = [b for e in r.events if e["kind"] == "obstacle_found" for b in e["boxes"]]
+    assert bumps
+    for (x0, y0), (x1, y1) in bumps:                  # every mark touches the real box
+        assert x1 >= box.min[0] and x0 <= box.max[0] and y1 >= box.min[1] and y0 <= box.max[1]
+    t1 = Counter(step["T1"] for step in r.allocation_sequence() if "T1" in step)
+    assert max(t1.values()) <= 6, t1       # awarded again only when its map has news
+    assert not any(e["kind"] == "task_failed" and e["robot"] == "R6" for e in r.events)

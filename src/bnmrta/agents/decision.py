@@ -9,6 +9,7 @@ from its own KB, `DrivingCPTAgent` keeps the driving skill's table current, and
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
 
@@ -195,8 +196,8 @@ class PlanningAgent(Agent):
             return
         rec = self.kb.robot_record(self.robot_id)
         if "sensor" not in rec.spec.skills:
-            # no range sensor: the bump tells where something is
-            ahead = next((p for p in self.path if math.dist(p, rec.position) > 0.5), None)
+            # no range sensor: the bump tells where something is, on the step it was taking
+            ahead = point_ahead(self.path, rec.position)
             if ahead is not None:
                 box = [[ahead[0] - 0.5, ahead[1] - 0.5], [ahead[0] + 0.5, ahead[1] + 0.5]]
                 self.local("map/bump", {"boxes": [box]}, to="map_update")
@@ -276,6 +277,10 @@ class PlanningAgent(Agent):
                 self._abort("completed by another robot")
 
     def _fail(self, why: str, trigger_mrta: bool = True) -> None:
+        """Give the task up. Unless the robot itself failed (its rates say so already), the
+        pair is remembered: the robot does not bid on the task again until what it knows of
+        the map or of itself changes (`withheld`), so it is not re-awarded a task it cannot
+        reach over and over."""
         tid = self.executing
         if self.phase in ("to_target", "carry"):
             self.local("drive/stop", {}, to="drive")
@@ -283,7 +288,46 @@ class PlanningAgent(Agent):
         self.kb.update_robot(self.robot_id, task=None, set_task=True)
         self._clear()
         if trigger_mrta:
+            if tid is not None:
+                failed = dict(self.kb.get_meta("failed_tasks") or {})
+                failed[tid] = own_state(self)
+                self.kb.set_meta("failed_tasks", failed)
             trigger(self, "task failure", task=tid)
+
+
+def point_ahead(path: list[Point], position: Point) -> Point | None:
+    """The next waypoint of `path` beyond `position`: the end of the step the robot was on
+    (found on the path's segment nearest to it; the path starts where the robot set off)."""
+    if len(path) < 2:
+        return None
+    k = min(range(len(path) - 1),
+            key=lambda i: _segment_distance(position, path[i], path[i + 1]))
+    return next((q for q in path[k + 1:] if math.dist(q, position) > 0.5), None)
+
+
+def _segment_distance(p: Point, a: Point, b: Point) -> float:
+    ab = (b[0] - a[0], b[1] - a[1])
+    n = ab[0] ** 2 + ab[1] ** 2
+    f = 0.0 if n == 0.0 else max(0.0, min(1.0, ((p[0] - a[0]) * ab[0]
+                                                 + (p[1] - a[1]) * ab[1]) / n))
+    return math.dist(p, (a[0] + f * ab[0], a[1] + f * ab[1]))
+
+
+def own_state(agent: Agent) -> list[Any]:
+    """What a failed attempt depended on: the robot's known map, where it is, its failure
+    flag and skill conditions (a JSON value, compared for equality)."""
+    rec = agent.kb.robot_record(agent.robot_id)
+    return [[list(k) for k in agent.kb.map_key()], [round(c, 3) for c in rec.position],
+            rec.failed, sorted(rec.conditions.items())]
+
+
+def withheld(agent: Agent, tids: list[str]) -> set[str]:
+    """Tasks this robot gave up and would fail again: nothing it knows changed since."""
+    failed: dict[str, Any] = agent.kb.get_meta("failed_tasks") or {}
+    if not failed:
+        return set()
+    now = json.loads(json.dumps(own_state(agent)))
+    return {t for t in tids if t in failed and failed[t] == now}
 
 
 class CoordinationAgent(Agent):
@@ -383,6 +427,10 @@ class SuccessRateAgent(Agent):
         tasks = [self.settings.task(t) for t in tids]
         robot, rates, travel = own_rates(self.kb, self.robot_id, tasks, mission,
                                          self.settings.tables, grids(self))
+        gave_up = withheld(self, tids)
+        for j, t in enumerate(tids):
+            if t in gave_up:
+                rates[j] = 0.0      # it gave this task up and nothing has changed since
         self.kb.store_rates(str(cfp["process"]), self.now(), self.robot_id, tids,
                             [float(x) for x in rates])
         self.kb.set_meta("bid_costs", {t: (float(c) if math.isfinite(c) else None)

@@ -24,6 +24,7 @@ elected (bully algorithm on the robot order) and re-elected when it falls silent
 from __future__ import annotations
 
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -248,6 +249,7 @@ class AuctioneerAgent(Agent):
         self.queue: list[str] = []
         self._starting = False
         self._last_start = -1e9
+        self._starts: deque[float] = deque(maxlen=max(1, self.settings.process_burst))
         self.on_local("mrta/start", self._start)
         self.on(BID, self._bid, [Performative.PROPOSE])
         self.on(ACK, self._ack, [Performative.AGREE])
@@ -290,8 +292,20 @@ class AuctioneerAgent(Agent):
         if self.proc is None and not self._starting:
             self._starting = True
             wait = max(self.settings.settle,
-                       self._last_start + self.settings.min_interval - self.now())
+                       self._last_start + self.settings.min_interval - self.now(),
+                       self._throttle())
             self.after(wait, self._begin)
+
+    def _throttle(self) -> float:
+        """How long the next process must wait to keep within `process_burst` starts per
+        `process_window` seconds (0 when it may start)."""
+        if len(self._starts) < (self._starts.maxlen or 1):
+            return 0.0
+        wait = self._starts[0] + self.settings.process_window - self.now()
+        if wait > 0.0:
+            self.emit("processes_throttled", wait=wait, burst=self.settings.process_burst,
+                      window=self.settings.process_window)
+        return wait
 
     # ------------------------------------------------------------------ announcement
     def _begin(self) -> None:
@@ -309,6 +323,7 @@ class AuctioneerAgent(Agent):
         offered = [r.task.id for r in self.kb.task_records("released")]
         if not offered:
             return
+        self._starts.append(self.now())
         statuses = {r.task.id: [r.status, r.found]
                     for r in self.kb.task_records(("released", "completed"))}
         everyone = self.kb.robot_ids()

@@ -38,6 +38,11 @@ class Settings:
     #: at least this long between the starts of two MRTA processes (triggers meanwhile are
     #: merged); 0 runs one process per trigger, as the thesis does
     min_interval: float = 0.0
+    #: at most `process_burst` MRTA processes start within any `process_window` seconds; more
+    #: triggers wait and are merged (a livelock of processes re-awarding what fails at once
+    #: is slowed to this; the shipped missions start at most 8 in 10 s, under 20% loss)
+    process_burst: int = 20
+    process_window: float = 10.0
     coop_period: float = 1.0
     max_replans: int = 5
     order: tuple[str, ...] = field(default=())
