@@ -26,6 +26,8 @@ ACK = "mrta/ack"
 NEED = "mrta/need"
 #: decentralized set-up: auctioneer <-> team leader relay of CFPs, bids and awards
 RELAY = "mrta/relay"
+#: a robot about to start a task claims it; a holder under a better award objects
+CLAIM = "mrta/claim"
 
 # --- auctioneer selection (bnmrta.agents.mrta) ------------------------------------------------
 #: the auctioneer's heartbeat
@@ -78,5 +80,5 @@ LIVELINESS = "liveliness"
 WORLD_NODE = "world"
 
 NETWORK_TOPICS: tuple[str, ...] = (
-    CFP, BID, AWARD, EXECUTE, ACK, NEED, RELAY, BEAT, ELECTION, ALIVE, ANNOUNCE, POSE, MAP,
+    CFP, BID, AWARD, EXECUTE, ACK, NEED, RELAY, CLAIM, BEAT, ELECTION, ALIVE, ANNOUNCE, POSE, MAP,
     TASKS, COOP, READY, START, END, EVENTS, REPORT, CRASH, HW_CMD, HW_DONE, HW_STATE, LIVELINESS)

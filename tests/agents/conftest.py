@@ -19,7 +19,7 @@ from bnmrta.kb import KnowledgeBase
 from bnmrta.mission.node import assemble_robot
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.runtime.sim import SimRuntime
-from bnmrta.topics import ACK, BID, COOP, NEED, POSE
+from bnmrta.topics import ACK, AWARD, BID, CLAIM, COOP, EXECUTE, NEED, POSE
 from bnmrta.world.sim import World
 
 
@@ -44,7 +44,7 @@ class Solo:
         for other in (r.id for r in mission.robots if r.id != rid):
             for topic in (ACK, BID):        # answers go to the auctioneer's endpoint
                 self.rt.subscribe(f"{other}/task_allocation", topic, self.sent.append)
-            for topic in (NEED, COOP, POSE):
+            for topic in (NEED, COOP, POSE, CLAIM, EXECUTE, AWARD):
                 self.rt.subscribe(f"{other}/test", topic, self.sent.append)
         self.node.start()
 

@@ -6,7 +6,7 @@ from typing import Any
 
 from bnmrta.core.domain import Mission
 from bnmrta.runtime.base import Message, Performative
-from bnmrta.topics import ANNOUNCE, BID, CFP, NEED
+from bnmrta.topics import ACK, ANNOUNCE, AWARD, BID, CFP, EXECUTE, NEED
 from tests.mission.conftest import mission
 
 
@@ -87,3 +87,66 @@ def test_mrta_processes_are_rate_limited(solo: Any) -> None:
     merged = [r for e in r1.kinds("announcement") for r in failures(e["reasons"])]
     waiting = failures(r1.node.agent("task_allocation").queue)     # for the next start
     assert len(merged) + len(waiting) == 200 and len(waiting) < 70    # merged, none dropped
+
+
+class Team:
+    """The rest of a team as the test plays it for one auctioneer: every robot of `rates`
+    bids on every CFP with those rates (saying what it holds), and acknowledges every award
+    unless it is `deaf`."""
+
+    def __init__(self, auctioneer: Any, rates: dict[str, dict[str, float]]) -> None:
+        self.a, self.rates = auctioneer, rates
+        self.holding: dict[str, str | None] = {}
+        self.deaf: set[str] = set()
+        self.executes: list[tuple[str, dict[str, Any]]] = []
+        self.m = auctioneer.node.ctx.settings.mission
+        auctioneer.rt.subscribe("R2/team", CFP, self._cfp)
+        for rid in rates:
+            auctioneer.rt.subscribe(f"{rid}/team", AWARD,
+                                    lambda msg, rid=rid: self._award(rid, msg))
+            auctioneer.rt.subscribe(f"{rid}/team", EXECUTE,
+                                    lambda msg, rid=rid: self.executes.append(
+                                        (rid, dict(msg.content))))
+
+    def _cfp(self, msg: Message) -> None:
+        c = msg.content
+        for rid, row in self.rates.items():
+            bid = _bid(self.m, rid, c["process"], list(c["tasks"]),
+                       holding=self.holding.get(rid))
+            bid["rates"] = [row.get(t, 0.0) for t in c["tasks"]]
+            self.a.tell(BID, {"process": c["process"], "bids": [bid]},
+                        sender=f"{rid}/exchange", performative=Performative.PROPOSE)
+
+    def _award(self, rid: str, msg: Message) -> None:
+        if rid in self.deaf:
+            return
+        mine = next((t for t, rs in msg.content["assignments"].items() if rid in rs), None)
+        self.holding[rid] = mine
+        self.a.tell(ACK, {"process": msg.content["process"], "robot": rid, "holding": mine},
+                    sender=f"{rid}/exchange", performative=Performative.AGREE)
+
+
+def test_a_new_team_waits_until_the_old_holder_lets_go(solo: Any) -> None:
+    """Reproduces item 4's double: a task moved to another robot while its holder, alive but
+    out of touch, never got the award that told it to stop; the new holder started at once
+    and two robots executed it. Now the execute signal leaves that task out (the old holder
+    neither acknowledged nor is known dead) and another process follows."""
+    r1 = solo(mission("ch8_centralized"), "R1")
+    arm = {"T3": 0.9, "T4": 0.9}
+    team = Team(r1, {"R2": {"T1": 0.5}, "R3": {"T1": 0.9}, "R4": arm, "R5": arm,
+                     "R6": arm})
+    r1.run(3.0)
+    assert team.holding["R3"] == "T1"
+    team.rates["R3"] = {"T1": 0.0, "T2": 0.0}          # Robot 3 now bids nothing for it
+    team.rates["R2"] = {"T1": 0.95, "T2": 0.0}
+    team.deaf.add("R3")                                  # and hears no award
+    r1.run(12.0)
+    second = r1.kinds("allocation")[1]
+    assert second["assignments"]["T1"] == ["R2"]
+    (held,) = r1.kinds("execute_withheld")
+    assert held["tasks"] == ["T1"] and held["holders"] == {"T1": ["R3"]}
+    sent = [(rid, c) for rid, c in team.executes if c["process"] == second["process"]]
+    assert {rid for rid, _ in sent} == {"R4", "R5", "R6"}       # nobody told to start T1
+    assert all(c["tasks"] == ["T2", "T3", "T4"] and not c["unanimous"] for _, c in sent)
+    later = [e for e in r1.kinds("announcement") if e["t"] > second["t"]]
+    assert later and later[0]["reasons"] == ["missing bids: allocate again"]

@@ -147,3 +147,22 @@ def test_the_auctioneer_s_own_task_is_offered_again_when_its_computer_dies() -> 
     assert silent["robot"] == "R2" and silent["robots"] == ["R1"]
     # counted from the election: no pose of Robot 1 ever reached Robot 2
     assert silent["t"] - elected["t"] == pytest.approx(7.0, abs=2.1)
+
+
+HEAVY = NetworkSpec(drop=0.5, duplicate=0.2, jitter=0.3)
+
+
+@pytest.mark.parametrize("name,seed", [("ch8_centralized", 3), ("ch8_distributed", 1),
+                                       ("ch8_distributed", 4), ("ch8_decentralized", 3),
+                                       ("ch8_abnormal", 3), ("ch9_failing_robot", 5)])
+def test_no_task_is_over_staffed_under_heavy_loss(name: str, seed: int) -> None:
+    """Reproduces item 5 of the issue: with half the messages lost, a fifth duplicated and
+    0.3 s of jitter, each of these runs had two robots on one task (a working robot judged
+    silent and its task re-awarded; two auctioneers at once; a robot on two kept tasks):
+    the invariant check caught it, the protocol produced it."""
+    m = mission(name).model_copy(update={"network": HEAVY})
+    r = run_mission(m, seed=seed)
+    assert r.violations == []
+    assert r.success, r.verdict
+    assert all(len(ts) == 1 for ts in r.completed.values())
+    assert r.network["dropped"] > 0.4 * r.network["sent"]

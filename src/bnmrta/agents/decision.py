@@ -59,7 +59,9 @@ class PlanningAgent(Agent):
                          ("plan/go", self._go), ("target/result", self._target),
                          ("arm/done", self._arm_done), ("coop/complete", self._coop_complete),
                          ("tasks/completed", self._completed_elsewhere),
-                         ("map/changed", self._map_changed)):
+                         ("map/changed", self._map_changed),
+                         ("claim/granted", self._claim_granted), ("claim/lost", self._let_go),
+                         ("claim/yield", self._let_go)):
             self.on_local(topic, h)
         # a backup that takes over resumes the task the KB says this robot is executing
         resume = self.kb.get_meta("executing")
@@ -76,6 +78,12 @@ class PlanningAgent(Agent):
         tid = msg.content.get("task")
         if tid == self.executing:
             return
+        if self.phase == "carry" and self.executing is not None:
+            # carrying the target: stopping now would drop it where nobody can do the task;
+            # the robot finishes (the exchange acknowledged the award as still holding it)
+            self.emit("reassignment_refused", task=self.executing, reason="carrying")
+            trigger(self, "still carrying", task=self.executing)
+            return
         if self.executing is not None:
             self._abort("reassigned")
 
@@ -84,16 +92,45 @@ class PlanningAgent(Agent):
         process already begun (the task may be done by now) changes nothing."""
         award = self.kb.get_meta("award") or {}
         pid = msg.content.get("process")
-        if award.get("process") != pid or self.kb.get_meta("executed") == pid:
+        if award.get("process") != pid or self.kb.get_meta("executed") == pid \
+                or self.phase == "carry":
             return
-        self.kb.set_meta("executed", pid)
         tid = award.get("task")
+        go = msg.content.get("tasks")
+        if go is not None and tid not in go:
+            return      # held back: its old holder has not let it go yet
+        self.kb.set_meta("executed", pid)
         if tid and tid in (self.kb.get_meta("parts_done") or []):
             # this robot has done its part of the (multi-robot) task, which waits for its
             # declaration: doing it again would record a second attempt; it is free
             self.kb.update_robot(self.robot_id, task=None, set_task=True)
         elif tid and tid != self.executing:
+            if msg.content.get("unanimous", True):
+                self._begin(str(tid))       # every robot follows this award: nobody else has it
+            else:
+                self.local("claim/request", {"task": tid, "process": pid,
+                                             "key": self.kb.get_meta("award_key")},
+                           to="claims")
+
+    def _claim_granted(self, msg: Message) -> None:
+        award = self.kb.get_meta("award") or {}
+        tid = msg.content.get("task")
+        if award.get("process") == msg.content.get("process") and award.get("task") == tid \
+                and self.executing is None:
             self._begin(str(tid))
+
+    def _let_go(self, msg: Message) -> None:
+        """Another robot holds the task under a better award (`claim/lost`), or claims it under
+        a later one (`claim/yield`): this robot does not do it, and says it is free."""
+        tid = str(msg.content["task"])
+        award = self.kb.get_meta("award") or {}
+        if award.get("task") != tid:
+            return
+        if self.executing == tid:
+            self._abort(f"held by {msg.content.get('by')} under another award")
+        self.kb.set_meta("award", {**award, "task": None, "team": []})
+        self.kb.update_robot(self.robot_id, task=None, set_task=True)
+        trigger(self, "task held by another robot", task=tid)
 
     def _begin(self, tid: str, resumed: bool = False) -> None:
         rec = self.kb.robot_record(self.robot_id)
@@ -134,6 +171,7 @@ class PlanningAgent(Agent):
         self.attempt = None
         self.kb.set_meta("executing", None)
         self.kb.set_meta("attempt", None)
+        self.kb.set_meta("carrying", None)
 
     def _finish_attempt(self, success: bool, why: str) -> None:
         if self.attempt is not None and self.executing is not None:
@@ -212,6 +250,7 @@ class PlanningAgent(Agent):
                        to="camera")
         elif task.deliver_to is not None:
             self.phase = "carry"
+            self.kb.set_meta("carrying", task.id)     # the exchange and claims see it
             self.local("arm/move", {"task": task.id, "src": list(task.target),
                                     "dst": list(task.deliver_to)}, to="arm")
         else:

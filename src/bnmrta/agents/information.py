@@ -89,7 +89,10 @@ class ExchangeAgent(Agent):
         held = self.kb.get_meta("award_key")
         ack = {"process": c["process"], "robot": self.robot_id}
         if held is not None and tuple(held) > key:
-            self.send(Performative.AGREE, ACK, {**ack, "stale": True}, reply)
+            # superseded: say what this robot holds under the later award, so that auctioneer
+            # does not start another team on it (two auctioneers for a while, under loss)
+            holding = self.kb.robot_record(self.robot_id).task
+            self.send(Performative.AGREE, ACK, {**ack, "stale": True, "holding": holding}, reply)
             return
         if held is not None and tuple(held) == key:
             # a retried or replayed copy of the award already adopted: only acknowledge it
@@ -100,6 +103,8 @@ class ExchangeAgent(Agent):
         for tid, robots in c["assignments"].items():
             if self.robot_id in robots:
                 mine, team = tid, list(robots)
+        carrying = self.kb.get_meta("carrying")
+        holding = carrying if carrying and carrying != mine else mine  # a carry is finished
         with self.kb.transaction():
             self.kb.set_meta("award_key", list(key))
             self.kb.set_meta("award", {"process": c["process"], "round": c["round"],
@@ -109,18 +114,24 @@ class ExchangeAgent(Agent):
             held = {r: t for t, rs in c["assignments"].items() for r in rs}
             self.kb.set_robot_tasks({**{str(rid): held.get(rid)
                                         for rid in set(c.get("bidders", [])) | set(held)},
-                                     self.robot_id: mine})
+                                     self.robot_id: holding})
             self.kb.set_holders(c["assignments"])
         self.local("award", {"process": c["process"], "task": mine, "team": team},
                    to="planning")
         self.local("coop/team", {"task": mine, "team": team, "process": c["process"]},
                    to="coordination")
-        self.send(Performative.AGREE, ACK, ack, reply)
+        # tasks of the award this robot knows are done: their new teams must not start them
+        states = self.kb.task_states()
+        done = {t: list(states[t]) for t in c["assignments"]
+                if t in states and states[t][0] == "completed"}
+        ack["holding"] = holding
+        self.send(Performative.AGREE, ACK, {**ack, "statuses": done} if done else ack, reply)
 
     def receive_execute_task(self, msg: Message) -> None:
         c = msg.content
         reply = str(c.get("reply_to") or msg.sender)
-        self.local("execute", {"process": c["process"]}, to="planning")
+        self.local("execute", {"process": c["process"], "tasks": c.get("tasks"),
+                               "unanimous": c.get("unanimous", True)}, to="planning")
         self.send(Performative.AGREE, ACK, {"process": c["process"], "robot": self.robot_id,
                                             "execute": True}, reply)
 

@@ -34,6 +34,7 @@ from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.agents.information import fuse_statuses, send_via_exchange
 from bnmrta.allocation import SOLVERS, AllocationProblem
 from bnmrta.core.domain import Mission, Robot, Task
+from bnmrta.kb import KnowledgeBase
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.topics import (
     ACK,
@@ -45,6 +46,7 @@ from bnmrta.topics import (
     CFP,
     ELECTION,
     EXECUTE,
+    LIVELINESS,
     NEED,
     RELAY,
 )
@@ -254,10 +256,22 @@ class AuctioneerAgent(Agent):
         self.on(BID, self._bid, [Performative.PROPOSE])
         self.on(ACK, self._ack, [Performative.AGREE])
         self.reported_silent: set[str] = set()
+        #: robots whose process is known to be gone (a live runtime's liveliness)
+        self.gone: set[str] = set()
+        self.on(LIVELINESS, self._presence, [Performative.INFORM])
         self.every(self.settings.pose_period, self._liveness)
         if self.incarnation > 0:
             # a backup took over: whatever was open or arrived meanwhile is lost, so run anew
             self.after(0.0, lambda: self._queue(["resumed after takeover"]))
+
+    def _presence(self, msg: Message) -> None:
+        """A live runtime's word that a robot's process appeared or is gone (no message in
+        simulation, where a crashed robot is known dead only by its silence)."""
+        node = str(msg.content.get("node"))
+        if msg.content.get("alive"):
+            self.gone.discard(node)
+        else:
+            self.gone.add(node)
 
     def _liveness(self) -> None:
         """As auctioneer, notice robots that hold a task but fell silent (robot failure),
@@ -329,6 +343,7 @@ class AuctioneerAgent(Agent):
         everyone = self.kb.robot_ids()
         self.proc = {"pid": pid, "round": rnd, "reasons": reasons, "offered": offered,
                      "bids": {}, "replied": set(), "acks": set(), "exec_acks": set(),
+                     "adopted": set(),
                      "tries": 0, "phase": "bidding", "t": self.now(),
                      "expected": set(self._leaders() if self.decentralized else everyone)}
         self.kb.set_meta("open_process", {"pid": pid, "reasons": reasons})
@@ -353,6 +368,7 @@ class AuctioneerAgent(Agent):
         bids = msg.content.get("bids", [])
         for bid in bids:
             p["bids"][str(bid["robot"])] = bid
+            self._heard(str(bid["robot"]))
         who = msg.content.get("leader") or (bids[0]["robot"] if bids else None)
         if who is not None:
             p["replied"].add(str(who))
@@ -372,7 +388,7 @@ class AuctioneerAgent(Agent):
         missing = [r for r in order if r not in p["bids"]]
         now = self.now()
         self._learn_holders(p, missing)
-        kept = self._kept_by_missing(missing, released, now)
+        kept = self._kept_by_missing(p, missing, released, now)
         offered = [t for t in released if t not in kept]
         busy = {r for rs in kept.values() for r in rs}
         bidders = [r for r in order if r in p["bids"] and r not in busy]
@@ -384,6 +400,7 @@ class AuctioneerAgent(Agent):
         reachable = [r for r in missing if not self._silent(r, now)]
         p["retry_missing"] = bool(reachable and any(t not in assignments for t in offered))
         p["bidders"] = bidders + sorted(busy & set(p["bids"]))
+        p["handover"] = releasers(self.kb, assignments, p["bids"])
         self._store_allocation(p, order, assignments, now)
 
         def report() -> None:
@@ -435,17 +452,33 @@ class AuctioneerAgent(Agent):
             self.kb.set_holders(teams)
             self.kb.set_robot_tasks({r: held[r] for r in missing if r in held})
 
-    def _kept_by_missing(self, missing: list[str], offered: list[str],
+    def _kept_by_missing(self, p: dict[str, Any], missing: list[str], offered: list[str],
                          now: float) -> dict[str, list[str]]:
         """Offered tasks held by a robot whose bid is missing but which is not silent past the
-        liveness timeout: it may only be out of touch, so its task (with its co-holders) stays."""
+        liveness timeout: it may only be out of touch, so its task stays, with those of its
+        co-holders that are still on it (a bidder saying so, or another such missing robot)
+        when they still make its team; a robot is kept on one task at most."""
         kept: dict[str, list[str]] = {}
+        taken: set[str] = set()
+
+        def still_on(h: str, t: str) -> bool:
+            if h in p["bids"]:
+                return bool(p["bids"][h].get("holding") == t)
+            rec = self.kb.robot_record(h)
+            return rec.task == t and not rec.failed and not self._silent(h, now)
         for rid in missing:
-            rec = self.kb.robot_record(rid)
-            if rec.task and rec.task in offered and not self._silent(rid, now) \
-                    and not rec.failed:
-                holders = [h for h in self.kb.task_record(rec.task).holders or (rid,)]
-                kept[rec.task] = holders
+            t = self.kb.robot_record(rid).task
+            if not t or t not in offered or t in kept or rid in taken or not still_on(rid, t):
+                continue
+            holders = list(self.kb.task_record(t).holders or ())
+            team = [h for h in holders if h not in taken and (h == rid or still_on(h, t))]
+            if rid not in team:
+                team.insert(0, rid)
+            size = self.settings.task(t).robots.count
+            if size is not None and len(team) < size:
+                continue        # its team broke up: offered again, the old holders release it
+            kept[t] = team if size is None else team[:size]
+            taken.update(kept[t])
         return kept
 
     def _bid_table(self, p: dict[str, Any], bidders: list[str],
@@ -494,9 +527,17 @@ class AuctioneerAgent(Agent):
             report()    # nobody to tell: the process closes at once, after this event
             self._send_phase("award")
 
+    def _heard(self, rid: str) -> None:
+        """A bid or an acknowledgement from `rid`: it is alive now, whatever its poses did
+        (liveness does not rest on the poses alone)."""
+        if rid != self.robot_id:
+            self.kb.update_robot(rid, seen_at=self.now())
+
     def _silent(self, rid: str, now: float) -> bool:
-        """Not heard from for `liveness_timeout`, counting from when this robot became the
-        auctioneer at the earliest (poses go to the auctioneer only)."""
+        """Gone by liveliness, or not heard from for `liveness_timeout`, counting from when
+        this robot became the auctioneer at the earliest (poses go to the auctioneer only)."""
+        if rid in self.gone:
+            return True
         seen = self.kb.robot_record(rid).seen_at
         since = float(self.kb.get_meta("coordinator_since", 0.0))
         last = since if seen is None else max(seen, since)
@@ -508,9 +549,10 @@ class AuctioneerAgent(Agent):
         assert p is not None
         if self.decentralized:
             return set(self._leaders())
-        if phase == "award":
-            return set(p["bids"])
-        return {r for rs in p["assignments"].values() for r in rs} & set(p["bids"])
+        if phase == "award":     # the old holders too: the award tells them to let go
+            return set(p["bids"]) | {r for rs in p["handover"].values() for r in rs}
+        return {r for t, rs in p["assignments"].items() if t not in p.get("held_back", ())
+                for r in rs} & set(p["bids"])
 
     def _send_phase(self, phase: str, only: set[str] | None = None) -> None:
         p = self.proc
@@ -523,8 +565,10 @@ class AuctioneerAgent(Agent):
         if not targets:
             self._phase_done(phase)
             return
-        content = p["award"] if phase == "award" else {"process": p["pid"],
-                                                       "reply_to": self.endpoint}
+        content = p["award"] if phase == "award" else {
+            "process": p["pid"], "reply_to": self.endpoint,
+            "tasks": sorted(t for t in p["assignments"] if t not in p.get("held_back", ())),
+            "unanimous": set(self.kb.robot_ids()) <= p["adopted"]}
         if self.decentralized:
             for leader in sorted(targets, key=self.settings.rank):
                 self.send(Performative.REQUEST, RELAY, {"kind": phase, "payload": content,
@@ -559,15 +603,71 @@ class AuctioneerAgent(Agent):
         acks = p["acks"] if phase == "award" else p["exec_acks"]
         who = c.get("leader") or c.get("robot")
         acks.add(str(who))
+        for r in c.get("robots", [who]):
+            self._heard(str(r))
+        if phase == "award" and not c.get("stale") and self._gives(p, str(who),
+                                                                     c.get("holding")):
+            self._released(p, [str(r) for r in c.get("robots", [who])])
+        elif phase == "award":      # a later award, or a carry it finishes first
+            self._contested(p, str(who), c.get("holding"))
+        if c.get("statuses") and fuse_statuses(self, dict(c["statuses"])):
+            self.local("tasks/fuse", {"statuses": c["statuses"], "evaluate": True},
+                       to="task_list")
         if phase == p["phase"] and self._targets(phase) <= acks:
             self.cancel(p.get("retry"))
             self._phase_done(phase)
+
+    def _released(self, p: dict[str, Any], robots: list[str]) -> None:
+        """These robots adopted the award: an old holder has let its task go (the record now
+        says what the award gave it)."""
+        p["adopted"].update(robots)
+        mine = {r: t for t, rs in p["assignments"].items() for r in rs}
+        for old in p["handover"].values():
+            for r in robots:
+                if r in old:
+                    old.remove(r)
+                    self.kb.update_robot(r, task=mine.get(r), set_task=True)
+        p["handover"] = {t: old for t, old in p["handover"].items() if old}
+
+    @staticmethod
+    def _gives(p: dict[str, Any], robot: str, holding: Any) -> bool:
+        """Does what `robot` says it holds now agree with this award (nothing said: yes)?"""
+        return holding is None or robot in p["assignments"].get(str(holding), ())
+
+    def _contested(self, p: dict[str, Any], robot: str, holding: Any) -> None:
+        """`robot` follows a later award (another auctioneer's) under which it holds
+        `holding`: if this award gives that task to others, they must wait for it."""
+        team = p["assignments"].get(holding)
+        if team is not None and robot not in team:
+            old = p["handover"].setdefault(str(holding), [])
+            if robot not in old:
+                old.append(robot)
+
+    def _hold_back(self, p: dict[str, Any]) -> None:
+        """Tasks whose new team must not start yet: an old holder neither acknowledged the
+        award (which told it to let go) nor is known dead (gone by liveliness, failed, or
+        silent through every retry). Another process follows soon."""
+        now = self.now()
+        held = [t for t in p["assignments"] if self.kb.task_record(t).status == "completed"]
+        for t, old in p["handover"].items():
+            alive = [r for r in old if r not in self.gone
+                     and not self.kb.robot_record(r).failed and not self._silent(r, now)]
+            for r in set(old) - set(alive):   # known dead: it holds nothing any more
+                self.kb.update_robot(r, task=None, set_task=True)
+            if alive and t not in held:
+                held.append(t)
+        if held:
+            p["held_back"] = held
+            p["retry_missing"] = True
+            self.emit("execute_withheld", process=p["pid"], tasks=held,
+                      holders={t: p["handover"].get(t, []) for t in held})
 
     def _phase_done(self, phase: str) -> None:
         p = self.proc
         if p is None or p["phase"] != phase:
             return
         if phase == "award":
+            self._hold_back(p)
             p["tries"] = 0
             p["phase"] = "execute"
             self._send_phase("execute")
@@ -585,6 +685,20 @@ class AuctioneerAgent(Agent):
                            lambda: self._queue(["missing bids: allocate again"]))
         if self.queue:
             self._queue([])
+
+
+def releasers(kb: KnowledgeBase, assignments: dict[str, list[str]],
+              bids: dict[str, dict[str, Any]]) -> dict[str, list[str]]:
+    """For each task of an allocation, the robots that hold it and are not in its new team
+    (what a bidder says it holds, else what the auctioneer's KB says): they must let it go
+    before the new team starts."""
+    out: dict[str, list[str]] = {}
+    for rec in kb.robot_records():
+        rid = rec.spec.id
+        t = bids[rid].get("holding") if rid in bids else rec.task
+        if t in assignments and rid not in assignments[t]:
+            out.setdefault(t, []).append(rid)
+    return out
 
 
 class TeamLeaderAgent(Agent):
@@ -646,7 +760,9 @@ class TeamLeaderAgent(Agent):
         assigned = {r for rs in job["payload"].get("assignments", {}).values() for r in rs}
         award = self.jobs.get(f"{job['pid']}/award")
         if award is not None:
-            assigned = {r for rs in award["payload"]["assignments"].values() for r in rs}
+            go = job["payload"].get("tasks")       # the tasks whose teams may start
+            assigned = {r for t, rs in award["payload"]["assignments"].items()
+                        if go is None or t in go for r in rs}
         return members & assigned
 
     def _bid(self, msg: Message) -> None:
@@ -666,6 +782,7 @@ class TeamLeaderAgent(Agent):
         if job is None or job["done"] or c.get("leader"):
             return
         job["got"][str(c["robot"])] = True
+        job.setdefault("statuses", {}).update(c.get("statuses") or {})
         if self._targets(job) <= set(job["got"]):
             self.cancel(job.get("timer"))
             self._reply(job)
@@ -678,4 +795,6 @@ class TeamLeaderAgent(Agent):
         else:
             self.send(Performative.AGREE, ACK, {"process": job["pid"], "leader": self.robot_id,
                                                 "robots": sorted(job["got"]),
-                                                "execute": job["kind"] == "execute"}, job["to"])
+                                                "execute": job["kind"] == "execute",
+                                                "statuses": job.get("statuses", {})},
+                      job["to"])

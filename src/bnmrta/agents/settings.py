@@ -43,6 +43,9 @@ class Settings:
     #: is slowed to this; the shipped missions start at most 8 in 10 s, under 20% loss)
     process_burst: int = 20
     process_window: float = 10.0
+    #: claims a robot sends (`ack_timeout` apart) before it starts a task of an award not
+    #: every robot acknowledged (`bnmrta.agents.claims`)
+    claim_tries: int = 10
     coop_period: float = 1.0
     max_replans: int = 5
     order: tuple[str, ...] = field(default=())

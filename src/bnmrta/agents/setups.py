@@ -9,6 +9,7 @@ knows (and tracks) who the auctioneer is, so their triggers reach it.
 
 from __future__ import annotations
 
+from bnmrta.agents.claims import ClaimAgent
 from bnmrta.agents.decision import (
     CoordinationAgent,
     DrivingCPTAgent,
@@ -43,7 +44,7 @@ def agent_classes(robot: Robot, settings: Settings) -> list[type[Agent]]:
     out += [ExchangeAgent, TaskListAgent, MapUpdateAgent, MapFusionAgent]
     if "camera" in robot.skills:
         out.append(TargetDetectionAgent)
-    out += [PlanningAgent, CoordinationAgent, SuccessRateAgent, DrivingCPTAgent,
+    out += [PlanningAgent, ClaimAgent, CoordinationAgent, SuccessRateAgent, DrivingCPTAgent,
             ReallocationAgent, SelectionAgent]
     if robot.id in settings.candidates():
         out.append(AuctioneerAgent)
