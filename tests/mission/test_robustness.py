@@ -166,3 +166,18 @@ def test_no_task_is_over_staffed_under_heavy_loss(name: str, seed: int) -> None:
     assert r.success, r.verdict
     assert all(len(ts) == 1 for ts in r.completed.values())
     assert r.network["dropped"] > 0.4 * r.network["sent"]
+
+
+def test_the_bid_window_grows_while_bids_arrive_late() -> None:
+    """Found by the chaos sweep: with 0.2-0.7 s per hop, a decentralized team's bids (CFP to
+    the leaders, to the members, and back: four hops) always came after the auctioneer's 1 s
+    window, so Tasks 3 and 4 were never allocated (time limit, every seed 6-15). Late bids now
+    double the window, up to five bid timeouts."""
+    m = mission("ch8_decentralized")
+    m = m.model_copy(update={"network": NetworkSpec(delay=0.2, jitter=0.5)})
+    r = run_mission(m, seed=6)
+    assert r.success and r.violations == [], r.verdict
+    windows = [e["seconds"] for e in r.events if e["kind"] == "bid_window"]
+    assert windows[0] == 2.0 and max(windows) <= 5.0
+    clean = run_mission(mission("ch8_decentralized"))
+    assert not any(e["kind"] == "bid_window" for e in clean.events)

@@ -484,7 +484,7 @@ class SuccessRateAgent(Agent):
                           {"process": cfp["process"], "bids": [bid]},
                           str(msg.content["reply_to"]))
         rnd = int(cfp["round"])
-        wait = (self.settings.bid_timeout + self.settings.settle
+        wait = (float(cfp.get("window", self.settings.bid_timeout)) + self.settings.settle
                 + self.settings.ack_timeout * (self.settings.award_retries + 2))
         self.after(wait, lambda: self._award_check(rnd))
 

@@ -252,6 +252,10 @@ class AuctioneerAgent(Agent):
         self._starting = False
         self._last_start = -1e9
         self._starts: deque[float] = deque(maxlen=max(1, self.settings.process_burst))
+        #: how long bids are awaited: bid_timeout, longer while bids arrive late
+        self.window = self.settings.bid_timeout
+        self._closed: deque[str] = deque(maxlen=4)      # processes whose bidding closed
+        self._late = False
         self.on_local("mrta/start", self._start)
         self.on(BID, self._bid, [Performative.PROPOSE])
         self.on(ACK, self._ack, [Performative.AGREE])
@@ -338,6 +342,7 @@ class AuctioneerAgent(Agent):
         if not offered:
             return
         self._starts.append(self.now())
+        self._adapt_window()
         statuses = {r.task.id: [r.status, r.found]
                     for r in self.kb.task_records(("released", "completed"))}
         everyone = self.kb.robot_ids()
@@ -348,7 +353,7 @@ class AuctioneerAgent(Agent):
                      "expected": set(self._leaders() if self.decentralized else everyone)}
         self.kb.set_meta("open_process", {"pid": pid, "reasons": reasons})
         cfp = {"process": pid, "round": rnd, "auctioneer": self.robot_id, "tasks": offered,
-               "statuses": statuses, "reply_to": self.endpoint}
+               "statuses": statuses, "reply_to": self.endpoint, "window": self.window}
         self.emit("announcement", process=pid, round=rnd, tasks=offered, reasons=reasons)
         if self.decentralized:
             for leader in sorted(self.proc["expected"]):
@@ -356,14 +361,29 @@ class AuctioneerAgent(Agent):
                                                         "reply_to": self.endpoint}, leader)
         else:
             self.send(Performative.CFP, CFP, cfp)
-        self.proc["deadline"] = self.after(self.settings.bid_timeout, self._select)
+        self.proc["deadline"] = self.after(self.window, self._select)
+
+    def _adapt_window(self) -> None:
+        """Bids that came after their process's bidding closed show the network slower than
+        the window: double it (up to `max_bid_window` times bid_timeout); without late bids
+        it shrinks back by a fifth a process to bid_timeout."""
+        base = self.settings.bid_timeout
+        if self._late:
+            self.window = min(self.window * 2.0, base * self.settings.max_bid_window)
+            self.emit("bid_window", seconds=self.window)
+        else:
+            self.window = max(base, self.window * 0.8)
+        self._late = False
 
     def _leaders(self) -> list[str]:
         return sorted(set(self.settings.system.leaders.values()), key=self.settings.rank)
 
     def _bid(self, msg: Message) -> None:
         p = self.proc
-        if p is None or msg.content.get("process") != p["pid"] or p["phase"] != "bidding":
+        pid = msg.content.get("process")
+        if p is None or pid != p["pid"] or p["phase"] != "bidding":
+            if pid in self._closed:
+                self._late = True
             return
         bids = msg.content.get("bids", [])
         for bid in bids:
@@ -417,6 +437,7 @@ class AuctioneerAgent(Agent):
         if p is None or p["phase"] != "bidding":
             return None
         p["phase"] = "award"
+        self._closed.append(p["pid"])
         if self.kb.get_meta("coordinator") != self.robot_id:
             self.emit("process_aborted", process=p["pid"], reason="no longer auctioneer")
             self._close()
@@ -736,7 +757,8 @@ class TeamLeaderAgent(Agent):
         if kind == "cfp":
             for r in self.members():
                 self.send(Performative.CFP, CFP, payload | {"relayed_by": self.robot_id}, r)
-            job["timer"] = self.after(self.settings.bid_timeout * 0.6, lambda: self._reply(job))
+            window = float(payload.get("window", self.settings.bid_timeout))
+            job["timer"] = self.after(window * 0.6, lambda: self._reply(job))
         else:
             self._push(job)
 

@@ -46,6 +46,8 @@ class Settings:
     #: claims a robot sends (`ack_timeout` apart) before it starts a task of an award not
     #: every robot acknowledged (`bnmrta.agents.claims`)
     claim_tries: int = 10
+    #: the auctioneer's bid window grows while bids arrive late, up to this many bid_timeouts
+    max_bid_window: float = 5.0
     coop_period: float = 1.0
     max_replans: int = 5
     order: tuple[str, ...] = field(default=())
