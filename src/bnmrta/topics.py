@@ -38,6 +38,11 @@ ELECTION = "coord/election"
 ALIVE = "coord/alive"
 #: a newly elected auctioneer announces itself
 ANNOUNCE = "coord/announce"
+#: decentralized set-up: a team leader's heartbeat and announcement, to every robot
+LEADER = "coord/leader"
+#: decentralized set-up: bully election of a team leader, "are you alive?" and "yes, I am"
+TEAM_ELECTION = "coord/team_election"
+TEAM_ALIVE = "coord/team_alive"
 
 # --- information exchange (bnmrta.agents.information, bnmrta.agents.decision) ---------------
 #: a robot's pose, battery, failure flag and held task, to its coordinators
@@ -80,5 +85,6 @@ LIVELINESS = "liveliness"
 WORLD_NODE = "world"
 
 NETWORK_TOPICS: tuple[str, ...] = (
-    CFP, BID, AWARD, EXECUTE, ACK, NEED, RELAY, CLAIM, BEAT, ELECTION, ALIVE, ANNOUNCE, POSE, MAP,
-    TASKS, COOP, READY, START, END, EVENTS, REPORT, CRASH, HW_CMD, HW_DONE, HW_STATE, LIVELINESS)
+    CFP, BID, AWARD, EXECUTE, ACK, NEED, RELAY, CLAIM, BEAT, ELECTION, ALIVE, ANNOUNCE, LEADER,
+    TEAM_ELECTION, TEAM_ALIVE, POSE, MAP, TASKS, COOP, READY, START, END, EVENTS, REPORT, CRASH,
+    HW_CMD, HW_DONE, HW_STATE, LIVELINESS)

@@ -280,3 +280,27 @@ def test_the_auctioneer_s_crash_ends_as_in_simulation(
         t2 = [step["T2"] for step in seq if "T2" in step]
         assert t2[0] == ["R1"] and t2[-1] != ["R1"]
     assert set(summary["completed"]) == set(sim.completed) == {t.id for t in m.tasks}
+
+
+def test_a_decentralized_team_elects_a_new_leader_live(
+    tmp_path: Path, team_box: list[Team]
+) -> None:
+    """Item 10 of the issue, live: Team beta's leader, Robot 4, crashes at 3 s; Robot 5 is
+    elected its leader and the mission completes."""
+    import json
+
+    src, m = mission("ch8_decentralized.yaml")
+    path = tmp_path / "leader.yaml"
+    path.write_text(src.read_text() + "faults: [{at: 3, kind: crash, robot: R4}]\n")
+    report = tmp_path / "report"
+    team = start_team(path, report, speed=SPEED, timeout=80.0, world_log=tmp_path / "world.log")
+    team_box.append(team)
+    summary = finish(team, report, timeout=85.0)
+    assert summary["exit_code"] == 0 and summary["success"], summary["verdict"]
+    assert list(summary["crashed"]) == ["R4"]
+    events = json.loads((report / "timeline.json").read_text())
+    events = events["events"] if isinstance(events, dict) else events
+    elected = [(e["robot"], e["team"]) for e in events if e["kind"] == "leader_elected"]
+    assert elected == [("R5", "beta")]
+    assert set(summary["completed"]) == {t.id for t in m.tasks}
+    assert all(len(times) == 1 for times in summary["completed"].values())

@@ -181,3 +181,25 @@ def test_the_bid_window_grows_while_bids_arrive_late() -> None:
     assert windows[0] == 2.0 and max(windows) <= 5.0
     clean = run_mission(mission("ch8_decentralized"))
     assert not any(e["kind"] == "bid_window" for e in clean.events)
+
+
+@pytest.mark.parametrize("leader,successor", [("R4", "R5"), ("R1", "R2")])
+def test_a_team_whose_leader_dies_elects_the_next_member(leader: str, successor: str) -> None:
+    """Reproduces item 10 of the issue: in the decentralized mission, the computer of a team
+    leader (Robot 4; or Robot 1, also the auctioneer) dies at 3 s. Nobody relayed to its team
+    any more: the mission ran to its time limit (661 processes) with half its tasks undone.
+    Now the team elects its next member (bully on the robot order within the team), which
+    relays from then on and, as a leader, may be elected auctioneer."""
+    m = mission("ch8_decentralized").model_copy(update={"faults": (
+        Fault(at=3.0, kind="crash", robot=leader),)})
+    r = run_mission(m)
+    assert_invariants(r)
+    (elected,) = [e for e in r.events if e["kind"] == "leader_elected"]
+    assert elected["robot"] == successor and elected["term"] == 1
+    assert 3.0 + 3.5 <= elected["t"] <= 3.0 + 3.5 + 1.5      # silent leader, then bully
+    team = next(rs for rs in r.mission.system.teams.values() if leader in rs)
+    later = [p for p in r.processes if p.t > elected["t"]]
+    assert later and all(leader not in p.robots for p in later)
+    assert any(set(team) - {leader} <= set(p.robots) for p in later)   # its team bids again
+    if leader == "R1":
+        assert later[-1].auctioneer == successor

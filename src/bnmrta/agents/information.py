@@ -14,6 +14,7 @@ from typing import Any
 
 from bnmrta.agents.execution import boxes_from
 from bnmrta.agents.framework import AgencyKind, Agent
+from bnmrta.agents.leadership import current_leader
 from bnmrta.core.domain import Box
 from bnmrta.kb import TASK_STATUSES
 from bnmrta.runtime.base import Message, Performative
@@ -166,7 +167,7 @@ class ExchangeAgent(Agent):
         self.kb.update_robot(self.robot_id, seen_at=self.now())
         content = {"robot": self.robot_id, "pose": list(rec.position), "battery": rec.battery,
                    "failed": rec.failed, "task": rec.task}
-        to = {str(self.kb.get_meta("coordinator", "")), self.settings.leader_of(self.robot_id)}
+        to = {str(self.kb.get_meta("coordinator", "")), current_leader(self, self.robot_id)}
         for node in sorted(x for x in to if x and x != self.robot_id):
             self.send(Performative.INFORM, POSE, content, node)
 

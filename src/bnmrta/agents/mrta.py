@@ -32,6 +32,7 @@ import numpy as np
 
 from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.agents.information import fuse_statuses, send_via_exchange
+from bnmrta.agents.leadership import candidates
 from bnmrta.allocation import SOLVERS, AllocationProblem
 from bnmrta.core.domain import Mission, Robot, Task
 from bnmrta.kb import KnowledgeBase
@@ -73,7 +74,7 @@ class SelectionAgent(Agent):
     crucial = True
 
     def setup(self) -> None:
-        cands = self.settings.candidates()
+        cands = candidates(self)
         self.coordinator: str = str(self.kb.get_meta("coordinator") or (cands[0] if cands
                                                                          else ""))
         self.term = int(self.kb.get_meta("term", 0))
@@ -100,7 +101,7 @@ class SelectionAgent(Agent):
 
     @property
     def candidate(self) -> bool:
-        return self.robot_id in self.settings.candidates()
+        return self.robot_id in candidates(self)
 
     def _adopt(self, who: str, term: int) -> None:
         if who != self.coordinator or term != self.term:
@@ -160,7 +161,7 @@ class SelectionAgent(Agent):
         self.electing = True
         self.got_alive = False
         r = self.settings.rank
-        higher = [c for c in self.settings.candidates() if r(c) < r(self.robot_id)]
+        higher = [c for c in candidates(self) if r(c) < r(self.robot_id)]
         self.emit("election_started", coordinator_was=self.coordinator)
         for c in higher:
             send_via_exchange(self, Performative.REQUEST, ELECTION,
@@ -376,7 +377,7 @@ class AuctioneerAgent(Agent):
         self._late = False
 
     def _leaders(self) -> list[str]:
-        return sorted(set(self.settings.system.leaders.values()), key=self.settings.rank)
+        return list(candidates(self))
 
     def _bid(self, msg: Message) -> None:
         p = self.proc

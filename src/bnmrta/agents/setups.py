@@ -1,10 +1,12 @@
 """Which agents each robot runs, per set-up (Figs. 7.2-7.8), and its knowledge base at the start.
 
 Every robot gets the execution agents for the devices it has, the information agents, and the
-planning and assistant agents. The robots that may run the auction (the controller; the team
-leaders; every robot when distributed) also get the task-allocation agent, and team leaders the
-relay of their team. Every robot runs an auctioneer-selection agent: on the others it only
-knows (and tracks) who the auctioneer is, so their triggers reach it.
+planning and assistant agents. The robots that may run the auction (the controller; every robot
+when distributed) also get the task-allocation agent; in a decentralized set-up every team
+member gets it, with the relay of its team and the team's leader election, since any member
+may become its team's leader (`bnmrta.agents.leadership`) and a leader the auctioneer. Every
+robot runs an auctioneer-selection agent: on the others it only knows (and tracks) who the
+auctioneer is, so their triggers reach it.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from bnmrta.agents.information import (
     TargetDetectionAgent,
     TaskListAgent,
 )
+from bnmrta.agents.leadership import TeamElectionAgent
 from bnmrta.agents.mrta import AuctioneerAgent, SelectionAgent, TeamLeaderAgent
 from bnmrta.agents.settings import Settings
 from bnmrta.core.domain import Mission, Robot
@@ -46,10 +49,11 @@ def agent_classes(robot: Robot, settings: Settings) -> list[type[Agent]]:
         out.append(TargetDetectionAgent)
     out += [PlanningAgent, ClaimAgent, CoordinationAgent, SuccessRateAgent, DrivingCPTAgent,
             ReallocationAgent, SelectionAgent]
-    if robot.id in settings.candidates():
+    if settings.system.kind == "decentralized" and settings.team_of(robot.id) is not None:
+        # any member may become its team's leader, and a leader the auctioneer
+        out += [AuctioneerAgent, TeamLeaderAgent, TeamElectionAgent]
+    elif robot.id in settings.candidates():
         out.append(AuctioneerAgent)
-    if settings.system.kind == "decentralized" and robot.id in settings.system.leaders.values():
-        out.append(TeamLeaderAgent)
     return out
 
 
