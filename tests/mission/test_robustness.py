@@ -203,3 +203,18 @@ def test_a_team_whose_leader_dies_elects_the_next_member(leader: str, successor:
     assert any(set(team) - {leader} <= set(p.robots) for p in later)   # its team bids again
     if leader == "R1":
         assert later[-1].auctioneer == successor
+
+
+def test_a_robot_carrying_a_target_keeps_its_task() -> None:
+    """Found by the chaos suite's mission generator: in random mission 13 (decentralized, no
+    fault, no loss) Robot 2 was carrying Task 1's target when a process moved Task 1 to Robot 4;
+    Robot 2 went on (stopping drops the target where nobody can do the task) and its leader's
+    acknowledgement released it anyway, so Robot 4 started too: two robots on Task 1, and a
+    process every 0.11 s. Now the allocation gives a carry back to its carrier, and a leader's
+    acknowledgement says what each member holds."""
+    from bnmrta.mission.generate import random_mission
+
+    r = run_mission(random_mission(13))
+    assert r.success and r.violations == [], r.verdict
+    assert not any(e["kind"] == "reassignment_refused" for e in r.events)
+    assert len(r.processes) < 12

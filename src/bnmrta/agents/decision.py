@@ -442,10 +442,12 @@ class CoordinationAgent(Agent):
 
 def held_view(agent: Agent, tids: list[str]) -> dict[str, Any]:
     """Who holds the offered tasks as far as this robot knows, and from which award (its key):
-    what a newly elected auctioneer, which may have missed that award, learns from the bids."""
+    what a newly elected auctioneer, which may have missed that award, learns from the bids;
+    and the task whose target this robot is carrying, if any (it keeps that one)."""
     offered = set(tids)
     held = {r.spec.id: r.task for r in agent.kb.robot_records() if r.task in offered}
-    return {"award_key": agent.kb.get_meta("award_key"), "held": held}
+    return {"award_key": agent.kb.get_meta("award_key"), "held": held,
+            "carrying": agent.kb.get_meta("carrying")}
 
 
 class SuccessRateAgent(Agent):

@@ -415,6 +415,7 @@ class AuctioneerAgent(Agent):
         bidders = [r for r in order if r in p["bids"] and r not in busy]
         rates = self._bid_table(p, bidders, offered)
         assignments, info = self._allocate_bids(p, bidders, offered, rates)
+        keep_carriers(p["bids"], assignments, offered)
         assignments.update(kept)
         p["assignments"] = assignments
         # a bid lost on the way may be why a task stayed unallocated: ask again soon
@@ -627,11 +628,8 @@ class AuctioneerAgent(Agent):
         acks.add(str(who))
         for r in c.get("robots", [who]):
             self._heard(str(r))
-        if phase == "award" and not c.get("stale") and self._gives(p, str(who),
-                                                                     c.get("holding")):
-            self._released(p, [str(r) for r in c.get("robots", [who])])
-        elif phase == "award":      # a later award, or a carry it finishes first
-            self._contested(p, str(who), c.get("holding"))
+        if phase == "award":
+            self._adopted(p, c, str(who))
         if c.get("statuses") and fuse_statuses(self, dict(c["statuses"])):
             self.local("tasks/fuse", {"statuses": c["statuses"], "evaluate": True},
                        to="task_list")
@@ -650,6 +648,21 @@ class AuctioneerAgent(Agent):
                     old.remove(r)
                     self.kb.update_robot(r, task=mine.get(r), set_task=True)
         p["handover"] = {t: old for t, old in p["handover"].items() if old}
+
+    def _adopted(self, p: dict[str, Any], c: dict[str, Any], who: str) -> None:
+        """An acknowledgement of the award, a robot's or a leader's for its members (with what
+        each holds now): those that hold what the award gives them have let go of the rest;
+        the others (a later award, a carry finished first) contest what they hold."""
+        if c.get("leader"):
+            holding = dict(c.get("holding") or {})
+            robots = [str(r) for r in c.get("robots", [])]
+        else:
+            holding, robots = {who: c.get("holding")}, [who]
+        for r in robots:
+            if not c.get("stale") and self._gives(p, r, holding.get(r)):
+                self._released(p, [r])
+            else:
+                self._contested(p, r, holding.get(r))
 
     @staticmethod
     def _gives(p: dict[str, Any], robot: str, holding: Any) -> bool:
@@ -707,6 +720,26 @@ class AuctioneerAgent(Agent):
                            lambda: self._queue(["missing bids: allocate again"]))
         if self.queue:
             self._queue([])
+
+
+def keep_carriers(bids: dict[str, dict[str, Any]], assignments: dict[str, list[str]],
+                  offered: list[str]) -> None:
+    """A bidder carrying a task's target keeps that task: stopping would drop the target where
+    nobody can do the task. When the allocation moved it, the carry goes back to it; a task
+    that loses a member to this, or whose team it displaces, is left for the next process.
+
+    >>> a = {"T1": ["R2"], "T2": ["R1", "R3"]}
+    >>> keep_carriers({"R1": {"carrying": "T1"}, "R2": {}}, a, ["T1", "T2"])
+    >>> a
+    {'T1': ['R1']}
+    """
+    for rid, bid in bids.items():
+        t = bid.get("carrying")
+        if t not in offered or rid in assignments.get(t, ()):
+            continue
+        for other in [u for u, team in assignments.items() if rid in team]:
+            del assignments[other]
+        assignments[t] = [rid]
 
 
 def releasers(kb: KnowledgeBase, assignments: dict[str, list[str]],
@@ -806,6 +839,7 @@ class TeamLeaderAgent(Agent):
             return
         job["got"][str(c["robot"])] = True
         job.setdefault("statuses", {}).update(c.get("statuses") or {})
+        job.setdefault("holding", {})[str(c["robot"])] = c.get("holding")
         if self._targets(job) <= set(job["got"]):
             self.cancel(job.get("timer"))
             self._reply(job)
@@ -819,5 +853,6 @@ class TeamLeaderAgent(Agent):
             self.send(Performative.AGREE, ACK, {"process": job["pid"], "leader": self.robot_id,
                                                 "robots": sorted(job["got"]),
                                                 "execute": job["kind"] == "execute",
-                                                "statuses": job.get("statuses", {})},
+                                                "statuses": job.get("statuses", {}),
+                                                "holding": job.get("holding", {})},
                       job["to"])
