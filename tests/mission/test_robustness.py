@@ -218,3 +218,21 @@ def test_a_robot_carrying_a_target_keeps_its_task() -> None:
     assert r.success and r.violations == [], r.verdict
     assert not any(e["kind"] == "reassignment_refused" for e in r.events)
     assert len(r.processes) < 12
+
+
+def test_a_decentralized_team_under_heavy_loss_gets_its_bids_through() -> None:
+    """Found by the chaos suite: random mission 89663 (decentralized) under heavy loss with
+    its first leader's computer dying at 22.5 s ran to its 900-s limit with Task 7 (two camera
+    robots) never done: a bid crosses four lossy hops (CFP to the leader, to the member, and
+    back), each sent once, and the heartbeats alone kept electing new leaders and auctioneers.
+    Now the auctioneer announces again to those not heard from late in the window, a leader
+    calls its members again, and a CFP counts as the auctioneer's (or leader's) heartbeat."""
+    from bnmrta.mission.generate import random_mission
+
+    m = random_mission(89663)
+    m = m.model_copy(update={"network": HEAVY, "faults": (
+        Fault(at=22.47, kind="crash", robot="R1"),),
+        "world": m.world.model_copy(update={"time_limit": 900.0})})
+    r = run_mission(m, seed=4243, stall_limit=150.0)
+    assert r.success and r.violations == [], r.verdict
+    assert r.end_time < 300.0

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.runtime.base import Message, Performative
-from bnmrta.topics import LEADER, TEAM_ALIVE, TEAM_ELECTION
+from bnmrta.topics import CFP, LEADER, TEAM_ALIVE, TEAM_ELECTION
 
 
 def current_leaders(agent: Agent) -> dict[str, str]:
@@ -60,6 +60,7 @@ class TeamElectionAgent(Agent):
         self.on(LEADER, self._leader, [Performative.INFORM])
         self.on(TEAM_ELECTION, self._election, [Performative.REQUEST])
         self.on(TEAM_ALIVE, self._alive, [Performative.AGREE])
+        self.on(CFP, self._relayed, [Performative.CFP])
         self.every(self.settings.coordinator_period, self._tick, first=0.0)
 
     # ------------------------------------------------------------------ who leads
@@ -108,6 +109,11 @@ class TeamElectionAgent(Agent):
             if team == self.team:
                 self.last_beat = self.now()
                 self.electing = False
+
+    def _relayed(self, msg: Message) -> None:
+        """A CFP relayed by the team's leader shows it alive, as its heartbeat does."""
+        if msg.content.get("relayed_by") == self.leader and self.leader is not None:
+            self.last_beat = self.now()
 
     # ------------------------------------------------------------------ the election
     def _election(self, msg: Message) -> None:

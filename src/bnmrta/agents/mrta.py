@@ -234,6 +234,8 @@ class SelectionAgent(Agent):
             return      # an old announcement (a late copy): its auctioneer may be long gone
         self.pending = None
         who = str(msg.content["auctioneer"])
+        if who == self.coordinator:
+            self.last_beat = self.now()     # its announcement shows it alive, as a beat does
         if who != self.coordinator and self.settings.rank(who) < self.settings.rank(
                 self.coordinator) and who != self.robot_id:
             self._adopt(who, self.term)
@@ -362,7 +364,21 @@ class AuctioneerAgent(Agent):
                                                         "reply_to": self.endpoint}, leader)
         else:
             self.send(Performative.CFP, CFP, cfp)
+        p = self.proc
+        # once more to those not heard from yet, late in the window (a lost CFP or bundle)
+        self.after(self.window * (0.75 if self.decentralized else 0.5),
+                   lambda: self._announce_again(p, cfp))
         self.proc["deadline"] = self.after(self.window, self._select)
+
+    def _announce_again(self, p: dict[str, Any], cfp: dict[str, Any]) -> None:
+        if self.proc is not p or p["phase"] != "bidding":
+            return
+        for r in sorted(p["expected"] - p["replied"], key=self.settings.rank):
+            if self.decentralized:
+                self.send(Performative.REQUEST, RELAY, {"kind": "cfp", "payload": cfp,
+                                                        "reply_to": self.endpoint}, r)
+            else:
+                self.send(Performative.CFP, CFP, cfp, r)
 
     def _adapt_window(self) -> None:
         """Bids that came after their process's bidding closed show the network slower than
@@ -789,12 +805,21 @@ class TeamLeaderAgent(Agent):
                "got": {}, "tries": 0, "done": False}
         self.jobs[key] = job
         if kind == "cfp":
-            for r in self.members():
-                self.send(Performative.CFP, CFP, payload | {"relayed_by": self.robot_id}, r)
             window = float(payload.get("window", self.settings.bid_timeout))
+            self._call(job)
+            self.after(window * 0.3, lambda: self._call(job))   # to those not in yet
             job["timer"] = self.after(window * 0.6, lambda: self._reply(job))
         else:
             self._push(job)
+
+    def _call(self, job: dict[str, Any]) -> None:
+        """The CFP to the members whose bids are not in (all of them, the first time)."""
+        if job["done"]:
+            return
+        for r in self.members():
+            if r not in job["got"]:
+                self.send(Performative.CFP, CFP, job["payload"] | {"relayed_by": self.robot_id},
+                          r)
 
     def _push(self, job: dict[str, Any]) -> None:
         kind = job["kind"]
