@@ -1,16 +1,32 @@
-"""The simulated runner ends every run: at the time limit whatever the agents do, and earlier,
-with a verdict, when the event heap or the event rate passes its budget (issue 13, item 1)."""
+"""The simulated runner: its knowledge-base folder is new or empty, never another run's emptied;
+and it ends every run: at the time limit whatever the agents do, and earlier, with a verdict,
+when the event heap or the event rate passes its budget (issue 13, item 1)."""
 
 from __future__ import annotations
 
 import tracemalloc
+from pathlib import Path
+
+import pytest
 
 from bnmrta.core.domain import NetworkSpec
-from bnmrta.mission import run_mission
-from bnmrta.mission.simulate import EventBudget, run_bounded
+from bnmrta.errors import InputError
+from bnmrta.mission.simulate import EventBudget, run_bounded, run_mission
 from bnmrta.runtime.sim import SimRuntime
+from tests.mission.conftest import mission
 
-from .conftest import mission
+
+def test_a_kb_folder_holding_knowledge_bases_is_refused_not_emptied(tmp_path: Path) -> None:
+    kb = tmp_path / "kb"
+    result = run_mission(mission("ch8_distributed"), seed=0, kb_dir=kb)
+    assert result.success and result.kb_dir == kb
+    before = {p.name: p.read_bytes() for p in kb.iterdir()}
+    assert "R3.sqlite" in before
+    with pytest.raises(InputError) as e:
+        run_mission(mission("ch8_distributed"), seed=1, kb_dir=kb)
+    assert str(e.value) == (f"{kb}: kb_dir: is not empty: a run writes its knowledge bases "
+                            "into a new or empty folder")
+    assert {p.name: p.read_bytes() for p in kb.iterdir()} == before
 
 
 def test_a_zero_delay_loop_is_stopped_by_the_rate_bound() -> None:

@@ -13,11 +13,13 @@ import json
 import math
 from typing import Any
 
+from bnmrta.agents.evidence import attempt_evidence
 from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.agents.information import send_via_exchange
 from bnmrta.agents.knowledge import known_grid, own_rates, task_cost
 from bnmrta.core.domain import Point, Task
 from bnmrta.core.tables import cost_bin
+from bnmrta.kb import FINAL_STATUSES
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.topics import BID, COOP
 from bnmrta.world.grid import PlanningError
@@ -59,6 +61,7 @@ class PlanningAgent(Agent):
                          ("plan/go", self._go), ("target/result", self._target),
                          ("arm/done", self._arm_done), ("coop/complete", self._coop_complete),
                          ("tasks/completed", self._completed_elsewhere),
+                         ("tasks/abandon", self._abandon),
                          ("map/changed", self._map_changed),
                          ("claim/granted", self._claim_granted), ("claim/lost", self._let_go),
                          ("claim/yield", self._let_go)):
@@ -71,7 +74,7 @@ class PlanningAgent(Agent):
 
     @property
     def task(self) -> Task | None:
-        return self.settings.task(self.executing) if self.executing else None
+        return self.kb.task(self.executing) if self.executing else None
 
     # ------------------------------------------------------------------ awards
     def _award(self, msg: Message) -> None:
@@ -134,26 +137,31 @@ class PlanningAgent(Agent):
 
     def _begin(self, tid: str, resumed: bool = False) -> None:
         rec = self.kb.robot_record(self.robot_id)
-        if rec.failed:
+        if rec.failed or rec.out_of_service:
             return
-        if self.kb.task_record(tid).status == "completed":
+        if self.kb.task_record(tid).status in FINAL_STATUSES:
             return
         self.executing = tid
         self.replans = 0
         self.found = None
         self.kb.set_meta("executing", tid)
         if not resumed or self.attempt is None:
-            task = self.settings.task(tid)
+            task = self.kb.task(tid)
             robot = rec.as_robot()
             d = task_cost(self.settings.mission, known_grid(self.kb, grids(self)), robot, task)
-            self.attempt = {"task": tid, "started": self.now(), "evidence": {
-                "a": robot.other_tasks, "b": robot.type.value, "c": True,
-                "d": d if math.isfinite(d) else None, "e": robot.battery,
-                "skills": {s: (s in robot.skills and not robot.skill_failed(s))
-                           for s in task.skills}}}
+            self.attempt = {"task": tid, "started": self.now(), "evidence": attempt_evidence(
+                self.kb, robot, task, d, self.settings.tables)}
             self.kb.set_meta("attempt", self.attempt)
+            declare = getattr(self.ctx.hardware, "task_started", None)
+            if callable(declare):   # the body hears which task the robot sets off on
+                declare(tid, self.attempt["evidence"])
             self.emit("task_started", task=tid, cost=d if math.isfinite(d) else None)
         self._request_go()
+
+    def _abandon(self, msg: Message) -> None:
+        """A task cancelled, or this robot taken out of service: stop it."""
+        if self.executing in msg.content.get("tasks", []):
+            self._abort(str(msg.content.get("reason", "abandoned")))
 
     def _abort(self, why: str) -> None:
         tid = self.executing
@@ -465,7 +473,7 @@ class SuccessRateAgent(Agent):
         cfp = msg.content["cfp"]
         mission = self.settings.mission
         tids = [str(t) for t in cfp["tasks"]]
-        tasks = [self.settings.task(t) for t in tids]
+        tasks = [self.kb.task(t) for t in tids]
         robot, rates, travel = own_rates(self.kb, self.robot_id, tasks, mission,
                                          self.settings.tables, grids(self))
         gave_up = withheld(self, tids)
@@ -529,7 +537,7 @@ class ReallocationAgent(Agent):
 
     def _held(self) -> Task | None:
         tid = self.kb.robot_record(self.robot_id).task
-        return self.settings.task(tid) if tid else None
+        return self.kb.task(tid) if tid else None
 
     def _cpt(self, msg: Message) -> None:
         if msg.content.get("failed") and not msg.content.get("was_failed"):

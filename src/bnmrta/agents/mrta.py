@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from bnmrta.agents.framework import AgencyKind, Agent
-from bnmrta.agents.information import fuse_statuses, send_via_exchange
+from bnmrta.agents.information import fuse_statuses, send_via_exchange, task_list
 from bnmrta.agents.leadership import candidates
 from bnmrta.allocation import SOLVERS, AllocationProblem
 from bnmrta.core.domain import Mission, Robot, Task
@@ -346,8 +346,7 @@ class AuctioneerAgent(Agent):
             return
         self._starts.append(self.now())
         self._adapt_window()
-        statuses = {r.task.id: [r.status, r.found]
-                    for r in self.kb.task_records(("released", "completed"))}
+        statuses = task_list(self.kb)
         everyone = self.kb.robot_ids()
         self.proc = {"pid": pid, "round": rnd, "reasons": reasons, "offered": offered,
                      "bids": {}, "replied": set(), "acks": set(), "exec_acks": set(),
@@ -428,7 +427,8 @@ class AuctioneerAgent(Agent):
         kept = self._kept_by_missing(p, missing, released, now)
         offered = [t for t in released if t not in kept]
         busy = {r for rs in kept.values() for r in rs}
-        bidders = [r for r in order if r in p["bids"] and r not in busy]
+        out = self.kb.out_of_service()          # an operator's request: offered nothing
+        bidders = [r for r in order if r in p["bids"] and r not in busy and r not in out]
         rates = self._bid_table(p, bidders, offered)
         assignments, info = self._allocate_bids(p, bidders, offered, rates)
         keep_carriers(p["bids"], assignments, offered)
@@ -504,7 +504,8 @@ class AuctioneerAgent(Agent):
             if h in p["bids"]:
                 return bool(p["bids"][h].get("holding") == t)
             rec = self.kb.robot_record(h)
-            return rec.task == t and not rec.failed and not self._silent(h, now)
+            return rec.task == t and not rec.failed and not rec.out_of_service \
+                and not self._silent(h, now)
         for rid in missing:
             t = self.kb.robot_record(rid).task
             if not t or t not in offered or t in kept or rid in taken or not still_on(rid, t):
@@ -513,7 +514,7 @@ class AuctioneerAgent(Agent):
             team = [h for h in holders if h not in taken and (h == rid or still_on(h, t))]
             if rid not in team:
                 team.insert(0, rid)
-            size = self.settings.task(t).robots.count
+            size = self.kb.task(t).robots.count
             if size is not None and len(team) < size:
                 continue        # its team broke up: offered again, the old holders release it
             kept[t] = team if size is None else team[:size]
@@ -535,7 +536,7 @@ class AuctioneerAgent(Agent):
                        ) -> tuple[dict[str, list[str]], dict[str, Any]]:
         """Rules I-VI on the bid table, from the robot states the bids carried."""
         robots = [Robot.model_validate(p["bids"][r]["robot_state"]) for r in bidders]
-        tasks = [self.settings.task(t) for t in offered]
+        tasks = [self.kb.task(t) for t in offered]
         if tasks and robots:
             return allocate(self.settings.mission, robots, tasks, rates)
         return {}, {"solver": "none", "optimal": True, "objective": 0.0, "seconds": 0.0}

@@ -3,7 +3,9 @@
 `run_mission` builds the simulated runtime (seeded network), the simulated world (which
 schedules the mission's faults) and each robot's node (`assemble_robot`, as a live robot
 process does), then runs the discrete-event loop until every task that can be released has been
-completed, the mission stalls, or its time limit passes. The monitor only watches.
+completed, the mission stalls, or its time limit passes. The monitor only watches. The
+mission file's scheduled `requests:` go out at their times through a `RequestSender` on the
+same runtime, so the network loses and repeats them like every other message.
 
 >>> from bnmrta.io.mission_file import load_mission
 >>> result = run_mission(load_mission("missions/ch8_distributed.yaml"), seed=0)
@@ -20,20 +22,34 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from bnmrta.agents.framework import RobotNode
 from bnmrta.agents.settings import Settings
 from bnmrta.core.domain import Mission
 from bnmrta.core.tables import TableSet
+from bnmrta.errors import InputError
 from bnmrta.io.tables_file import mission_tables
 from bnmrta.kb import KnowledgeBase
 from bnmrta.mission.monitor import EventSink, Monitor
 from bnmrta.mission.node import assemble_robot
+from bnmrta.mission.requests import SCHEDULED, RequestSender, schedule_requests
 from bnmrta.mission.result import MissionResult, mission_result
 from bnmrta.runtime.sim import SimRuntime
 from bnmrta.world.sim import World
 from bnmrta.world.travel import GridCache
+
+
+@dataclass(frozen=True)
+class Pace:
+    """Play the run on the wall clock (`SimRuntime.run_paced`) at `speed` simulated seconds per
+    wall second, watched while it runs: `watch(runtime, world, monitor)` is called once the team
+    has started (on the simulation's thread) and returns what to call every `frame` wall
+    seconds. The events, and so the result, are those of the unpaced run. `halt()` true ends
+    the run early (verdict "stopped")."""
+
+    speed: float
+    watch: Callable[[SimRuntime, World, Monitor], Callable[[], None]] | None = None
+    frame: float = 0.1
+    halt: Callable[[], bool] | None = None
 
 
 @dataclass
@@ -49,27 +65,35 @@ def run_mission(mission: Mission, seed: int | None = None, *,
                 crashes: Sequence[tuple[float, str]] = (),
                 kills: Sequence[tuple[float, str, str]] = (),
                 until: float | None = None, stall_limit: float = 300.0,
+                pace: Pace | None = None,
                 budget: EventBudget | None = None) -> MissionResult:
     """Simulate a mission to its end. `crashes` (time, robot) kill a robot's computer, as the
     mission's `crash` faults do; `kills` (time, robot, agent) crash one agent (its backup should
     take over). `kb_dir` keeps the robots' knowledge bases there (else in a temporary folder).
-    The run ends at the time limit (or `until`) whatever the agents do, and earlier when it
-    exceeds `budget` (default `EventBudget.for_team`), with that as its verdict."""
+    `pace` plays it on the wall clock for a viewer. The run ends at the time limit (or `until`)
+    whatever the agents do, and earlier when it exceeds `budget` (default
+    `EventBudget.for_team`), with that as its verdict."""
     wall0 = time.perf_counter()
     seed = mission.seed if seed is None else seed
     runtime = SimRuntime(mission.network, seed=seed)
-    world = World(mission, runtime, np.random.default_rng(seed))
+    world = World(mission, runtime, seed)
     cfg = Settings.from_mission(mission, tables or mission_tables(mission), **(settings or {}))
     monitor = Monitor(mission, runtime, on_event)
     with _kb_folder(kb_dir) as (base, kept):
         team = _assemble_team(mission, runtime, world, cfg, monitor, base)
         try:
             _start(team, runtime, monitor)
+            if mission.requests:
+                schedule_requests(RequestSender(runtime, mission, SCHEDULED, emit=monitor.emit),
+                                  mission.requests, runtime)
             scripted = [(f.at, f.robot) for f in mission.faults
                         if f.kind == "crash" and f.robot is not None]
             _schedule_crashes(team, runtime, world, monitor, [*crashes, *scripted], kills)
-            stopped = _run(mission, runtime, monitor, until, stall_limit,
-                           budget or EventBudget.for_team(len(mission.robots)))
+            on_frame = pace.watch(runtime, world, monitor) \
+                if pace is not None and pace.watch is not None else None
+            unfinished = _run(mission, runtime, monitor, until, stall_limit,
+                              budget or EventBudget.for_team(len(mission.robots)), pace,
+                              on_frame)
             end = runtime.now()
             for n in team.nodes.values():
                 n.stop()
@@ -79,7 +103,7 @@ def run_mission(mission: Mission, seed: int | None = None, *,
                 kb.close()
     st = runtime.stats
     return mission_result(
-        mission, seed, monitor, world, unfinished=stopped or "time limit reached",
+        mission, seed, monitor, world, unfinished=unfinished,
         end_time=end, attempts=attempts,
         network={"sent": st.sent, "delivered": st.delivered, "dropped": st.dropped,
                  "duplicated": st.duplicated, "local": st.local},
@@ -90,9 +114,14 @@ def run_mission(mission: Mission, seed: int | None = None, *,
 @contextlib.contextmanager
 def _kb_folder(kb_dir: str | Path | None) -> Iterator[tuple[Path, bool]]:
     """The folder of the robots' KBs and whether it is kept (a simulated fleet's temporary KBs
-    may as well live in memory, /dev/shm)."""
+    may as well live in memory, /dev/shm). A kept folder must be new or empty: a run never
+    deletes or extends the knowledge bases of another (`bnmrta run` gives its staging
+    folder's, `bnmrta.report.folder`)."""
     if kb_dir is not None:
         base = Path(kb_dir)
+        if base.is_dir() and any(base.iterdir()):
+            raise InputError(str(base), "kb_dir", "is not empty: a run writes its knowledge "
+                                                  "bases into a new or empty folder")
         base.mkdir(parents=True, exist_ok=True)
         yield base, True
         return
@@ -109,7 +138,7 @@ def _assemble_team(mission: Mission, runtime: SimRuntime, world: World, cfg: Set
     for r in mission.robots:
         robot = assemble_robot(mission, r.id, runtime, world.hardware(r.id), monitor.emit,
                                kb_path=base / f"{r.id}.sqlite", settings=cfg, grids=grids,
-                               fresh=True, durable=False)
+                               fresh=False, durable=False)  # a new folder: nothing to rejoin
         team.nodes[r.id], team.kbs[r.id] = robot.node, robot.kb
     return team
 
@@ -163,9 +192,11 @@ class EventBudget:
 
 
 def run_bounded(runtime: SimRuntime, limit: float, budget: EventBudget,
-                done: Callable[[], str | None]) -> str | None:
+                done: Callable[[], str | None],
+                run: Callable[[Callable[[], bool]], object] | None = None) -> str | None:
     """Run the event loop until `done()` gives a verdict, the clock reaches `limit` (None is
     returned) or the budget is exceeded (a verdict that says which bound and by how much).
+    `run(stop)` runs the loop (default `runtime.run(until=limit, stop=stop)`; a paced one).
 
     >>> rt = SimRuntime()
     >>> def spin() -> None:               # an agent answering itself at zero delay
@@ -192,14 +223,18 @@ def run_bounded(runtime: SimRuntime, limit: float, budget: EventBudget,
             verdict = (f"event storm: more than {budget.max_queued} events queued "
                        f"(at t={runtime.now():.2f} s)")
         return verdict is not None
-    runtime.run(until=limit, stop=stop)
+    if run is None:
+        runtime.run(until=limit, stop=stop)
+    else:
+        run(stop)
     return verdict
 
 
 def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float | None,
-         stall_limit: float, budget: EventBudget) -> str | None:
-    """Run the event loop to the end of the mission: None when it completed or reached its
-    time limit, else why it stopped (stalled, an event storm)."""
+         stall_limit: float, budget: EventBudget, pace: Pace | None = None,
+         on_frame: Callable[[], None] | None = None) -> str:
+    """Run the event loop to the end of the mission; the verdict if it does not complete
+    (time limit reached, stalled, stopped, an event storm)."""
     limit = mission.world.time_limit if until is None else min(mission.world.time_limit, until)
 
     def done() -> str | None:
@@ -207,5 +242,10 @@ def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float |
             return ""
         if runtime.now() - monitor.last_progress > stall_limit:
             return "stalled"
+        if pace is not None and pace.halt is not None and pace.halt():
+            return "stopped"
         return None
-    return run_bounded(runtime, limit, budget, done) or None
+    run = None if pace is None else (
+        lambda stop: runtime.run_paced(pace.speed, until=limit, stop=stop, on_frame=on_frame,
+                                       frame=pace.frame))
+    return run_bounded(runtime, limit, budget, done, run=run) or "time limit reached"

@@ -5,7 +5,9 @@ It waits until every robot sees the whole team (or the start timeout), starts th
 all of them at once, collects their agents' events into the same `Monitor` a simulated run
 uses, ends the mission when it is over, and gathers the robots' attempts from their reports.
 `run_world` is the whole process; `WorldOutcome.result` is the same `MissionResult` as
-`bnmrta run` gives.
+`bnmrta run` gives. The mission file's scheduled `requests:` go out from here at their mission
+times (endpoint ``operator/scheduled``), as the simulated runner sends them; a task added at run
+time gets its target in the served world.
 """
 
 from __future__ import annotations
@@ -20,9 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from bnmrta.core.domain import Mission
+from bnmrta.core.domain import Mission, Task
 from bnmrta.io.files import write_atomic
 from bnmrta.mission.monitor import EventSink, Monitor
 from bnmrta.mission.protocol import (
@@ -34,10 +34,12 @@ from bnmrta.mission.protocol import (
     plain,
     robot_control,
 )
+from bnmrta.mission.requests import SCHEDULED, RequestSender, schedule_requests
 from bnmrta.mission.result import MissionResult, mission_result
 from bnmrta.mission.session import load_live_mission, on_signals, team_key, transport
 from bnmrta.runtime.base import Message, Performative, TimerHandle, node_of
 from bnmrta.runtime.live import LiveRuntime
+from bnmrta.serve.live import WorldConsole
 from bnmrta.topics import CRASH, END, EVENTS, LIVELINESS, READY, REPORT, START, WORLD_NODE
 from bnmrta.world.remote import HardwareServer
 from bnmrta.world.sim import World
@@ -83,14 +85,23 @@ class WorldProcess:
         self.world: World | None = None
         self.server: HardwareServer | None = None
         self.monitor: Monitor | None = None
+        self.requests: RequestSender | None = None
         self._ending = False
         self._end_time = 0.0
+        #: called on the loop when the mission ends, before the robots are told (a console's
+        #: last frame)
+        self.before_end: list[Callable[[], None]] = []
         self._wall0 = time.monotonic()
         self._start_timer: TimerHandle | None = None
         rt.subscribe(CONTROL, READY, self._on_ready)
         rt.subscribe(CONTROL, REPORT, self._on_report)
         rt.subscribe(CONTROL, LIVELINESS, self._on_presence)
         rt.subscribe(MONITOR, EVENTS, self._on_event)
+
+    @property
+    def ending(self) -> bool:
+        """The mission has ended (`end` was called): the verdict is known."""
+        return self._ending
 
     def begin(self) -> None:
         """Arm the start timeout (called on the loop once the runtime runs)."""
@@ -153,7 +164,7 @@ class WorldProcess:
             self._start_timer.cancel()
         self.rt.set_clock(time.time() + START_LEAD)
         clock = MissionClock(self.rt)
-        self.world = World(self.mission, clock, np.random.default_rng(self.seed))
+        self.world = World(self.mission, clock, self.seed)
         self.server = HardwareServer(self.rt, self.world)
         self.monitor = Monitor(self.mission, clock, self.on_event)
         for ev in self.extra_events:
@@ -162,6 +173,10 @@ class WorldProcess:
         for f in self.mission.faults:
             if f.kind == "crash" and f.robot is not None:
                 clock.call_later(f.at, functools.partial(self._crash, f.robot))
+        if self.mission.requests:
+            self.requests = RequestSender(self.rt, self.mission, SCHEDULED,
+                                          emit=self.monitor.emit)
+            schedule_requests(self.requests, self.mission.requests, clock)
         for rid in self.robots:
             self.server.push(rid, force=True)
         self._send_start(None)
@@ -192,6 +207,9 @@ class WorldProcess:
             return
         data = dict(msg.content)
         kind = str(data.pop("kind", "event"))
+        if kind == "task_added" and self.world is not None and \
+                str(data.get("task")) not in self.monitor.added:
+            self.world.add_targets([Task.model_validate(data["spec"])])
         self.monitor.emit(kind, data)
 
     def _watch(self) -> None:
@@ -217,6 +235,8 @@ class WorldProcess:
         self._ending = True
         self.verdict = verdict
         self._end_time = max(0.0, self.rt.now())
+        for hook in self.before_end:
+            hook()
         if self.server is not None:
             self.server.stop()
         self.rt.publish(Message(Performative.INFORM, CONTROL, END, {"verdict": verdict}))
@@ -277,13 +297,16 @@ def run_world(mission_path: str | Path, *, listen: Sequence[str] | None = None,
               zenoh_config: str | Path | None = None, seed: int | None = None,
               speed: float = 1.0, start_timeout: float = 120.0, timeout: float | None = None,
               mode: str | None = None, on_event: EventSink | None = None,
-              on_begin: Callable[[Mission, WorldProcess], None] | None = None
+              on_begin: Callable[[Mission, WorldProcess], None] | None = None,
+              serve: bool = False, on_console: Callable[[WorldConsole], None] | None = None
               ) -> WorldOutcome:
     """The world process: serve the world, watch the mission until it ends (or SIGTERM, or the
     wall-clock bound), return what happened. InputError on bad input.
 
     `on_begin(mission, world_process)`, when given, is called once the runtime runs (a
-    console header, a dashboard attaching)."""
+    console header). The world always answers consoles that join from other processes
+    (`bnmrta.serve.live`); with `serve`, its own `WorldConsole` also keeps the view for a page
+    in this process, handed to `on_console` once the runtime runs (to start a web server)."""
     mission = load_live_mission(mission_path)
     key = team_key(key_file)
     rt = LiveRuntime(mission_key(mission), WORLD_NODE, key, speed=speed,
@@ -291,13 +314,17 @@ def run_world(mission_path: str | Path, *, listen: Sequence[str] | None = None,
     wall_limit = timeout if timeout is not None else mission.world.time_limit / speed + 60.0
     wp = WorldProcess(mission, rt, seed=seed, on_event=on_event,
                       start_timeout=start_timeout, wall_limit=wall_limit)
+    console = WorldConsole(wp, serve=serve)
     stop = threading.Event()
     on_signals(stop.set)
     try:
         rt.start()
         if on_begin is not None:
             on_begin(mission, wp)
+        if on_console is not None:
+            on_console(console)
         rt.call_soon(wp.begin)
+        rt.call_soon(console.begin)
         deadline = time.monotonic() + start_timeout + wall_limit + 30.0
         while not wp.done.wait(0.2):
             if stop.is_set():
@@ -307,6 +334,7 @@ def run_world(mission_path: str | Path, *, listen: Sequence[str] | None = None,
                 log.error("world: the mission did not end in time; closing")
                 break
         rt.close(timeout=3.0)  # the loop stops first: the monitor is ours to read now
+        console.final()
         return wp.outcome()
     finally:
         rt.close(timeout=3.0)

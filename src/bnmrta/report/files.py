@@ -6,12 +6,18 @@ Everything is drawn from a `MissionResult`, with matplotlib's Agg backend (no di
 - ``processes.json``: each MRTA process with its rate table and allocation;
 - ``paths.png``: the robots' true paths over the map with its obstacles (Figs. 8.4, 9.6);
 - ``gantt.png``: which robot worked on which task when;
+- ``run.mcap``: the run as a recording with Foxglove's schemas (`bnmrta.report.mcap`);
+- ``replay.gif``: the paths in motion (`bnmrta.report.animation`);
 - ``summary.md``: the verdict, the MRTA processes with their rate tables, links to the rest.
+
+Each file is written atomically (`bnmrta.io.files.write_atomic`), the summary last; a run
+writes them into a staging folder that is moved into place whole (`bnmrta.report.folder`).
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -20,7 +26,11 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
+
+from bnmrta.io.files import write_atomic
+from bnmrta.report.folder import SUMMARY
 
 if TYPE_CHECKING:
     from bnmrta.mission.result import MissionResult
@@ -29,17 +39,24 @@ _COLORS = [f"C{i}" for i in range(10)]
 
 
 def write_report(result: MissionResult, out: Path) -> dict[str, Path]:
-    """Write the report folder; returns the files by role."""
+    """Write the report's files into `out`, each atomically, the summary last; returns the
+    files by role."""
     out.mkdir(parents=True, exist_ok=True)
     files = {"timeline_json": out / "timeline.json", "timeline_csv": out / "timeline.csv",
              "processes": out / "processes.json", "paths": out / "paths.png",
-             "gantt": out / "gantt.png", "summary": out / "summary.md"}
+             "gantt": out / "gantt.png", "mcap": out / "run.mcap",
+             "replay": out / "replay.gif", "summary": out / SUMMARY}
     write_timeline(result, files["timeline_json"], files["timeline_csv"])
-    files["processes"].write_text(json.dumps([p.to_json_dict() for p in result.processes],
-                                             indent=1) + "\n")
+    from bnmrta.report.animation import write_animation  # only where reports are written
+    from bnmrta.report.mcap import write_mcap
+
+    write_mcap(result, files["mcap"])
+    write_animation(result, files["replay"])
+    write_atomic(files["processes"], json.dumps([p.to_json_dict() for p in result.processes],
+                                                indent=1) + "\n")
     plot_paths(result, files["paths"])
     plot_gantt(result, files["gantt"])
-    files["summary"].write_text(summary_markdown(result, files))
+    write_atomic(files["summary"], summary_markdown(result, files))
     return files
 
 
@@ -55,14 +72,25 @@ def _jsonable(v: Any) -> Any:
 
 def write_timeline(result: MissionResult, json_path: Path, csv_path: Path) -> None:
     events = [_jsonable(e) for e in result.events]
-    json_path.write_text(json.dumps(events, indent=1) + "\n")
-    with open(csv_path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["t", "kind", "robot", "task", "details"])
-        for e in events:
-            details = {k: v for k, v in e.items() if k not in ("t", "kind", "robot", "task")}
-            w.writerow([f"{float(e.get('t', 0.0)):.3f}", e["kind"], e.get("robot") or "",
-                        e.get("task") or "", json.dumps(details, sort_keys=True)])
+    write_atomic(json_path, json.dumps(events, indent=1) + "\n")
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    w.writerow(["t", "kind", "robot", "task", "details"])
+    for e in events:
+        details = {k: v for k, v in e.items() if k not in ("t", "kind", "robot", "task")}
+        w.writerow([f"{float(e.get('t', 0.0)):.3f}", e["kind"], e.get("robot") or "",
+                    e.get("task") or "", json.dumps(details, sort_keys=True)])
+    write_atomic(csv_path, buf.getvalue())
+
+
+def _save_figure(fig: Figure, path: Path) -> None:
+    """A figure as a PNG, written atomically; the figure is closed."""
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, format="png", dpi=110)
+    finally:
+        plt.close(fig)
+    write_atomic(path, buf.getvalue())
 
 
 def robot_intervals(result: MissionResult) -> dict[str, list[tuple[str, float, float, str]]]:
@@ -110,12 +138,12 @@ def plot_paths(result: MissionResult, path: Path) -> None:
         ax.plot(*pts[0], "o", color=c, ms=7)
         ax.plot(*pts[-1], "s", color=c, ms=6)
     at: dict[tuple[float, float], list[str]] = {}
-    for t in m.tasks:
+    for t in result.tasks:
         at.setdefault((float(t.target[0]), float(t.target[1])), []).append(t.id)
     for point, ids in at.items():
         ax.plot(*point, "*", color="black", ms=12)
         ax.annotate("/".join(ids), point, textcoords="offset points", xytext=(6, 4))
-    for t in m.tasks:
+    for t in result.tasks:
         if t.deliver_to is not None and t.id in result.released:
             ax.annotate("", t.deliver_to, t.target,
                         arrowprops={"arrowstyle": "->", "color": "0.4", "ls": "--"})
@@ -126,14 +154,13 @@ def plot_paths(result: MissionResult, path: Path) -> None:
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save_figure(fig, path)
 
 
 def plot_gantt(result: MissionResult, path: Path) -> None:
     m = result.mission
     ivs = robot_intervals(result)
-    tids = [t.id for t in m.tasks]
+    tids = [t.id for t in result.tasks]
     fig, ax = plt.subplots(figsize=(9, 0.5 * len(m.robots) + 1.5))
     for row, r in enumerate(m.robots):
         for tid, t0, t1, how in ivs.get(r.id, []):
@@ -149,8 +176,7 @@ def plot_gantt(result: MissionResult, path: Path) -> None:
     ax.set_xlabel("mission time (s); dotted: MRTA processes; hatched: abandoned or failed")
     ax.set_title(f"{m.name}: tasks per robot")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save_figure(fig, path)
 
 
 def rate_table_markdown(result: MissionResult, index: int) -> str:
@@ -185,14 +211,18 @@ def summary_markdown(result: MissionResult, files: dict[str, Path]) -> str:
            "|---|---:|---:|---|---|"]
     done_by = {e["task"]: e.get("team", [e.get("robot")]) for e in result.events
                if e["kind"] == "task_completed"}
-    for t in m.tasks:
+    for t in result.tasks:
         rel = result.released.get(t.id)
         comp = result.completed.get(t.id)
-        out.append(f"| {t.id} | {'' if rel is None else f'{rel:.2f}'} | "
-                   f"{'' if not comp else f'{comp[0]:.2f}'} | "
+        cancelled = result.cancelled.get(t.id)
+        ended = f"{comp[0]:.2f}" if comp else (
+            "" if cancelled is None else f"cancelled at {cancelled:.2f}")
+        out.append(f"| {t.id}{' (added at run time)' if t.id in result.added else ''} | "
+                   f"{'' if rel is None else f'{rel:.2f}'} | {ended} | "
                    f"{', '.join(done_by.get(t.id, []))} | "
                    f"{'' if result.found.get(t.id) is None else result.found[t.id]} |")
     out += ["", "## Paths and schedule", "", f"![paths]({files['paths'].name})", "",
+            f"![replay]({files['replay'].name})", "",
             f"![gantt]({files['gantt'].name})", "", "## MRTA processes", ""]
     for i, p in enumerate(result.processes):
         alloc = ", ".join(f"{t}: {'+'.join(rs)}" for t, rs in p.assignments.items()) or "none"
@@ -211,6 +241,8 @@ def summary_markdown(result: MissionResult, files: dict[str, Path]) -> str:
     out += ["## Files", "", f"- [timeline.json]({files['timeline_json'].name}), "
             f"[timeline.csv]({files['timeline_csv'].name}): every event",
             f"- [processes.json]({files['processes'].name}): rate tables and allocations",
+            f"- [{files['mcap'].name}]({files['mcap'].name}): the run as an MCAP recording "
+            "(Foxglove's schemas: poses, map, tasks, events); `bnmrta serve` replays it",
             "- `kb/`: each robot's knowledge base (SQLite); `records.sqlite`: the mission's "
             "attempts as training records for `bnmrta train`", ""]
     return "\n".join(out)

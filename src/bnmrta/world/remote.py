@@ -28,7 +28,7 @@ from __future__ import annotations
 import itertools
 import logging
 import secrets
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from bnmrta.core.domain import Box, Point, Robot
@@ -41,7 +41,7 @@ log = logging.getLogger("bnmrta.hardware")
 
 CMD, DONE, STATE = HW_CMD, HW_DONE, HW_STATE
 SERVER = f"{WORLD_NODE}/hardware"
-OPS = ("drive", "stop", "detect_target", "move_target", "scan")
+OPS = ("drive", "stop", "detect_target", "move_target", "scan", "task_started")
 
 
 def _box_json(b: Box) -> list[list[float]]:
@@ -71,7 +71,7 @@ class RemoteHardware:
         self._state: dict[str, Any] = {
             "pose": [float(robot.position[0]), float(robot.position[1])],
             "battery": robot.battery, "alive": not robot.failed, "carrying": None,
-            "conditions": {}, "scan": [],
+            "conditions": {}, "diagnostics": {}, "scan": [],
         }
         self.states_received = 0
         rt.subscribe(self.endpoint, STATE, self._on_state)
@@ -108,6 +108,13 @@ class RemoteHardware:
     def skill_condition(self, skill: str) -> float | None:
         c = self._state["conditions"].get(skill)
         return None if c is None else float(c)
+
+    def task_started(self, task: str, evidence: Mapping[str, Any]) -> None:
+        self._call("task_started", None, task=task, evidence=dict(evidence))
+
+    def diagnostics(self) -> dict[str, Any]:
+        """The body's device counters as last reported (`World.diagnostics`)."""
+        return dict(self._state.get("diagnostics", {}))
 
     def carrying(self) -> str | None:
         c = self._state["carrying"]
@@ -179,7 +186,8 @@ class HardwareServer:
             "battery": r.battery,
             "alive": r.alive,
             "carrying": m.carrying if m is not None else None,
-            "conditions": {s: self.world.condition_of(rid, s) for s in r.spec.skills},
+            "conditions": {s: self.world.self_test(rid, s) for s in r.spec.skills},
+            "diagnostics": self.world.diagnostics(rid),
             "scan": self._scans.get(rid, []),
         }
 
@@ -228,6 +236,8 @@ class HardwareServer:
                 w.detect(rid, _point(c["point"]), done)
             elif op == "move_target":
                 w.move_target(rid, _point(c["src"]), _point(c["dst"]), done)
+            elif op == "task_started":
+                w.task_started(rid, str(c["task"]), dict(c.get("evidence", {})))
             else:
                 self._scans[rid] = [_box_json(b) for b in w.scan(rid)]
         except (KeyError, TypeError, ValueError, IndexError) as e:
