@@ -6,7 +6,7 @@ from collections import Counter
 
 import pytest
 
-from bnmrta.core.domain import Fault, NetworkSpec
+from bnmrta.core.domain import Box, Fault, Mission, NetworkSpec
 from bnmrta.mission import MissionResult, run_mission, simulate
 from bnmrta.runtime.base import Message, node_of
 from bnmrta.runtime.sim import SimRuntime
@@ -236,3 +236,25 @@ def test_a_decentralized_team_under_heavy_loss_gets_its_bids_through() -> None:
     r = run_mission(m, seed=4243, stall_limit=150.0)
     assert r.success and r.violations == [], r.verdict
     assert r.end_time < 300.0
+
+
+def _chaos_case(m: Mission, network: NetworkSpec, faults: tuple[Fault, ...]) -> Mission:
+    """A case the chaos campaign found (bench/chaos.py --seed 2026), as it drew it."""
+    return m.model_copy(update={"network": network, "faults": faults,
+                                "world": m.world.model_copy(update={"time_limit": 900.0})})
+
+
+def test_a_member_whose_part_is_done_rejoins_its_task_s_new_team() -> None:
+    """Chaos run 61: Robot 4, declarer of Task 4, missed Robot 5's arrival (8% loss); Robot 5,
+    done, left; a process moved Task 4 to Robots 5 and 6, and Robot 5, its part done, stayed
+    away: Robot 6 waited for a declaration nobody would make (stalled, Task 4 never done). Now
+    a member awarded again a task whose part it did rejoins the new team where it stands (after
+    a claim: the old declarer may have declared it), without a second attempt."""
+    box = Box(min=(18.4, -21.1), max=(21.7, -19.0), known=False)
+    m = _chaos_case(mission("ch8_decentralized"), NetworkSpec(drop=0.0841142098212328),
+                    (Fault(at=7.4, kind="obstacle", obstacle=box),))
+    r = run_mission(m, seed=7121, stall_limit=150.0)
+    assert r.violations == []
+    assert len(r.completed["T4"]) == 1
+    wins = Counter((a["robot"], a["task"]) for a in r.attempts if a["success"])
+    assert max(wins.values()) == 1

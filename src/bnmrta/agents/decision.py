@@ -55,6 +55,7 @@ class PlanningAgent(Agent):
         self.replans = 0
         self.found: bool | None = None
         self.attempt: dict[str, Any] | None = None
+        self.rejoining: str | None = None
         self._n = 0
         for topic, h in (("award", self._award), ("execute", self._execute),
                          ("drive/done", self._drive_done), ("drive/reset", self._reset),
@@ -103,11 +104,7 @@ class PlanningAgent(Agent):
         if go is not None and tid not in go:
             return      # held back: its old holder has not let it go yet
         self.kb.set_meta("executed", pid)
-        if tid and tid in (self.kb.get_meta("parts_done") or []):
-            # this robot has done its part of the (multi-robot) task, which waits for its
-            # declaration: doing it again would record a second attempt; it is free
-            self.kb.update_robot(self.robot_id, task=None, set_task=True)
-        elif tid and tid != self.executing:
+        if tid and tid != self.executing and not self._rejoin(str(tid)):
             if msg.content.get("unanimous", True):
                 self._begin(str(tid))       # every robot follows this award: nobody else has it
             else:
@@ -115,18 +112,52 @@ class PlanningAgent(Agent):
                                              "key": self.kb.get_meta("award_key")},
                            to="claims")
 
+    def _rejoin(self, tid: str) -> bool:
+        """Awarded again a multi-robot task whose part this robot has done, still waiting
+        for its declaration (a team mate missed the last arrival and the task moved): if it
+        is still at the task's point it rejoins the new team there, without a new attempt
+        (True); elsewhere it does the task again, a new part (False)."""
+        done = list(self.kb.get_meta("parts_done") or [])
+        if tid not in done:
+            return False
+        award = self.kb.get_meta("award") or {}
+        team = list(award.get("team") or [])
+        here = self.kb.robot_record(self.robot_id).position
+        if self.kb.task_record(tid).status == "completed":
+            return True
+        if len(team) > 1 and math.dist(here, self.kb.task(tid).target) <= 1.0:
+            # the old declarer may have declared it meanwhile: claim first, whoever knows it
+            # done objects (a rejoin is never unanimous)
+            self.rejoining = tid
+            self.local("claim/request", {"task": tid, "process": award.get("process"),
+                                         "key": self.kb.get_meta("award_key")}, to="claims")
+            return True
+        self.kb.set_meta("parts_done", [t for t in done if t != tid])
+        return False
+
+    def _rejoined(self, tid: str, team: list[str]) -> None:
+        self.rejoining = None
+        self.executing, self.phase = tid, "wait_team"
+        self.kb.set_meta("executing", tid)
+        self.local("coop/arrived", {"task": tid, "team": team}, to="coordination")
+
     def _claim_granted(self, msg: Message) -> None:
         award = self.kb.get_meta("award") or {}
         tid = msg.content.get("task")
         if award.get("process") == msg.content.get("process") and award.get("task") == tid \
                 and self.executing is None:
-            self._begin(str(tid))
+            if self.rejoining == tid:
+                self._rejoined(str(tid), list(award.get("team") or []))
+            else:
+                self._begin(str(tid))
 
     def _let_go(self, msg: Message) -> None:
         """Another robot holds the task under a better award (`claim/lost`), or claims it under
         a later one (`claim/yield`): this robot does not do it, and says it is free."""
         tid = str(msg.content["task"])
         award = self.kb.get_meta("award") or {}
+        if self.rejoining == tid:
+            self.rejoining = None
         if award.get("task") != tid:
             return
         if self.executing == tid:
@@ -296,29 +327,35 @@ class PlanningAgent(Agent):
                            team=list(msg.content.get("team", [])))
 
     def _complete(self, declare: bool, team: list[str]) -> None:
+        """This robot's part is done (and, as the team's declarer, the task). A part done
+        before, rejoined for a new team (its declaration was still missing), is not counted
+        again: one success attempt, one robot_done per part."""
         tid = self.executing
         assert tid is not None
-        self._finish_attempt(True, "")
-        self._part_done(tid)
-        self.emit("robot_done", task=tid, found=self.found)
+        if self._part_done(tid):
+            self._finish_attempt(True, "")
+            self.emit("robot_done", task=tid, found=self.found)
         if declare:
             self.local("task/done", {"task": tid, "found": self.found, "team": team},
                        to="task_list")
         self.kb.update_robot(self.robot_id, task=None, set_task=True)
         self._clear()
 
-    def _part_done(self, tid: str) -> None:
-        """Remember (in the KB, for a backup too) that this robot's part of `tid` is done."""
+    def _part_done(self, tid: str) -> bool:
+        """Remember (in the KB, for a backup too) that this robot's part of `tid` is done;
+        False when it was already."""
         done = list(self.kb.get_meta("parts_done") or [])
-        if tid not in done:
-            self.kb.set_meta("parts_done", [*done, tid])
+        if tid in done:
+            return False
+        self.kb.set_meta("parts_done", [*done, tid])
+        return True
 
     def _completed_elsewhere(self, msg: Message) -> None:
         if self.executing in msg.content.get("tasks", []):
             if self.phase == "wait_team":
-                self._finish_attempt(True, "")
-                self._part_done(str(self.executing))
-                self.emit("robot_done", task=self.executing, found=None)
+                if self._part_done(str(self.executing)):
+                    self._finish_attempt(True, "")
+                    self.emit("robot_done", task=self.executing, found=None)
                 self._clear()
             else:
                 self._abort("completed by another robot")
