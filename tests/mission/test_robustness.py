@@ -258,3 +258,20 @@ def test_a_member_whose_part_is_done_rejoins_its_task_s_new_team() -> None:
     assert len(r.completed["T4"]) == 1
     wins = Counter((a["robot"], a["task"]) for a in r.attempts if a["success"])
     assert max(wins.values()) == 1
+
+
+def test_a_robot_whose_nearest_lattice_point_is_blocked_plans_from_a_free_corner() -> None:
+    """Chaos run 93: Robot 4 stopped at (18.5, 19.5), beside a box that appeared over Task 1's
+    point; its bump marked the lattice point nearest to it, and every path it planned started
+    there: no path to anywhere, so Tasks 4 and 5 (two arm robots, and only two) were never
+    done. Now it plans from the best free corner of its cell, as cost D measures the way."""
+    from bnmrta.mission.generate import random_mission
+
+    box = Box(min=(17.7, 19.9), max=(22.3, 24.1), known=False)
+    m = _chaos_case(random_mission(27953), NetworkSpec(jitter=0.1670672796641008),
+                    (Fault(at=4.02, kind="obstacle", obstacle=box),
+                     Fault(at=26.2, kind="obstacle", obstacle=box)))
+    r = run_mission(m, seed=325, stall_limit=150.0)
+    assert r.violations == []
+    assert {"T4", "T5"} <= set(r.completed)
+    assert "T1" not in r.completed           # its point is inside the box

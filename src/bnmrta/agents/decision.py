@@ -9,6 +9,7 @@ from its own KB, `DrivingCPTAgent` keeps the driving skill's table current, and
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 from typing import Any
@@ -22,8 +23,8 @@ from bnmrta.core.tables import cost_bin
 from bnmrta.kb import FINAL_STATUSES
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.topics import BID, COOP
-from bnmrta.world.grid import PlanningError
-from bnmrta.world.travel import GridCache
+from bnmrta.world.grid import Grid, PlanningError
+from bnmrta.world.travel import GridCache, corners
 
 
 def grids(agent: Agent) -> GridCache:
@@ -234,7 +235,7 @@ class PlanningAgent(Agent):
         rec = self.kb.robot_record(self.robot_id)
         grid = known_grid(self.kb, grids(self))
         try:
-            self.path = grid.path(rec.position, task.target)
+            self.path = plan_path(grid, rec.position, task.target)
         except PlanningError as e:
             self._fail(f"no path: {e}")
             return
@@ -377,6 +378,30 @@ class PlanningAgent(Agent):
                 failed[tid] = own_state(self)
                 self.kb.set_meta("failed_tasks", failed)
             trigger(self, "task failure", task=tid)
+
+
+def plan_path(grid: Grid, start: Point, goal: Point) -> list[Point]:
+    """A path from the robot's continuous position: from the lattice point nearest to it, or,
+    when that one is blocked (a bump marked it), from the best free corner of the cell it
+    stands in, as cost D measures (`world.travel.corners`). PlanningError when none leads
+    there.
+
+    >>> from bnmrta.core.domain import Box, MapSpec
+    >>> g = Grid(MapSpec(bounds=((0, 0), (4, 4))))
+    >>> _ = g.add_obstacles([Box(min=(1.8, 1.8), max=(2.2, 2.2))])    # blocks (2, 2)
+    >>> plan_path(g, (1.6, 1.6), (0.0, 0.0))[0]          # (2, 2) is nearest, (1, 2) best free
+    (1.0, 2.0)
+    """
+    try:
+        return grid.path(start, goal)
+    except PlanningError:
+        ii, jj, step = corners(grid, [start])
+        order = sorted(range(step.shape[1]), key=lambda k: float(step[0, k]))
+        for k in order:
+            if math.isfinite(float(step[0, k])):
+                with contextlib.suppress(PlanningError):
+                    return grid.path(grid.point((int(ii[0, k]), int(jj[0, k]))), goal)
+        raise
 
 
 def point_ahead(path: list[Point], position: Point) -> Point | None:
