@@ -275,3 +275,17 @@ def test_a_robot_whose_nearest_lattice_point_is_blocked_plans_from_a_free_corner
     assert r.violations == []
     assert {"T4", "T5"} <= set(r.completed)
     assert "T1" not in r.completed           # its point is inside the box
+
+
+def test_team_mates_claims_do_not_cancel_each_other() -> None:
+    """Chaos run 143: Robots 2 and 6, awarded Task 5 together, claimed it; a new process gave
+    it to both again, one adopted the new award a moment before the other, and each took the
+    other's claim for a rival's: claim lost, a new process, again every 1.3 s until the time
+    limit. Team mates now ignore each other's claims, and a claim goes on when its task is
+    awarded again."""
+    m = _chaos_case(mission("ch8_decentralized"), NetworkSpec(duplicate=0.10417182528985514),
+                    (Fault(at=6.9, kind="crash", robot="R1"),))
+    r = run_mission(m, seed=8292, stall_limit=150.0)
+    assert r.success and r.violations == [], r.verdict
+    assert sum(1 for e in r.events if e["kind"] == "claim_lost") <= 2
+    assert r.end_time < 120.0

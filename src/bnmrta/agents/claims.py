@@ -10,7 +10,9 @@ under a better award (a later round, or the better-ranked auctioneer in the same
 `information.award_key`) objects, three times per claim it hears, and so does one that knows
 the task is done (with its status), or is carrying its target; one that holds it under a worse
 award lets it go at once (its planning agent stops, and asks for an MRTA process so the
-auctioneers learn it is free). Members of one team share the award key and ignore each other.
+auctioneers learn it is free). Members of one team ignore each other (one may have adopted a
+re-award of the same team a moment before the other), and a claim goes on, not over, when its
+task is awarded again meanwhile.
 
 The claim agent holds this protocol; the planning agent asks it before it begins
 (`claim/request`) and hears back `claim/granted`, `claim/lost` or `claim/yield`.
@@ -44,6 +46,11 @@ class ClaimAgent(Agent):
     # ------------------------------------------------------------------ own claims
     def _request(self, msg: Message) -> None:
         c = msg.content
+        p = self.pending
+        if p is not None and p["task"] == str(c["task"]):
+            # awarded the same task again meanwhile: the claim goes on, under the new award
+            p.update(key=list(c["key"]), process=c["process"])
+            return
         self.pending = {"task": str(c["task"]), "key": list(c["key"]),
                         "process": c["process"], "tries": 0}
         self._send()
@@ -82,9 +89,11 @@ class ClaimAgent(Agent):
         if who == self.robot_id:
             return
         p = self.pending
+        team = (self.kb.get_meta("award") or {}).get("team") or ()
         if c.get("object"):
             if p is not None and p["task"] == task and (
-                    c.get("done") or c.get("carrying") or key > tuple(p["key"])):
+                    c.get("done") or c.get("carrying") or (key > tuple(p["key"])
+                                                           and who not in team)):
                 if c.get("done"):
                     self.local("tasks/fuse", {"statuses": {task: c["done"]}}, to="task_list")
                 self._lose(who)
@@ -98,8 +107,9 @@ class ClaimAgent(Agent):
             return
         mine = self.kb.get_meta("award") or {}
         held = self.kb.get_meta("award_key")
-        if mine.get("task") != task or held is None or tuple(held) == key:
-            return                       # not ours, or a team mate's claim under our award
+        if mine.get("task") != task or held is None or tuple(held) == key \
+                or who in (mine.get("team") or ()):
+            return                 # not ours, or a team mate's (its award may be a step ahead)
         if tuple(held) > key:
             self._object(who, task, tuple(held))
             return
