@@ -230,6 +230,22 @@ def test_launch_command_leaves_no_process_behind(tmp_path: Path) -> None:
 
 
 
+def with_crash(tmp_path: Path, name: str, robot: str, at: float) -> Path:
+    """The shipped mission `name` with `{at: AT, kind: crash, robot: ROBOT}`, as a file."""
+    src, _ = mission(name)
+    path = tmp_path / f"crash-{robot}.yaml"
+    path.write_text(src.read_text() + f"faults: [{{at: {at:g}, kind: crash, robot: {robot}}}]\n")
+    return path
+
+
+def launched(tmp_path: Path, team_box: list[Team], path: Path) -> tuple[Team, Path]:
+    """The team of mission file `path` started (4x speed), and its report folder."""
+    report = tmp_path / "report"
+    team = start_team(path, report, speed=SPEED, timeout=80.0, world_log=tmp_path / "world.log")
+    team_box.append(team)
+    return team, report
+
+
 def test_a_crash_fault_kills_the_robot_s_process_at_its_mission_time(
     tmp_path: Path, team_box: list[Team]
 ) -> None:
@@ -238,12 +254,8 @@ def test_a_crash_fault_kills_the_robot_s_process_at_its_mission_time(
     liveliness and another camera robot does Task 1."""
     import json
 
-    src, _ = mission("ch8_centralized.yaml")
-    path = tmp_path / "crash.yaml"
-    path.write_text(src.read_text() + "faults: [{at: 3, kind: crash, robot: R3}]\n")
-    report = tmp_path / "report"
-    team = start_team(path, report, speed=SPEED, timeout=70.0, world_log=tmp_path / "world.log")
-    team_box.append(team)
+    team, report = launched(tmp_path, team_box, with_crash(tmp_path, "ch8_centralized.yaml",
+                                                           "R3", 3.0))
     summary = finish(team, report)
     assert summary["exit_code"] == 0 and summary["success"], summary["verdict"]
     assert team.robots["R3"].wait(timeout=5) == -9
@@ -267,12 +279,9 @@ def test_the_auctioneer_s_crash_ends_as_in_simulation(
 ) -> None:
     """Item 2, live: Robot 1 (the auctioneer, holding Task 2) crashes at 5 s. Live and
     simulated, the mission completes, Task 2 done by another robot."""
-    src, m = mission("ch8_distributed.yaml")
-    path = tmp_path / "crash.yaml"
-    path.write_text(src.read_text() + "faults: [{at: 5, kind: crash, robot: R1}]\n")
-    report = tmp_path / "report"
-    team = start_team(path, report, speed=SPEED, timeout=80.0, world_log=tmp_path / "world.log")
-    team_box.append(team)
+    _, m = mission("ch8_distributed.yaml")
+    path = with_crash(tmp_path, "ch8_distributed.yaml", "R1", 5.0)
+    team, report = launched(tmp_path, team_box, path)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*thesis-as-run.*")
         sim = run_mission(load_mission(path))
@@ -294,12 +303,9 @@ def test_a_decentralized_team_elects_a_new_leader_live(
     elected its leader and the mission completes."""
     import json
 
-    src, m = mission("ch8_decentralized.yaml")
-    path = tmp_path / "leader.yaml"
-    path.write_text(src.read_text() + "faults: [{at: 3, kind: crash, robot: R4}]\n")
-    report = tmp_path / "report"
-    team = start_team(path, report, speed=SPEED, timeout=80.0, world_log=tmp_path / "world.log")
-    team_box.append(team)
+    _, m = mission("ch8_decentralized.yaml")
+    team, report = launched(tmp_path, team_box, with_crash(tmp_path, "ch8_decentralized.yaml",
+                                                           "R4", 3.0))
     summary = finish(team, report, timeout=85.0)
     assert summary["exit_code"] == 0 and summary["success"], summary["verdict"]
     assert list(summary["crashed"]) == ["R4"]

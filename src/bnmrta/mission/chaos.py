@@ -38,7 +38,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from bnmrta.core.domain import Box, Fault, MapSpec, Mission, NetworkSpec, Point
+from bnmrta.agents.information import release_ready
+from bnmrta.agents.settings import release_conditions_of
+from bnmrta.core.domain import Box, Fault, MapSpec, Mission, NetworkSpec, Point, Task
 from bnmrta.mission.generate import random_mission
 from bnmrta.mission.result import MissionResult
 from bnmrta.mission.simulate import run_mission
@@ -233,7 +235,7 @@ def owed(r: MissionResult) -> list[str]:
     where = _final_positions(r)
     out = []
     for t in m.tasks:
-        if t.id in r.completed or not (t.id in r.released or _waits_on_done(r, t.release)):
+        if t.id in r.completed or not (t.id in r.released or _waits_on_done(r, t)):
             continue
         if t.id in lost:
             continue
@@ -253,19 +255,14 @@ def owed(r: MissionResult) -> list[str]:
     return out
 
 
-def _waits_on_done(r: MissionResult, release: tuple[str, ...]) -> bool:
-    """Is everything the release waits on done by the end of the run?"""
-    for c in release:
-        if c.startswith("t=") and float(c[2:]) > r.end_time:
-            return False
-        kind, _, dep = c.partition(":")
-        if kind == "found" and not (dep in r.completed and r.found.get(dep)):
-            return False
-        if kind == "completed" and dep not in r.completed:
-            return False
-        if kind == "released" and dep not in r.released:
-            return False
-    return True
+def _waits_on_done(r: MissionResult, task: Task) -> bool:
+    """Is everything the task's release waits on done by the end of the run (the agents' own
+    rule, `information.release_ready`, on what the run did)?"""
+    states: dict[str, tuple[str, bool | None]] = {
+        t.id: ("completed" if t.id in r.completed else
+               "released" if t.id in r.released else "pending", r.found.get(t.id))
+        for t in r.mission.tasks}
+    return release_ready(release_conditions_of(task), states, r.end_time)
 
 
 def _crashed(r: MissionResult) -> set[str]:
