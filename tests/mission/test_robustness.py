@@ -289,3 +289,20 @@ def test_team_mates_claims_do_not_cancel_each_other() -> None:
     assert r.success and r.violations == [], r.verdict
     assert sum(1 for e in r.events if e["kind"] == "claim_lost") <= 2
     assert r.end_time < 120.0
+
+
+def test_a_granted_claim_starts_under_the_award_that_gives_the_task_again() -> None:
+    """Chaos run 11 (the campaign's second pass): Robot 6's claim for Task 4, made under
+    process 7's award, was granted after it had adopted process 8's, which gave it Task 4 again
+    but sent it no execute signal (its bid was missing from process 8); the grant named process
+    7 and was ignored, and Task 4 waited for Robot 6 until the run stalled."""
+    box = Box(min=(11.5, -8.4), max=(16.4, -3.8), known=False)
+    m = _chaos_case(mission("ch8_centralized"),
+                    NetworkSpec(jitter=0.018719878304053816, drop=0.2670114872579627,
+                                duplicate=0.11495560326779468),
+                    (Fault(at=4.04, kind="obstacle", obstacle=box),
+                     Fault(at=8.99, kind="crash", robot="R4")))
+    r = run_mission(m, seed=2627, stall_limit=150.0)
+    assert r.success and r.violations == [], r.verdict
+    assert [rs for rs in (p.assignments.get("T4") for p in r.processes) if rs][-1] == \
+        ("R5", "R6")

@@ -143,10 +143,12 @@ class PlanningAgent(Agent):
         self.local("coop/arrived", {"task": tid, "team": team}, to="coordination")
 
     def _claim_granted(self, msg: Message) -> None:
+        """No objection: begin, if the award held now still gives this robot the task (a
+        later process may have given it again, and this robot's bid missing from it, sent it
+        no execute signal of its own)."""
         award = self.kb.get_meta("award") or {}
         tid = msg.content.get("task")
-        if award.get("process") == msg.content.get("process") and award.get("task") == tid \
-                and self.executing is None:
+        if award.get("task") == tid and self.executing is None:
             if self.rejoining == tid:
                 self._rejoined(str(tid), list(award.get("team") or []))
             else:
