@@ -26,6 +26,8 @@ ACK = "mrta/ack"
 NEED = "mrta/need"
 #: decentralized set-up: auctioneer <-> team leader relay of CFPs, bids and awards
 RELAY = "mrta/relay"
+#: a robot about to start a task claims it; a holder under a better award objects
+CLAIM = "mrta/claim"
 
 # --- auctioneer selection (bnmrta.agents.mrta) ------------------------------------------------
 #: the auctioneer's heartbeat
@@ -36,6 +38,11 @@ ELECTION = "coord/election"
 ALIVE = "coord/alive"
 #: a newly elected auctioneer announces itself
 ANNOUNCE = "coord/announce"
+#: decentralized set-up: a team leader's heartbeat and announcement, to every robot
+LEADER = "coord/leader"
+#: decentralized set-up: bully election of a team leader, "are you alive?" and "yes, I am"
+TEAM_ELECTION = "coord/team_election"
+TEAM_ALIVE = "coord/team_alive"
 
 # --- information exchange (bnmrta.agents.information, bnmrta.agents.decision) ---------------
 #: a robot's pose, battery, failure flag and held task, to its coordinators
@@ -65,6 +72,8 @@ END = "mission/end"
 EVENTS = "mission/events"
 #: a robot's attempts and counters, answered to END
 REPORT = "mission/report"
+#: the world to one robot process: a scripted `crash` fault, the process kills itself (SIGKILL)
+CRASH = "mission/crash"
 
 # --- the hardware seam (bnmrta.world.remote) --------------------------------------------------
 #: a robot process asks the world to act (drive, stop, detect, move a target, scan)
@@ -92,6 +101,6 @@ WORLD_NODE = "world"
 OPERATOR_NODE = "operator"
 
 NETWORK_TOPICS: tuple[str, ...] = (
-    CFP, BID, AWARD, EXECUTE, ACK, NEED, RELAY, BEAT, ELECTION, ALIVE, ANNOUNCE, POSE, MAP,
-    TASKS, COOP, OPS_REQUEST, OPS_ACK, READY, START, END, EVENTS, REPORT, HW_CMD, HW_DONE,
-    HW_STATE, VIEW_SYNC, VIEW, LIVELINESS)
+    CFP, BID, AWARD, EXECUTE, ACK, NEED, RELAY, CLAIM, BEAT, ELECTION, ALIVE, ANNOUNCE, LEADER,
+    TEAM_ELECTION, TEAM_ALIVE, POSE, MAP, TASKS, COOP, OPS_REQUEST, OPS_ACK, READY, START, END,
+    EVENTS, REPORT, CRASH, HW_CMD, HW_DONE, HW_STATE, VIEW_SYNC, VIEW, LIVELINESS)

@@ -1,7 +1,8 @@
-"""The information agency's request intake (`RequestAgent`) and task-list fusion of what the
-operator changed: duplicates and replays, requests that arrive before the task they name, a
-robot that missed the operator and learns from a peer, a cancel that nothing undoes, the latest
-priority change winning wherever it arrives first."""
+"""The information agency: retried and replayed awards (issue 13, item 1); the request intake
+(`RequestAgent`) and task-list fusion of what the operator changed: duplicates and replays,
+requests that arrive before the task they name, a robot that missed the operator and learns
+from a peer, a cancel that nothing undoes, the latest priority change winning wherever it
+arrives first."""
 
 from __future__ import annotations
 
@@ -24,10 +25,13 @@ from bnmrta.mission.node import assemble_robot
 from bnmrta.mission.requests import RequestSender
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.runtime.sim import SimRuntime
-from bnmrta.topics import OPS_ACK, OPS_REQUEST, TASKS
+from bnmrta.topics import ACK, AWARD, EXECUTE, OPS_ACK, OPS_REQUEST, TASKS
 from bnmrta.world.sim import World
 from bnmrta.world.travel import GridCache
+from tests.mission.conftest import mission
 from tests.mission.test_requests import FAR, team
+
+from .conftest import award
 
 
 @dataclass
@@ -217,3 +221,24 @@ def test_requests_that_are_wrong_at_the_robots_are_refused_and_others_ignored(
     for kb in t.kbs.values():
         assert kb.task("T1").target == (0.0, 25.0) and kb.task_state("T1")[0] != "cancelled"
         assert [r["id"] for r in kb.requests()] == ["clash"]
+
+
+def test_a_retried_award_after_the_task_is_done_is_only_acknowledged(solo: Any) -> None:
+    """Robot 3 did Task 1; a retried copy of the award that gave it Task 1 arrives (its first
+    acknowledgement was lost). Adopting it again made Robot 3's knowledge base say it holds
+    Task 1 once more, which its poses then told the auctioneer."""
+    r3 = solo(mission("ch8_centralized"), "R3")
+    content = award("1:R1", {"T1": ["R3"], "T3": ["R6"]}, bidders=["R3", "R6"])
+    r3.tell(AWARD, content, performative=Performative.ACCEPT)
+    r3.run(0.5)
+    r3.tell(EXECUTE, {"process": "1:R1", "reply_to": "R1/task_allocation"},
+            performative=Performative.REQUEST)
+    r3.run(9.0)
+    assert len(r3.kinds("task_completed", task="T1")) == 1
+    assert r3.kb.robot_record("R3").task is None
+    acks = sum(1 for m in r3.sent if m.topic == ACK and not m.content.get("execute"))
+    r3.tell(AWARD, content, performative=Performative.ACCEPT)      # the retried copy
+    r3.run(9.5)
+    assert r3.kb.robot_record("R3").task is None
+    assert r3.kb.robot_record("R6").task == "T3"
+    assert sum(1 for m in r3.sent if m.topic == ACK and not m.content.get("execute")) == acks + 1

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import warnings
+from collections import Counter
+from pathlib import Path
+
 import pytest
 
 from bnmrta.core.domain import Box, Fault, Mission
+from bnmrta.io.mission_file import load_mission
 from bnmrta.mission import run_mission
 
-from .conftest import mission
+from .conftest import MISSIONS, mission
 from .test_robustness import assert_invariants
 
 
@@ -88,3 +93,51 @@ def test_shipped_abnormal_mission_table_8_14() -> None:
         for tid, want in zip(tasks, rows[rid], strict=True):
             assert p.rate(rid, tid) == pytest.approx(want, abs=5e-7), (rid, tid)
     assert all("R6" not in rs for q in r.processes[1:] for rs in q.assignments.values())
+
+
+def test_a_crash_fault_in_the_mission_file_kills_the_robot_s_computer(tmp_path: Path) -> None:
+    """`{at: 2, kind: crash, robot: R6}` does what `run_mission(crashes=[(2, "R6")])` does: the
+    node dies (no more messages), its body stops where it is, its task is offered again."""
+    path = tmp_path / "crash.yaml"
+    path.write_text((MISSIONS / "ch8_distributed.yaml").read_text()
+                    + "faults: [{at: 2, kind: crash, robot: R6}]\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = load_mission(path)
+    assert m.faults == (Fault(at=2.0, kind="crash", robot="R6"),)
+    r = run_mission(m)
+    assert_invariants(r)
+    assert [(e["t"], e["robot"]) for e in r.events if e["kind"] == "node_crashed"] == [
+        (2.0, "R6")]
+    last = max((p for p in r.trajectory if p[1] == "R6"), key=lambda p: p[0])
+    assert last[0] == pytest.approx(2.0) and last[2:] != (20.0, 0.0)    # stopped on its way
+    assert not any(e.get("robot") == "R6" for e in r.events if e["t"] > 2.0
+                   and e["kind"] not in ("robots_silent",))
+    t3 = [p.assignments["T3"] for p in r.processes if "T3" in p.new_assignments()]
+    assert t3[0] == ("R6",) and "R6" not in t3[-1]
+    same = run_mission(m.model_copy(update={"faults": ()}), crashes=[(2.0, "R6")])
+    assert same.allocation_sequence() == r.allocation_sequence()
+    assert same.completed == r.completed
+
+
+def test_an_obstacle_on_a_target_leaves_no_phantom_and_no_livelock() -> None:
+    """Reproduces item 3: a box appears at 2 s over Task 1's point. Robot 3 (no range sensor)
+    bumped into it and marked a cell at its path's start, behind it, at (10, 10); fused into
+    Robot 6's map, that phantom trapped Robot 6, and Task 1, which nobody can reach, was
+    re-awarded to Robot 3 every 0.08 s (44,935 MRTA processes, more than 15 minutes)."""
+    box = Box(min=(18.0, 18.0), max=(22.0, 22.0))
+    m = mission("ch8_distributed").model_copy(update={"faults": (
+        Fault(at=2.0, kind="obstacle", obstacle=box),)})
+    early = run_mission(m, until=60.0)
+    assert len(early.processes) < 20                  # before: over 700 in 60 s
+    r = run_mission(m)
+    assert r.violations == []
+    assert r.verdict == "stalled" and r.end_time < 400.0
+    assert sorted(r.completed) == ["T2", "T3", "T4"]  # T5, T6 wait on T1, which cannot be
+    bumps = [b for e in r.events if e["kind"] == "obstacle_found" for b in e["boxes"]]
+    assert bumps
+    for (x0, y0), (x1, y1) in bumps:                  # every mark touches the real box
+        assert x1 >= box.min[0] and x0 <= box.max[0] and y1 >= box.min[1] and y0 <= box.max[1]
+    t1 = Counter(step["T1"] for step in r.allocation_sequence() if "T1" in step)
+    assert max(t1.values()) <= 6, t1       # awarded again only when its map has news
+    assert not any(e["kind"] == "task_failed" and e["robot"] == "R6" for e in r.events)

@@ -227,3 +227,91 @@ def test_launch_command_leaves_no_process_behind(tmp_path: Path) -> None:
     assert str(tmp_path) not in ps.stdout
     # this team's router (its own endpoint: other teams on the machine are not ours to judge)
     assert f"router --listen {endpoint.group(1)}" not in ps.stdout
+
+
+
+def with_crash(tmp_path: Path, name: str, robot: str, at: float) -> Path:
+    """The shipped mission `name` with `{at: AT, kind: crash, robot: ROBOT}`, as a file."""
+    src, _ = mission(name)
+    path = tmp_path / f"crash-{robot}.yaml"
+    path.write_text(src.read_text() + f"faults: [{{at: {at:g}, kind: crash, robot: {robot}}}]\n")
+    return path
+
+
+def launched(tmp_path: Path, team_box: list[Team], path: Path) -> tuple[Team, Path]:
+    """The team of mission file `path` started (4x speed), and its report folder."""
+    report = tmp_path / "report"
+    team = start_team(path, report, speed=SPEED, timeout=80.0, world_log=tmp_path / "world.log")
+    team_box.append(team)
+    return team, report
+
+
+def test_a_crash_fault_kills_the_robot_s_process_at_its_mission_time(
+    tmp_path: Path, team_box: list[Team]
+) -> None:
+    """`{at: 3, kind: crash, robot: R3}` in the mission file: at mission time 3 the world has
+    Robot 3's process killed (SIGKILL: no report, no cleanup), the team notices through
+    liveliness and another camera robot does Task 1."""
+    import json
+
+    team, report = launched(tmp_path, team_box, with_crash(tmp_path, "ch8_centralized.yaml",
+                                                           "R3", 3.0))
+    summary = finish(team, report)
+    assert summary["exit_code"] == 0 and summary["success"], summary["verdict"]
+    assert team.robots["R3"].wait(timeout=5) == -9
+    assert list(summary["crashed"]) == ["R3"]
+    (crashed_at,) = summary["crashed"]["R3"]
+    assert 3.0 <= crashed_at < 3.0 + 2.0 * SPEED      # mission seconds; 2 wall s of slack
+    assert "crash fault: killing this process" in (report / "logs" / "R3.log").read_text()
+    assert summary["allocation_sequence"][0]["T1"] == ["R3"]
+    t1 = [step["T1"] for step in summary["allocation_sequence"] if "T1" in step]
+    assert t1[-1] != ["R3"]
+    assert summary["completed"]["T1"] and all(
+        len(times) == 1 for times in summary["completed"].values())
+    events = json.loads((report / "timeline.json").read_text())
+    events = events["events"] if isinstance(events, dict) else events
+    assert not any(e["kind"] == "task_started" and e.get("robot") == "R3" and e["t"] > 3.5
+                   for e in events)
+
+
+def test_the_auctioneer_s_crash_ends_as_in_simulation(
+    tmp_path: Path, team_box: list[Team]
+) -> None:
+    """Item 2, live: Robot 1 (the auctioneer, holding Task 2) crashes at 5 s. Live and
+    simulated, the mission completes, Task 2 done by another robot."""
+    _, m = mission("ch8_distributed.yaml")
+    path = with_crash(tmp_path, "ch8_distributed.yaml", "R1", 5.0)
+    team, report = launched(tmp_path, team_box, path)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*thesis-as-run.*")
+        sim = run_mission(load_mission(path))
+    assert sim.success, sim.verdict
+    summary = finish(team, report, timeout=85.0)
+    assert summary["exit_code"] == 0 and summary["success"], summary["verdict"]
+    assert list(summary["crashed"]) == ["R1"]
+    for seq in (summary["allocation_sequence"],
+                [{t: list(rs) for t, rs in s.items()} for s in sim.allocation_sequence()]):
+        t2 = [step["T2"] for step in seq if "T2" in step]
+        assert t2[0] == ["R1"] and t2[-1] != ["R1"]
+    assert set(summary["completed"]) == set(sim.completed) == {t.id for t in m.tasks}
+
+
+def test_a_decentralized_team_elects_a_new_leader_live(
+    tmp_path: Path, team_box: list[Team]
+) -> None:
+    """Item 10 of the issue, live: Team beta's leader, Robot 4, crashes at 3 s; Robot 5 is
+    elected its leader and the mission completes."""
+    import json
+
+    _, m = mission("ch8_decentralized.yaml")
+    team, report = launched(tmp_path, team_box, with_crash(tmp_path, "ch8_decentralized.yaml",
+                                                           "R4", 3.0))
+    summary = finish(team, report, timeout=85.0)
+    assert summary["exit_code"] == 0 and summary["success"], summary["verdict"]
+    assert list(summary["crashed"]) == ["R4"]
+    events = json.loads((report / "timeline.json").read_text())
+    events = events["events"] if isinstance(events, dict) else events
+    elected = [(e["robot"], e["team"]) for e in events if e["kind"] == "leader_elected"]
+    assert elected == [("R5", "beta")]
+    assert set(summary["completed"]) == {t.id for t in m.tasks}
+    assert all(len(times) == 1 for times in summary["completed"].values())

@@ -9,6 +9,8 @@ from its own KB, `DrivingCPTAgent` keeps the driving skill's table current, and
 
 from __future__ import annotations
 
+import contextlib
+import json
 import math
 from typing import Any
 
@@ -21,8 +23,8 @@ from bnmrta.core.tables import cost_bin
 from bnmrta.kb import FINAL_STATUSES
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.topics import BID, COOP
-from bnmrta.world.grid import PlanningError
-from bnmrta.world.travel import GridCache
+from bnmrta.world.grid import Grid, PlanningError
+from bnmrta.world.travel import GridCache, corners
 
 
 def grids(agent: Agent) -> GridCache:
@@ -54,6 +56,7 @@ class PlanningAgent(Agent):
         self.replans = 0
         self.found: bool | None = None
         self.attempt: dict[str, Any] | None = None
+        self.rejoining: str | None = None
         self._n = 0
         for topic, h in (("award", self._award), ("execute", self._execute),
                          ("drive/done", self._drive_done), ("drive/reset", self._reset),
@@ -61,7 +64,9 @@ class PlanningAgent(Agent):
                          ("arm/done", self._arm_done), ("coop/complete", self._coop_complete),
                          ("tasks/completed", self._completed_elsewhere),
                          ("tasks/abandon", self._abandon),
-                         ("map/changed", self._map_changed)):
+                         ("map/changed", self._map_changed),
+                         ("claim/granted", self._claim_granted), ("claim/lost", self._let_go),
+                         ("claim/yield", self._let_go)):
             self.on_local(topic, h)
         # a backup that takes over resumes the task the KB says this robot is executing
         resume = self.kb.get_meta("executing")
@@ -78,16 +83,91 @@ class PlanningAgent(Agent):
         tid = msg.content.get("task")
         if tid == self.executing:
             return
+        if self.phase == "carry" and self.executing is not None:
+            # carrying the target: stopping now would drop it where nobody can do the task;
+            # the robot finishes (the exchange acknowledged the award as still holding it)
+            self.emit("reassignment_refused", task=self.executing, reason="carrying")
+            trigger(self, "still carrying", task=self.executing)
+            return
         if self.executing is not None:
             self._abort("reassigned")
 
     def _execute(self, msg: Message) -> None:
+        """Begin the awarded task once per award: a retried or replayed execute signal of a
+        process already begun (the task may be done by now) changes nothing."""
         award = self.kb.get_meta("award") or {}
-        if award.get("process") != msg.content.get("process"):
+        pid = msg.content.get("process")
+        if award.get("process") != pid or self.kb.get_meta("executed") == pid \
+                or self.phase == "carry":
             return
         tid = award.get("task")
-        if tid and tid != self.executing:
-            self._begin(str(tid))
+        go = msg.content.get("tasks")
+        if go is not None and tid not in go:
+            return      # held back: its old holder has not let it go yet
+        self.kb.set_meta("executed", pid)
+        if tid and tid != self.executing and not self._rejoin(str(tid)):
+            if msg.content.get("unanimous", True):
+                self._begin(str(tid))       # every robot follows this award: nobody else has it
+            else:
+                self.local("claim/request", {"task": tid, "process": pid,
+                                             "key": self.kb.get_meta("award_key")},
+                           to="claims")
+
+    def _rejoin(self, tid: str) -> bool:
+        """Awarded again a multi-robot task whose part this robot has done, still waiting
+        for its declaration (a team mate missed the last arrival and the task moved): if it
+        is still at the task's point it rejoins the new team there, without a new attempt
+        (True); elsewhere it does the task again, a new part (False)."""
+        done = list(self.kb.get_meta("parts_done") or [])
+        if tid not in done:
+            return False
+        award = self.kb.get_meta("award") or {}
+        team = list(award.get("team") or [])
+        here = self.kb.robot_record(self.robot_id).position
+        if self.kb.task_record(tid).status == "completed":
+            return True
+        if len(team) > 1 and math.dist(here, self.kb.task(tid).target) <= 1.0:
+            # the old declarer may have declared it meanwhile: claim first, whoever knows it
+            # done objects (a rejoin is never unanimous)
+            self.rejoining = tid
+            self.local("claim/request", {"task": tid, "process": award.get("process"),
+                                         "key": self.kb.get_meta("award_key")}, to="claims")
+            return True
+        self.kb.set_meta("parts_done", [t for t in done if t != tid])
+        return False
+
+    def _rejoined(self, tid: str, team: list[str]) -> None:
+        self.rejoining = None
+        self.executing, self.phase = tid, "wait_team"
+        self.kb.set_meta("executing", tid)
+        self.local("coop/arrived", {"task": tid, "team": team}, to="coordination")
+
+    def _claim_granted(self, msg: Message) -> None:
+        """No objection: begin, if the award held now still gives this robot the task (a
+        later process may have given it again, and this robot's bid missing from it, sent it
+        no execute signal of its own)."""
+        award = self.kb.get_meta("award") or {}
+        tid = msg.content.get("task")
+        if award.get("task") == tid and self.executing is None:
+            if self.rejoining == tid:
+                self._rejoined(str(tid), list(award.get("team") or []))
+            else:
+                self._begin(str(tid))
+
+    def _let_go(self, msg: Message) -> None:
+        """Another robot holds the task under a better award (`claim/lost`), or claims it under
+        a later one (`claim/yield`): this robot does not do it, and says it is free."""
+        tid = str(msg.content["task"])
+        award = self.kb.get_meta("award") or {}
+        if self.rejoining == tid:
+            self.rejoining = None
+        if award.get("task") != tid:
+            return
+        if self.executing == tid:
+            self._abort(f"held by {msg.content.get('by')} under another award")
+        self.kb.set_meta("award", {**award, "task": None, "team": []})
+        self.kb.update_robot(self.robot_id, task=None, set_task=True)
+        trigger(self, "task held by another robot", task=tid)
 
     def _begin(self, tid: str, resumed: bool = False) -> None:
         rec = self.kb.robot_record(self.robot_id)
@@ -133,6 +213,7 @@ class PlanningAgent(Agent):
         self.attempt = None
         self.kb.set_meta("executing", None)
         self.kb.set_meta("attempt", None)
+        self.kb.set_meta("carrying", None)
 
     def _finish_attempt(self, success: bool, why: str) -> None:
         if self.attempt is not None and self.executing is not None:
@@ -156,7 +237,7 @@ class PlanningAgent(Agent):
         rec = self.kb.robot_record(self.robot_id)
         grid = known_grid(self.kb, grids(self))
         try:
-            self.path = grid.path(rec.position, task.target)
+            self.path = plan_path(grid, rec.position, task.target)
         except PlanningError as e:
             self._fail(f"no path: {e}")
             return
@@ -195,8 +276,8 @@ class PlanningAgent(Agent):
             return
         rec = self.kb.robot_record(self.robot_id)
         if "sensor" not in rec.spec.skills:
-            # no range sensor: the bump tells where something is
-            ahead = next((p for p in self.path if math.dist(p, rec.position) > 0.5), None)
+            # no range sensor: the bump tells where something is, on the step it was taking
+            ahead = point_ahead(self.path, rec.position)
             if ahead is not None:
                 box = [[ahead[0] - 0.5, ahead[1] - 0.5], [ahead[0] + 0.5, ahead[1] + 0.5]]
                 self.local("map/bump", {"boxes": [box]}, to="map_update")
@@ -211,6 +292,7 @@ class PlanningAgent(Agent):
                        to="camera")
         elif task.deliver_to is not None:
             self.phase = "carry"
+            self.kb.set_meta("carrying", task.id)     # the exchange and claims see it
             self.local("arm/move", {"task": task.id, "src": list(task.target),
                                     "dst": list(task.deliver_to)}, to="arm")
         else:
@@ -248,26 +330,44 @@ class PlanningAgent(Agent):
                            team=list(msg.content.get("team", [])))
 
     def _complete(self, declare: bool, team: list[str]) -> None:
+        """This robot's part is done (and, as the team's declarer, the task). A part done
+        before, rejoined for a new team (its declaration was still missing), is not counted
+        again: one success attempt, one robot_done per part."""
         tid = self.executing
         assert tid is not None
-        self._finish_attempt(True, "")
-        self.emit("robot_done", task=tid, found=self.found)
+        if self._part_done(tid):
+            self._finish_attempt(True, "")
+            self.emit("robot_done", task=tid, found=self.found)
         if declare:
             self.local("task/done", {"task": tid, "found": self.found, "team": team},
                        to="task_list")
         self.kb.update_robot(self.robot_id, task=None, set_task=True)
         self._clear()
 
+    def _part_done(self, tid: str) -> bool:
+        """Remember (in the KB, for a backup too) that this robot's part of `tid` is done;
+        False when it was already."""
+        done = list(self.kb.get_meta("parts_done") or [])
+        if tid in done:
+            return False
+        self.kb.set_meta("parts_done", [*done, tid])
+        return True
+
     def _completed_elsewhere(self, msg: Message) -> None:
         if self.executing in msg.content.get("tasks", []):
             if self.phase == "wait_team":
-                self._finish_attempt(True, "")
-                self.emit("robot_done", task=self.executing, found=None)
+                if self._part_done(str(self.executing)):
+                    self._finish_attempt(True, "")
+                    self.emit("robot_done", task=self.executing, found=None)
                 self._clear()
             else:
                 self._abort("completed by another robot")
 
     def _fail(self, why: str, trigger_mrta: bool = True) -> None:
+        """Give the task up. Unless the robot itself failed (its rates say so already), the
+        pair is remembered: the robot does not bid on the task again until what it knows of
+        the map or of itself changes (`withheld`), so it is not re-awarded a task it cannot
+        reach over and over."""
         tid = self.executing
         if self.phase in ("to_target", "carry"):
             self.local("drive/stop", {}, to="drive")
@@ -275,7 +375,70 @@ class PlanningAgent(Agent):
         self.kb.update_robot(self.robot_id, task=None, set_task=True)
         self._clear()
         if trigger_mrta:
+            if tid is not None:
+                failed = dict(self.kb.get_meta("failed_tasks") or {})
+                failed[tid] = own_state(self)
+                self.kb.set_meta("failed_tasks", failed)
             trigger(self, "task failure", task=tid)
+
+
+def plan_path(grid: Grid, start: Point, goal: Point) -> list[Point]:
+    """A path from the robot's continuous position: from the lattice point nearest to it, or,
+    when that one is blocked (a bump marked it), from the best free corner of the cell it
+    stands in, as cost D measures (`world.travel.corners`). PlanningError when none leads
+    there.
+
+    >>> from bnmrta.core.domain import Box, MapSpec
+    >>> g = Grid(MapSpec(bounds=((0, 0), (4, 4))))
+    >>> _ = g.add_obstacles([Box(min=(1.8, 1.8), max=(2.2, 2.2))])    # blocks (2, 2)
+    >>> plan_path(g, (1.6, 1.6), (0.0, 0.0))[0]          # (2, 2) is nearest, (1, 2) best free
+    (1.0, 2.0)
+    """
+    try:
+        return grid.path(start, goal)
+    except PlanningError:
+        ii, jj, step = corners(grid, [start])
+        order = sorted(range(step.shape[1]), key=lambda k: float(step[0, k]))
+        for k in order:
+            if math.isfinite(float(step[0, k])):
+                with contextlib.suppress(PlanningError):
+                    return grid.path(grid.point((int(ii[0, k]), int(jj[0, k]))), goal)
+        raise
+
+
+def point_ahead(path: list[Point], position: Point) -> Point | None:
+    """The next waypoint of `path` beyond `position`: the end of the step the robot was on
+    (found on the path's segment nearest to it; the path starts where the robot set off)."""
+    if len(path) < 2:
+        return None
+    k = min(range(len(path) - 1),
+            key=lambda i: _segment_distance(position, path[i], path[i + 1]))
+    return next((q for q in path[k + 1:] if math.dist(q, position) > 0.5), None)
+
+
+def _segment_distance(p: Point, a: Point, b: Point) -> float:
+    ab = (b[0] - a[0], b[1] - a[1])
+    n = ab[0] ** 2 + ab[1] ** 2
+    f = 0.0 if n == 0.0 else max(0.0, min(1.0, ((p[0] - a[0]) * ab[0]
+                                                 + (p[1] - a[1]) * ab[1]) / n))
+    return math.dist(p, (a[0] + f * ab[0], a[1] + f * ab[1]))
+
+
+def own_state(agent: Agent) -> list[Any]:
+    """What a failed attempt depended on: the robot's known map, where it is, its failure
+    flag and skill conditions (a JSON value, compared for equality)."""
+    rec = agent.kb.robot_record(agent.robot_id)
+    return [[list(k) for k in agent.kb.map_key()], [round(c, 3) for c in rec.position],
+            rec.failed, sorted(rec.conditions.items())]
+
+
+def withheld(agent: Agent, tids: list[str]) -> set[str]:
+    """Tasks this robot gave up and would fail again: nothing it knows changed since."""
+    failed: dict[str, Any] = agent.kb.get_meta("failed_tasks") or {}
+    if not failed:
+        return set()
+    now = json.loads(json.dumps(own_state(agent)))
+    return {t for t in tids if t in failed and failed[t] == now}
 
 
 class CoordinationAgent(Agent):
@@ -325,11 +488,15 @@ class CoordinationAgent(Agent):
                 self.send(Performative.INFORM, COOP, {"task": tid, "robot": self.robot_id}, r)
 
     def _peer_arrived(self, msg: Message) -> None:
+        """A member arrived. A finished member answers a waiting one so it can finish too; an
+        answer is never answered (two finished members would otherwise answer each other
+        forever, and every duplicated copy would start another such chain)."""
         tid = str(msg.content["task"])
         rid = str(msg.content["robot"])
         self.arrived.setdefault(tid, set()).add(rid)
-        if tid in self.done:   # answer a late member so it can finish too
-            self.send(Performative.INFORM, COOP, {"task": tid, "robot": self.robot_id}, rid)
+        if tid in self.done and not msg.content.get("answer"):
+            self.send(Performative.INFORM, COOP, {"task": tid, "robot": self.robot_id,
+                                                  "answer": True}, rid)
         self._check(tid)
 
     def _check(self, tid: str) -> None:
@@ -343,6 +510,16 @@ class CoordinationAgent(Agent):
             self.cancel_resend()
             self.local("coop/complete", {"task": tid, "declare": declarer == self.robot_id,
                                          "team": team}, to="planning")
+
+
+def held_view(agent: Agent, tids: list[str]) -> dict[str, Any]:
+    """Who holds the offered tasks as far as this robot knows, and from which award (its key):
+    what a newly elected auctioneer, which may have missed that award, learns from the bids;
+    and the task whose target this robot is carrying, if any (it keeps that one)."""
+    offered = set(tids)
+    held = {r.spec.id: r.task for r in agent.kb.robot_records() if r.task in offered}
+    return {"award_key": agent.kb.get_meta("award_key"), "held": held,
+            "carrying": agent.kb.get_meta("carrying")}
 
 
 class SuccessRateAgent(Agent):
@@ -363,6 +540,10 @@ class SuccessRateAgent(Agent):
         tasks = [self.kb.task(t) for t in tids]
         robot, rates, travel = own_rates(self.kb, self.robot_id, tasks, mission,
                                          self.settings.tables, grids(self))
+        gave_up = withheld(self, tids)
+        for j, t in enumerate(tids):
+            if t in gave_up:
+                rates[j] = 0.0      # it gave this task up and nothing has changed since
         self.kb.store_rates(str(cfp["process"]), self.now(), self.robot_id, tids,
                             [float(x) for x in rates])
         self.kb.set_meta("bid_costs", {t: (float(c) if math.isfinite(c) else None)
@@ -370,16 +551,14 @@ class SuccessRateAgent(Agent):
         rec = self.kb.robot_record(self.robot_id)
         states = self.kb.task_states()
         statuses = {t: [states[t][0], states[t][1]] for t in tids if states[t][0] != "released"}
-        carrying = getattr(self.ctx.hardware, "carrying", None)
         bid = {"robot": self.robot_id, "tasks": tids, "rates": [float(x) for x in rates],
                "robot_state": robot.model_dump(mode="json"), "holding": rec.task,
-               "carrying": rec.task if rec.task and callable(carrying) and carrying()
-               else None, "statuses": statuses}
+               "statuses": statuses, **held_view(self, tids)}
         send_via_exchange(self, Performative.PROPOSE, BID,
                           {"process": cfp["process"], "bids": [bid]},
                           str(msg.content["reply_to"]))
         rnd = int(cfp["round"])
-        wait = (self.settings.bid_timeout + self.settings.settle
+        wait = (float(cfp.get("window", self.settings.bid_timeout)) + self.settings.settle
                 + self.settings.ack_timeout * (self.settings.award_retries + 2))
         self.after(wait, lambda: self._award_check(rnd))
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections import deque
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -32,10 +33,12 @@ import numpy as np
 
 from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.agents.information import fuse_statuses, send_via_exchange, task_list
+from bnmrta.agents.leadership import candidates
 from bnmrta.allocation import Allocation, AllocationProblem
 from bnmrta.allocation.result import make_allocation
 from bnmrta.core.domain import ALLOCATORS, Mission, Robot, Task
 from bnmrta.evaluation.policies import allocator
+from bnmrta.kb import KnowledgeBase
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.topics import (
     ACK,
@@ -47,6 +50,7 @@ from bnmrta.topics import (
     CFP,
     ELECTION,
     EXECUTE,
+    LIVELINESS,
     NEED,
     RELAY,
 )
@@ -110,11 +114,13 @@ class SelectionAgent(Agent):
     crucial = True
 
     def setup(self) -> None:
-        cands = self.settings.candidates()
+        cands = candidates(self)
         self.coordinator: str = str(self.kb.get_meta("coordinator") or (cands[0] if cands
                                                                          else ""))
         self.term = int(self.kb.get_meta("term", 0))
         self.kb.set_meta("coordinator", self.coordinator)
+        if self.kb.get_meta("coordinator_since") is None:
+            self.kb.set_meta("coordinator_since", self.now())
         self.last_beat = self.now()
         self.electing = False
         self.got_alive = False
@@ -135,13 +141,16 @@ class SelectionAgent(Agent):
 
     @property
     def candidate(self) -> bool:
-        return self.robot_id in self.settings.candidates()
+        return self.robot_id in candidates(self)
 
     def _adopt(self, who: str, term: int) -> None:
         if who != self.coordinator or term != self.term:
             was = self.coordinator
             self.coordinator, self.term = who, max(term, self.term)
             self.kb.set_meta("coordinator", who)
+            if who != was:
+                # since when the robots' poses go to `who` (how long one can have been silent)
+                self.kb.set_meta("coordinator_since", self.now())
             self.kb.set_meta("term", self.term)
             if was == self.robot_id and who != self.robot_id:
                 self.emit("auctioneer_stepped_down", to=who)
@@ -192,7 +201,7 @@ class SelectionAgent(Agent):
         self.electing = True
         self.got_alive = False
         r = self.settings.rank
-        higher = [c for c in self.settings.candidates() if r(c) < r(self.robot_id)]
+        higher = [c for c in candidates(self) if r(c) < r(self.robot_id)]
         self.emit("election_started", coordinator_was=self.coordinator)
         for c in higher:
             send_via_exchange(self, Performative.REQUEST, ELECTION,
@@ -261,8 +270,12 @@ class SelectionAgent(Agent):
                        to="task_allocation")
 
     def _cfp_seen(self, msg: Message) -> None:
+        if int(msg.content.get("round", 0)) < int(self.kb.get_meta("round_seen", 0)):
+            return      # an old announcement (a late copy): its auctioneer may be long gone
         self.pending = None
         who = str(msg.content["auctioneer"])
+        if who == self.coordinator:
+            self.last_beat = self.now()     # its announcement shows it alive, as a beat does
         if who != self.coordinator and self.settings.rank(who) < self.settings.rank(
                 self.coordinator) and who != self.robot_id:
             self._adopt(who, self.term)
@@ -281,26 +294,46 @@ class AuctioneerAgent(Agent):
         self.queue: list[str] = []
         self._starting = False
         self._last_start = -1e9
+        self._starts: deque[float] = deque(maxlen=max(1, self.settings.process_burst))
+        #: how long bids are awaited: bid_timeout, longer while bids arrive late
+        self.window = self.settings.bid_timeout
+        self._closed: deque[str] = deque(maxlen=4)      # processes whose bidding closed
+        self._late = False
         self.on_local("mrta/start", self._start)
         self.on(BID, self._bid, [Performative.PROPOSE])
         self.on(ACK, self._ack, [Performative.AGREE])
         self.reported_silent: set[str] = set()
+        #: robots whose process is known to be gone (a live runtime's liveliness)
+        self.gone: set[str] = set()
+        self.on(LIVELINESS, self._presence, [Performative.INFORM])
         self.every(self.settings.pose_period, self._liveness)
         if self.incarnation > 0:
             # a backup took over: whatever was open or arrived meanwhile is lost, so run anew
             self.after(0.0, lambda: self._queue(["resumed after takeover"]))
 
+    def _presence(self, msg: Message) -> None:
+        """A live runtime's word that a robot's process appeared or is gone (no message in
+        simulation, where a crashed robot is known dead only by its silence)."""
+        node = str(msg.content.get("node"))
+        if msg.content.get("alive"):
+            self.gone.discard(node)
+        else:
+            self.gone.add(node)
+
     def _liveness(self) -> None:
-        """As auctioneer, notice robots that hold a task but fell silent (robot failure)."""
+        """As auctioneer, notice robots that hold a task but fell silent (robot failure),
+        those never heard from since this robot became the auctioneer included (the old
+        auctioneer's poses went to itself)."""
         if self.kb.get_meta("coordinator") != self.robot_id:
             return
         now = self.now()
         silent = []
         for rec in self.kb.robot_records():
-            if (rec.spec.id != self.robot_id and rec.task and rec.seen_at is not None
-                    and now - rec.seen_at > self.settings.liveness_timeout
-                    and rec.spec.id not in self.reported_silent):
-                silent.append(rec.spec.id)
+            rid = rec.spec.id
+            if rid == self.robot_id or not self._silent(rid, now):
+                self.reported_silent.discard(rid)       # heard again: it may fall silent again
+            elif rec.task and rid not in self.reported_silent:
+                silent.append(rid)
         if silent:
             self.reported_silent.update(silent)
             self.emit("robots_silent", robots=silent)
@@ -320,8 +353,20 @@ class AuctioneerAgent(Agent):
         if self.proc is None and not self._starting:
             self._starting = True
             wait = max(self.settings.settle,
-                       self._last_start + self.settings.min_interval - self.now())
+                       self._last_start + self.settings.min_interval - self.now(),
+                       self._throttle())
             self.after(wait, self._begin)
+
+    def _throttle(self) -> float:
+        """How long the next process must wait to keep within `process_burst` starts per
+        `process_window` seconds (0 when it may start)."""
+        if len(self._starts) < (self._starts.maxlen or 1):
+            return 0.0
+        wait = self._starts[0] + self.settings.process_window - self.now()
+        if wait > 0.0:
+            self.emit("processes_throttled", wait=wait, burst=self.settings.process_burst,
+                      window=self.settings.process_window)
+        return wait
 
     # ------------------------------------------------------------------ announcement
     def _begin(self) -> None:
@@ -339,15 +384,18 @@ class AuctioneerAgent(Agent):
         offered = [r.task.id for r in self.kb.task_records("released")]
         if not offered:
             return
+        self._starts.append(self.now())
+        self._adapt_window()
         statuses = task_list(self.kb)
         everyone = self.kb.robot_ids()
         self.proc = {"pid": pid, "round": rnd, "reasons": reasons, "offered": offered,
                      "bids": {}, "replied": set(), "acks": set(), "exec_acks": set(),
+                     "adopted": set(),
                      "tries": 0, "phase": "bidding", "t": self.now(),
                      "expected": set(self._leaders() if self.decentralized else everyone)}
         self.kb.set_meta("open_process", {"pid": pid, "reasons": reasons})
         cfp = {"process": pid, "round": rnd, "auctioneer": self.robot_id, "tasks": offered,
-               "statuses": statuses, "reply_to": self.endpoint}
+               "statuses": statuses, "reply_to": self.endpoint, "window": self.window}
         self.emit("announcement", process=pid, round=rnd, tasks=offered, reasons=reasons)
         if self.decentralized:
             for leader in sorted(self.proc["expected"]):
@@ -355,18 +403,48 @@ class AuctioneerAgent(Agent):
                                                         "reply_to": self.endpoint}, leader)
         else:
             self.send(Performative.CFP, CFP, cfp)
-        self.proc["deadline"] = self.after(self.settings.bid_timeout, self._select)
+        p = self.proc
+        # once more to those not heard from yet, late in the window (a lost CFP or bundle)
+        self.after(self.window * (0.75 if self.decentralized else 0.5),
+                   lambda: self._announce_again(p, cfp))
+        self.proc["deadline"] = self.after(self.window, self._select)
+
+    def _announce_again(self, p: dict[str, Any], cfp: dict[str, Any]) -> None:
+        if self.proc is not p or p["phase"] != "bidding":
+            return
+        for r in sorted(p["expected"] - p["replied"], key=self.settings.rank):
+            if self.decentralized:
+                self.send(Performative.REQUEST, RELAY, {"kind": "cfp", "payload": cfp,
+                                                        "reply_to": self.endpoint}, r)
+            else:
+                self.send(Performative.CFP, CFP, cfp, r)
+
+    def _adapt_window(self) -> None:
+        """Bids that came after their process's bidding closed show the network slower than
+        the window: double it (up to `max_bid_window` times bid_timeout); without late bids
+        it shrinks back by a fifth a process to bid_timeout."""
+        base = self.settings.bid_timeout
+        if self._late:
+            self.window = min(self.window * 2.0, base * self.settings.max_bid_window)
+            self.emit("bid_window", seconds=self.window)
+        else:
+            self.window = max(base, self.window * 0.8)
+        self._late = False
 
     def _leaders(self) -> list[str]:
-        return sorted(set(self.settings.system.leaders.values()), key=self.settings.rank)
+        return list(candidates(self))
 
     def _bid(self, msg: Message) -> None:
         p = self.proc
-        if p is None or msg.content.get("process") != p["pid"] or p["phase"] != "bidding":
+        pid = msg.content.get("process")
+        if p is None or pid != p["pid"] or p["phase"] != "bidding":
+            if pid in self._closed:
+                self._late = True
             return
         bids = msg.content.get("bids", [])
         for bid in bids:
             p["bids"][str(bid["robot"])] = bid
+            self._heard(str(bid["robot"]))
         who = msg.content.get("leader") or (bids[0]["robot"] if bids else None)
         if who is not None:
             p["replied"].add(str(who))
@@ -385,19 +463,22 @@ class AuctioneerAgent(Agent):
         order = self.kb.robot_ids()
         missing = [r for r in order if r not in p["bids"]]
         now = self.now()
-        kept = self._kept_by_missing(missing, released, now)
+        self._learn_holders(p, missing)
+        kept = self._kept_by_missing(p, missing, released, now)
         offered = [t for t in released if t not in kept]
         busy = {r for rs in kept.values() for r in rs}
         out = self.kb.out_of_service()          # an operator's request: offered nothing
         bidders = [r for r in order if r in p["bids"] and r not in busy and r not in out]
         rates = self._bid_table(p, bidders, offered)
         assignments, info = self._allocate_bids(p, bidders, offered, rates)
+        keep_carriers(p["bids"], assignments, offered)
         assignments.update(kept)
         p["assignments"] = assignments
         # a bid lost on the way may be why a task stayed unallocated: ask again soon
         reachable = [r for r in missing if not self._silent(r, now)]
         p["retry_missing"] = bool(reachable and any(t not in assignments for t in offered))
         p["bidders"] = bidders + sorted(busy & set(p["bids"]))
+        p["handover"] = releasers(self.kb, assignments, p["bids"])
         self._store_allocation(p, order, assignments, now)
 
         def report() -> None:
@@ -414,6 +495,7 @@ class AuctioneerAgent(Agent):
         if p is None or p["phase"] != "bidding":
             return None
         p["phase"] = "award"
+        self._closed.append(p["pid"])
         if self.kb.get_meta("coordinator") != self.robot_id:
             self.emit("process_aborted", process=p["pid"], reason="no longer auctioneer")
             self._close()
@@ -429,17 +511,54 @@ class AuctioneerAgent(Agent):
             # completions the auctioneer had missed: its task list may release tasks now
             self.local("tasks/fuse", {"statuses": merged, "evaluate": True}, to="task_list")
 
-    def _kept_by_missing(self, missing: list[str], offered: list[str],
+    def _learn_holders(self, p: dict[str, Any], missing: list[str]) -> None:
+        """The holders of the offered tasks from the latest award any bidder knows, when it is
+        later than the one this auctioneer knows (a new auctioneer that missed the last award
+        of the old one): a missing robot's task must be known to be kept (or released)."""
+        own = self.kb.get_meta("award_key")
+        best = None
+        for bid in p["bids"].values():
+            key = bid.get("award_key")
+            if key is not None and (best is None or tuple(key) > tuple(best["award_key"])):
+                best = bid
+        if best is None or (own is not None and tuple(best["award_key"]) <= tuple(own)):
+            return
+        held: dict[str, str] = best.get("held", {})
+        teams: dict[str, list[str]] = {}
+        for r, t in held.items():
+            teams.setdefault(t, []).append(r)
+        with self.kb.transaction():
+            self.kb.set_holders(teams)
+            self.kb.set_robot_tasks({r: held[r] for r in missing if r in held})
+
+    def _kept_by_missing(self, p: dict[str, Any], missing: list[str], offered: list[str],
                          now: float) -> dict[str, list[str]]:
         """Offered tasks held by a robot whose bid is missing but which is not silent past the
-        liveness timeout: it may only be out of touch, so its task (with its co-holders) stays."""
+        liveness timeout: it may only be out of touch, so its task stays, with those of its
+        co-holders that are still on it (a bidder saying so, or another such missing robot)
+        when they still make its team; a robot is kept on one task at most."""
         kept: dict[str, list[str]] = {}
+        taken: set[str] = set()
+
+        def still_on(h: str, t: str) -> bool:
+            if h in p["bids"]:
+                return bool(p["bids"][h].get("holding") == t)
+            rec = self.kb.robot_record(h)
+            return rec.task == t and not rec.failed and not rec.out_of_service \
+                and not self._silent(h, now)
         for rid in missing:
-            rec = self.kb.robot_record(rid)
-            if rec.task and rec.task in offered and not self._silent(rid, now) \
-                    and not rec.failed and not rec.out_of_service:
-                holders = [h for h in self.kb.task_record(rec.task).holders or (rid,)]
-                kept[rec.task] = holders
+            t = self.kb.robot_record(rid).task
+            if not t or t not in offered or t in kept or rid in taken or not still_on(rid, t):
+                continue
+            holders = list(self.kb.task_record(t).holders or ())
+            team = [h for h in holders if h not in taken and (h == rid or still_on(h, t))]
+            if rid not in team:
+                team.insert(0, rid)
+            size = self.kb.task(t).robots.count
+            if size is not None and len(team) < size:
+                continue        # its team broke up: offered again, the old holders release it
+            kept[t] = team if size is None else team[:size]
+            taken.update(kept[t])
         return kept
 
     def _bid_table(self, p: dict[str, Any], bidders: list[str],
@@ -490,9 +609,21 @@ class AuctioneerAgent(Agent):
             report()    # nobody to tell: the process closes at once, after this event
             self._send_phase("award")
 
+    def _heard(self, rid: str) -> None:
+        """A bid or an acknowledgement from `rid`: it is alive now, whatever its poses did
+        (liveness does not rest on the poses alone)."""
+        if rid != self.robot_id:
+            self.kb.update_robot(rid, seen_at=self.now())
+
     def _silent(self, rid: str, now: float) -> bool:
+        """Gone by liveliness, or not heard from for `liveness_timeout`, counting from when
+        this robot became the auctioneer at the earliest (poses go to the auctioneer only)."""
+        if rid in self.gone:
+            return True
         seen = self.kb.robot_record(rid).seen_at
-        return seen is not None and now - seen > self.settings.liveness_timeout
+        since = float(self.kb.get_meta("coordinator_since", 0.0))
+        last = since if seen is None else max(seen, since)
+        return now - last > self.settings.liveness_timeout
 
     # ------------------------------------------------------------------ award and execute
     def _targets(self, phase: str) -> set[str]:
@@ -500,9 +631,10 @@ class AuctioneerAgent(Agent):
         assert p is not None
         if self.decentralized:
             return set(self._leaders())
-        if phase == "award":
-            return set(p["bids"])
-        return {r for rs in p["assignments"].values() for r in rs} & set(p["bids"])
+        if phase == "award":     # the old holders too: the award tells them to let go
+            return set(p["bids"]) | {r for rs in p["handover"].values() for r in rs}
+        return {r for t, rs in p["assignments"].items() if t not in p.get("held_back", ())
+                for r in rs} & set(p["bids"])
 
     def _send_phase(self, phase: str, only: set[str] | None = None) -> None:
         p = self.proc
@@ -515,8 +647,10 @@ class AuctioneerAgent(Agent):
         if not targets:
             self._phase_done(phase)
             return
-        content = p["award"] if phase == "award" else {"process": p["pid"],
-                                                       "reply_to": self.endpoint}
+        content = p["award"] if phase == "award" else {
+            "process": p["pid"], "reply_to": self.endpoint,
+            "tasks": sorted(t for t in p["assignments"] if t not in p.get("held_back", ())),
+            "unanimous": set(self.kb.robot_ids()) <= p["adopted"]}
         if self.decentralized:
             for leader in sorted(targets, key=self.settings.rank):
                 self.send(Performative.REQUEST, RELAY, {"kind": phase, "payload": content,
@@ -551,15 +685,83 @@ class AuctioneerAgent(Agent):
         acks = p["acks"] if phase == "award" else p["exec_acks"]
         who = c.get("leader") or c.get("robot")
         acks.add(str(who))
+        for r in c.get("robots", [who]):
+            self._heard(str(r))
+        if phase == "award":
+            self._adopted(p, c, str(who))
+        if c.get("statuses") and fuse_statuses(self, dict(c["statuses"])):
+            self.local("tasks/fuse", {"statuses": c["statuses"], "evaluate": True},
+                       to="task_list")
         if phase == p["phase"] and self._targets(phase) <= acks:
             self.cancel(p.get("retry"))
             self._phase_done(phase)
+
+    def _released(self, p: dict[str, Any], robots: list[str]) -> None:
+        """These robots adopted the award: an old holder has let its task go (the record now
+        says what the award gave it)."""
+        p["adopted"].update(robots)
+        mine = {r: t for t, rs in p["assignments"].items() for r in rs}
+        for old in p["handover"].values():
+            for r in robots:
+                if r in old:
+                    old.remove(r)
+                    self.kb.update_robot(r, task=mine.get(r), set_task=True)
+        p["handover"] = {t: old for t, old in p["handover"].items() if old}
+
+    def _adopted(self, p: dict[str, Any], c: dict[str, Any], who: str) -> None:
+        """An acknowledgement of the award, a robot's or a leader's for its members (with what
+        each holds now): those that hold what the award gives them have let go of the rest;
+        the others (a later award, a carry finished first) contest what they hold."""
+        if c.get("leader"):
+            holding = dict(c.get("holding") or {})
+            robots = [str(r) for r in c.get("robots", [])]
+        else:
+            holding, robots = {who: c.get("holding")}, [who]
+        for r in robots:
+            if not c.get("stale") and self._gives(p, r, holding.get(r)):
+                self._released(p, [r])
+            else:
+                self._contested(p, r, holding.get(r))
+
+    @staticmethod
+    def _gives(p: dict[str, Any], robot: str, holding: Any) -> bool:
+        """Does what `robot` says it holds now agree with this award (nothing said: yes)?"""
+        return holding is None or robot in p["assignments"].get(str(holding), ())
+
+    def _contested(self, p: dict[str, Any], robot: str, holding: Any) -> None:
+        """`robot` follows a later award (another auctioneer's) under which it holds
+        `holding`: if this award gives that task to others, they must wait for it."""
+        team = p["assignments"].get(holding)
+        if team is not None and robot not in team:
+            old = p["handover"].setdefault(str(holding), [])
+            if robot not in old:
+                old.append(robot)
+
+    def _hold_back(self, p: dict[str, Any]) -> None:
+        """Tasks whose new team must not start yet: an old holder neither acknowledged the
+        award (which told it to let go) nor is known dead (gone by liveliness, failed, or
+        silent through every retry). Another process follows soon."""
+        now = self.now()
+        held = [t for t in p["assignments"] if self.kb.task_record(t).status == "completed"]
+        for t, old in p["handover"].items():
+            alive = [r for r in old if r not in self.gone
+                     and not self.kb.robot_record(r).failed and not self._silent(r, now)]
+            for r in set(old) - set(alive):   # known dead: it holds nothing any more
+                self.kb.update_robot(r, task=None, set_task=True)
+            if alive and t not in held:
+                held.append(t)
+        if held:
+            p["held_back"] = held
+            p["retry_missing"] = True
+            self.emit("execute_withheld", process=p["pid"], tasks=held,
+                      holders={t: p["handover"].get(t, []) for t in held})
 
     def _phase_done(self, phase: str) -> None:
         p = self.proc
         if p is None or p["phase"] != phase:
             return
         if phase == "award":
+            self._hold_back(p)
             p["tries"] = 0
             p["phase"] = "execute"
             self._send_phase("execute")
@@ -577,6 +779,40 @@ class AuctioneerAgent(Agent):
                            lambda: self._queue(["missing bids: allocate again"]))
         if self.queue:
             self._queue([])
+
+
+def keep_carriers(bids: dict[str, dict[str, Any]], assignments: dict[str, list[str]],
+                  offered: list[str]) -> None:
+    """A bidder carrying a task's target keeps that task: stopping would drop the target where
+    nobody can do the task. When the allocation moved it, the carry goes back to it; a task
+    that loses a member to this, or whose team it displaces, is left for the next process.
+
+    >>> a = {"T1": ["R2"], "T2": ["R1", "R3"]}
+    >>> keep_carriers({"R1": {"carrying": "T1"}, "R2": {}}, a, ["T1", "T2"])
+    >>> a
+    {'T1': ['R1']}
+    """
+    for rid, bid in bids.items():
+        t = bid.get("carrying")
+        if t not in offered or rid in assignments.get(t, ()):
+            continue
+        for other in [u for u, team in assignments.items() if rid in team]:
+            del assignments[other]
+        assignments[t] = [rid]
+
+
+def releasers(kb: KnowledgeBase, assignments: dict[str, list[str]],
+              bids: dict[str, dict[str, Any]]) -> dict[str, list[str]]:
+    """For each task of an allocation, the robots that hold it and are not in its new team
+    (what a bidder says it holds, else what the auctioneer's KB says): they must let it go
+    before the new team starts."""
+    out: dict[str, list[str]] = {}
+    for rec in kb.robot_records():
+        rid = rec.spec.id
+        t = bids[rid].get("holding") if rid in bids else rec.task
+        if t in assignments and rid not in assignments[t]:
+            out.setdefault(t, []).append(rid)
+    return out
 
 
 class TeamLeaderAgent(Agent):
@@ -612,11 +848,21 @@ class TeamLeaderAgent(Agent):
                "got": {}, "tries": 0, "done": False}
         self.jobs[key] = job
         if kind == "cfp":
-            for r in self.members():
-                self.send(Performative.CFP, CFP, payload | {"relayed_by": self.robot_id}, r)
-            job["timer"] = self.after(self.settings.bid_timeout * 0.6, lambda: self._reply(job))
+            window = float(payload.get("window", self.settings.bid_timeout))
+            self._call(job)
+            self.after(window * 0.3, lambda: self._call(job))   # to those not in yet
+            job["timer"] = self.after(window * 0.6, lambda: self._reply(job))
         else:
             self._push(job)
+
+    def _call(self, job: dict[str, Any]) -> None:
+        """The CFP to the members whose bids are not in (all of them, the first time)."""
+        if job["done"]:
+            return
+        for r in self.members():
+            if r not in job["got"]:
+                self.send(Performative.CFP, CFP, job["payload"] | {"relayed_by": self.robot_id},
+                          r)
 
     def _push(self, job: dict[str, Any]) -> None:
         kind = job["kind"]
@@ -638,7 +884,9 @@ class TeamLeaderAgent(Agent):
         assigned = {r for rs in job["payload"].get("assignments", {}).values() for r in rs}
         award = self.jobs.get(f"{job['pid']}/award")
         if award is not None:
-            assigned = {r for rs in award["payload"]["assignments"].values() for r in rs}
+            go = job["payload"].get("tasks")       # the tasks whose teams may start
+            assigned = {r for t, rs in award["payload"]["assignments"].items()
+                        if go is None or t in go for r in rs}
         return members & assigned
 
     def _bid(self, msg: Message) -> None:
@@ -658,6 +906,8 @@ class TeamLeaderAgent(Agent):
         if job is None or job["done"] or c.get("leader"):
             return
         job["got"][str(c["robot"])] = True
+        job.setdefault("statuses", {}).update(c.get("statuses") or {})
+        job.setdefault("holding", {})[str(c["robot"])] = c.get("holding")
         if self._targets(job) <= set(job["got"]):
             self.cancel(job.get("timer"))
             self._reply(job)
@@ -670,4 +920,7 @@ class TeamLeaderAgent(Agent):
         else:
             self.send(Performative.AGREE, ACK, {"process": job["pid"], "leader": self.robot_id,
                                                 "robots": sorted(job["got"]),
-                                                "execute": job["kind"] == "execute"}, job["to"])
+                                                "execute": job["kind"] == "execute",
+                                                "statuses": job.get("statuses", {}),
+                                                "holding": job.get("holding", {})},
+                      job["to"])

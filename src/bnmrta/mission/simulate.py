@@ -65,12 +65,15 @@ def run_mission(mission: Mission, seed: int | None = None, *,
                 crashes: Sequence[tuple[float, str]] = (),
                 kills: Sequence[tuple[float, str, str]] = (),
                 until: float | None = None, stall_limit: float = 300.0,
-                pace: Pace | None = None) -> MissionResult:
-    """Simulate a mission to its end. `crashes` (time, robot) kill a robot's computer;
-    `kills` (time, robot, agent) crash one agent (its backup should take over). `kb_dir` keeps
-    the robots' knowledge bases there (else in a temporary folder; `MEMORY`: in memory, as a
-    campaign's many runs keep nothing of them but the result). `pace` plays it on the wall
-    clock for a viewer."""
+                pace: Pace | None = None,
+                budget: EventBudget | None = None) -> MissionResult:
+    """Simulate a mission to its end. `crashes` (time, robot) kill a robot's computer, as the
+    mission's `crash` faults do; `kills` (time, robot, agent) crash one agent (its backup should
+    take over). `kb_dir` keeps the robots' knowledge bases there (else in a temporary folder;
+    `MEMORY`: in memory, as a campaign's many runs keep nothing of them but the result). `pace`
+    plays it on the wall clock for a viewer. The run ends at the time limit (or `until`)
+    whatever the agents do, and earlier when it exceeds `budget` (default
+    `EventBudget.for_team`), with that as its verdict."""
     wall0 = time.perf_counter()
     seed = mission.seed if seed is None else seed
     runtime = SimRuntime(mission.network, seed=seed)
@@ -84,10 +87,14 @@ def run_mission(mission: Mission, seed: int | None = None, *,
             if mission.requests:
                 schedule_requests(RequestSender(runtime, mission, SCHEDULED, emit=monitor.emit),
                                   mission.requests, runtime)
-            _schedule_crashes(team, runtime, monitor, crashes, kills)
+            scripted = [(f.at, f.robot) for f in mission.faults
+                        if f.kind == "crash" and f.robot is not None]
+            _schedule_crashes(team, runtime, world, monitor, [*crashes, *scripted], kills)
             on_frame = pace.watch(runtime, world, monitor) \
                 if pace is not None and pace.watch is not None else None
-            unfinished = _run(mission, runtime, monitor, until, stall_limit, pace, on_frame)
+            unfinished = _run(mission, runtime, monitor, until, stall_limit,
+                              budget or EventBudget.for_team(len(mission.robots)), pace,
+                              on_frame)
             end = runtime.now()
             for n in team.nodes.values():
                 n.stop()
@@ -151,13 +158,16 @@ def _start(team: _Team, runtime: SimRuntime, monitor: Monitor) -> None:
     monitor.schedule_releases()
 
 
-def _schedule_crashes(team: _Team, runtime: SimRuntime, monitor: Monitor,
+def _schedule_crashes(team: _Team, runtime: SimRuntime, world: World, monitor: Monitor,
                       crashes: Sequence[tuple[float, str]],
                       kills: Sequence[tuple[float, str, str]]) -> None:
+    """A crash kills the robot's computer: its agents, its network, and the body's motion
+    (the body stays where it is)."""
     for t, rid in crashes:
         def crash(rid: str = rid) -> None:
             team.nodes[rid].crash()
             runtime.set_node_down(rid)
+            world.stop(rid)
             monitor.emit("node_crashed", {"t": runtime.now(), "robot": rid})
         runtime.call_later(t, crash)
     for t, rid, agent in kills:
@@ -167,27 +177,84 @@ def _schedule_crashes(team: _Team, runtime: SimRuntime, monitor: Monitor,
         runtime.call_later(t, kill)
 
 
-def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float | None,
-         stall_limit: float, pace: Pace | None = None,
-         on_frame: Callable[[], None] | None = None) -> str:
-    """Run the event loop to the end of the mission; the verdict if it does not complete."""
-    limit = mission.world.time_limit if until is None else min(mission.world.time_limit, until)
-    unfinished = "time limit reached"
+@dataclass(frozen=True)
+class EventBudget:
+    """What a simulated run may hold and do, so it ends whatever its agents do: at most
+    `max_queued` entries on the event heap (memory) and `max_rate` events run within one
+    simulated second (a storm of messages answering each other, or a loop at zero delay, would
+    otherwise freeze the clock short of the time limit).
+
+    The defaults (`for_team`) sit far above what healthy missions need: the shipped missions
+    queue under 200 events and run under 500 per simulated second; the 200-robot benchmark
+    queues about 5,700 and runs about 18,000 per second.
+
+    >>> EventBudget.for_team(6)
+    EventBudget(max_queued=53000, max_rate=32000)
+    """
+
+    max_queued: int
+    max_rate: int
+
+    @classmethod
+    def for_team(cls, robots: int) -> EventBudget:
+        return cls(max_queued=50_000 + 500 * robots, max_rate=20_000 + 2_000 * robots)
+
+
+def run_bounded(runtime: SimRuntime, limit: float, budget: EventBudget,
+                done: Callable[[], str | None],
+                run: Callable[[Callable[[], bool]], object] | None = None) -> str | None:
+    """Run the event loop until `done()` gives a verdict, the clock reaches `limit` (None is
+    returned) or the budget is exceeded (a verdict that says which bound and by how much).
+    `run(stop)` runs the loop (default `runtime.run(until=limit, stop=stop)`; a paced one).
+
+    >>> rt = SimRuntime()
+    >>> def spin() -> None:               # an agent answering itself at zero delay
+    ...     rt.call_later(0.0, spin)
+    >>> _ = rt.call_later(1.5, spin)
+    >>> run_bounded(rt, 3600.0, EventBudget(max_queued=100, max_rate=1000), lambda: None)
+    'event storm: more than 1000 events within one simulated second (at t=1.50 s)'
+    """
+    verdict: str | None = None
+    window = [-1, runtime.events_run]      # the simulated second counted, events before it
 
     def stop() -> bool:
-        nonlocal unfinished
-        if monitor.done:
+        nonlocal verdict
+        verdict = done()
+        if verdict is not None:
             return True
-        if runtime.now() - monitor.last_progress > stall_limit:
-            unfinished = "stalled"
-            return True
-        if pace is not None and pace.halt is not None and pace.halt():
-            unfinished = "stopped"
-            return True
-        return False
-    if pace is None:
+        second = int(runtime.now())
+        if second != window[0]:
+            window[0], window[1] = second, runtime.events_run
+        elif runtime.events_run - window[1] > budget.max_rate:
+            verdict = (f"event storm: more than {budget.max_rate} events within one simulated "
+                       f"second (at t={runtime.now():.2f} s)")
+        elif runtime.queued > budget.max_queued:
+            verdict = (f"event storm: more than {budget.max_queued} events queued "
+                       f"(at t={runtime.now():.2f} s)")
+        return verdict is not None
+    if run is None:
         runtime.run(until=limit, stop=stop)
     else:
-        runtime.run_paced(pace.speed, until=limit, stop=stop, on_frame=on_frame,
-                          frame=pace.frame)
-    return unfinished
+        run(stop)
+    return verdict
+
+
+def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float | None,
+         stall_limit: float, budget: EventBudget, pace: Pace | None = None,
+         on_frame: Callable[[], None] | None = None) -> str:
+    """Run the event loop to the end of the mission; the verdict if it does not complete
+    (time limit reached, stalled, stopped, an event storm)."""
+    limit = mission.world.time_limit if until is None else min(mission.world.time_limit, until)
+
+    def done() -> str | None:
+        if monitor.done:
+            return ""
+        if runtime.now() - monitor.last_progress > stall_limit:
+            return "stalled"
+        if pace is not None and pace.halt is not None and pace.halt():
+            return "stopped"
+        return None
+    run = None if pace is None else (
+        lambda stop: runtime.run_paced(pace.speed, until=limit, stop=stop, on_frame=on_frame,
+                                       frame=pace.frame))
+    return run_bounded(runtime, limit, budget, done, run=run) or "time limit reached"

@@ -1,0 +1,152 @@
+"""Auctioneer selection under late copies of old announcements (issue 13, item 1)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from bnmrta.core.domain import Mission
+from bnmrta.runtime.base import Message, Performative
+from bnmrta.topics import ACK, ANNOUNCE, AWARD, BID, CFP, EXECUTE, NEED
+from tests.mission.conftest import mission
+
+
+def _cfp(rnd: int, auctioneer: str) -> dict[str, Any]:
+    return {"process": f"{rnd}:{auctioneer}", "round": rnd, "auctioneer": auctioneer,
+            "tasks": ["T1", "T3"], "statuses": {"T1": ["released", None],
+                                                "T3": ["released", None]},
+            "reply_to": f"{auctioneer}/task_allocation"}
+
+
+def test_a_late_copy_of_an_old_announcement_does_not_bring_back_its_auctioneer(
+        solo: Any) -> None:
+    """Robot 2 was elected after Robot 1 and has announced round 2; a copy of Robot 1's round-1
+    announcement arriving now used to make Robot 3 follow Robot 1 again (better ranked), so
+    its poses and requests went to a robot that may be gone."""
+    r3 = solo(mission("ch8_distributed"), "R3")
+    r3.tell(CFP, _cfp(1, "R1"), performative=Performative.CFP, to_all=True)
+    r3.run(0.3)
+    r3.tell(ANNOUNCE, {"coordinator": "R2", "term": 1}, sender="R2/selection", to_all=True)
+    r3.run(0.4)
+    r3.tell(CFP, _cfp(2, "R2"), sender="R2/task_allocation", performative=Performative.CFP,
+            to_all=True)
+    r3.run(0.6)
+    assert r3.kb.get_meta("coordinator") == "R2"
+    r3.tell(CFP, _cfp(1, "R1"), performative=Performative.CFP, to_all=True)   # the late copy
+    r3.run(0.8)
+    assert r3.kb.get_meta("coordinator") == "R2"
+
+
+def _bid(m: Mission, rid: str, process: str, tasks: list[str], **extra: Any) -> dict[str, Any]:
+    return {"robot": rid, "tasks": tasks, "rates": [0.5] * len(tasks),
+            "robot_state": m.robot(rid).model_dump(mode="json"), "holding": None,
+            "statuses": {}, **extra}
+
+
+def test_a_new_auctioneer_learns_from_the_bids_who_holds_what(solo: Any) -> None:
+    """Robot 2, elected after Robot 1 fell silent, missed Robot 1's last award (Robot 4 holds
+    Task 3). Robot 4's bid is missing from Robot 2's first process: Robot 4 is out of touch, not
+    known to be dead, so Task 3 must stay with it; before, Robot 2 offered it to the bidders
+    (and two robots would have driven to it)."""
+    m = mission("ch8_distributed")
+    r2 = solo(m, "R2")
+    cfps: list[Message] = []
+    r2.rt.subscribe("R3/test", CFP, cfps.append)
+    r2.run(4.6)
+    assert r2.kinds("auctioneer_elected")
+    (cfp,) = cfps
+    pid, tasks = cfp.content["process"], list(cfp.content["tasks"])
+    assert "T3" in tasks and r2.kb.robot_record("R4").task is None
+    for rid in ("R3", "R5", "R6"):
+        extra = {"award_key": [3, 0], "held": {"R4": "T3"}} if rid == "R3" else {}
+        r2.tell(BID, {"process": pid, "bids": [_bid(m, rid, pid, tasks, **extra)]},
+                sender=f"{rid}/exchange", performative=Performative.PROPOSE)
+    r2.run(6.0)
+    (alloc,) = r2.kinds("allocation")
+    assert alloc["missing"] == ["R1", "R4"]
+    assert alloc["kept"] == {"T3": ["R4"]}
+    assert alloc["assignments"]["T3"] == ["R4"]
+    assert r2.kb.robot_record("R4").task == "T3"
+
+
+def test_mrta_processes_are_rate_limited(solo: Any) -> None:
+    """A trigger every 0.1 s for 20 s (what a task failing at once on every award makes):
+    at most `process_burst` processes start within any `process_window` seconds, the other
+    triggers merged into them. Item 3's livelock ran one process every 0.08 s."""
+    r1 = solo(mission("ch8_centralized"), "R1", process_burst=4, process_window=10.0)
+    for k in range(200):
+        r1.rt.call_later(0.1 * k, lambda k=k: r1.tell(
+            NEED, {"reason": f"task failure {k}", "origin": "R2"}, sender="R2/exchange",
+            performative=Performative.REQUEST))
+    r1.run(20.0)
+    starts = [e["t"] for e in r1.kinds("announcement")]
+    assert len(starts) == 8
+    assert all(b - a >= 10.0 - 1e-9 for a, b in zip(starts, starts[4:], strict=False))
+    assert r1.kinds("processes_throttled")
+    def failures(reasons: list[str]) -> list[str]:
+        return [r for r in reasons if r.startswith("task failure")]
+    merged = [r for e in r1.kinds("announcement") for r in failures(e["reasons"])]
+    waiting = failures(r1.node.agent("task_allocation").queue)     # for the next start
+    assert len(merged) + len(waiting) == 200 and len(waiting) < 70    # merged, none dropped
+
+
+class Team:
+    """The rest of a team as the test plays it for one auctioneer: every robot of `rates`
+    bids on every CFP with those rates (saying what it holds), and acknowledges every award
+    unless it is `deaf`."""
+
+    def __init__(self, auctioneer: Any, rates: dict[str, dict[str, float]]) -> None:
+        self.a, self.rates = auctioneer, rates
+        self.holding: dict[str, str | None] = {}
+        self.deaf: set[str] = set()
+        self.executes: list[tuple[str, dict[str, Any]]] = []
+        self.m = auctioneer.node.ctx.settings.mission
+        auctioneer.rt.subscribe("R2/team", CFP, self._cfp)
+        for rid in rates:
+            auctioneer.rt.subscribe(f"{rid}/team", AWARD,
+                                    lambda msg, rid=rid: self._award(rid, msg))
+            auctioneer.rt.subscribe(f"{rid}/team", EXECUTE,
+                                    lambda msg, rid=rid: self.executes.append(
+                                        (rid, dict(msg.content))))
+
+    def _cfp(self, msg: Message) -> None:
+        c = msg.content
+        for rid, row in self.rates.items():
+            bid = _bid(self.m, rid, c["process"], list(c["tasks"]),
+                       holding=self.holding.get(rid))
+            bid["rates"] = [row.get(t, 0.0) for t in c["tasks"]]
+            self.a.tell(BID, {"process": c["process"], "bids": [bid]},
+                        sender=f"{rid}/exchange", performative=Performative.PROPOSE)
+
+    def _award(self, rid: str, msg: Message) -> None:
+        if rid in self.deaf:
+            return
+        mine = next((t for t, rs in msg.content["assignments"].items() if rid in rs), None)
+        self.holding[rid] = mine
+        self.a.tell(ACK, {"process": msg.content["process"], "robot": rid, "holding": mine},
+                    sender=f"{rid}/exchange", performative=Performative.AGREE)
+
+
+def test_a_new_team_waits_until_the_old_holder_lets_go(solo: Any) -> None:
+    """Reproduces item 4's double: a task moved to another robot while its holder, alive but
+    out of touch, never got the award that told it to stop; the new holder started at once
+    and two robots executed it. Now the execute signal leaves that task out (the old holder
+    neither acknowledged nor is known dead) and another process follows."""
+    r1 = solo(mission("ch8_centralized"), "R1")
+    arm = {"T3": 0.9, "T4": 0.9}
+    team = Team(r1, {"R2": {"T1": 0.5}, "R3": {"T1": 0.9}, "R4": arm, "R5": arm,
+                     "R6": arm})
+    r1.run(3.0)
+    assert team.holding["R3"] == "T1"
+    team.rates["R3"] = {"T1": 0.0, "T2": 0.0}          # Robot 3 now bids nothing for it
+    team.rates["R2"] = {"T1": 0.95, "T2": 0.0}
+    team.deaf.add("R3")                                  # and hears no award
+    r1.run(12.0)
+    second = r1.kinds("allocation")[1]
+    assert second["assignments"]["T1"] == ["R2"]
+    (held,) = r1.kinds("execute_withheld")
+    assert held["tasks"] == ["T1"] and held["holders"] == {"T1": ["R3"]}
+    sent = [(rid, c) for rid, c in team.executes if c["process"] == second["process"]]
+    assert {rid for rid, _ in sent} == {"R4", "R5", "R6"}       # nobody told to start T1
+    assert all(c["tasks"] == ["T2", "T3", "T4"] and not c["unanimous"] for _, c in sent)
+    later = [e for e in r1.kinds("announcement") if e["t"] > second["t"]]
+    assert later and later[0]["reasons"] == ["missing bids: allocate again"]
