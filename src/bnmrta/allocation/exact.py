@@ -42,6 +42,10 @@ How the order is solved, and why each step is exact:
    does the same on the whole model with binary x and the counts and V pinned. Every allocation
    a query returns is re-checked in integers.
 
+Small problems (`allocation.small`: at most `small.MAX_LEAVES` allocations to try, as in a
+mission's auctions) skip steps 1-5: a depth-first enumeration in the tie-break's order returns
+the same optimum, tie-break included (tests/allocation/test_small.py checks it against HiGHS).
+
 Fast path: when every staffable task can be allocated at once (so for a pure SR instance whose
 tasks can all be matched), steps 1, 2 and 4 are unnecessary: every count is at its maximum and
 step 3 is the proof. This is the assignment problem that scales to 1000 x 1000.
@@ -68,6 +72,7 @@ from scipy.sparse.csgraph import (
     connected_components,
 )
 
+from bnmrta.allocation import small
 from bnmrta.allocation.auction import solve as auction_solve
 from bnmrta.allocation.greedy import solve as greedy_solve
 from bnmrta.allocation.problem import AllocationProblem
@@ -844,6 +849,9 @@ def _solve(problem: AllocationProblem, deadline: _Deadline) -> tuple[Teams, str]
             return every, f"optimal: {allocated}; assignment proven by exact duals"
         return (_tie_break_teams(problem, every, cert, deadline),
                 f"optimal: {allocated}; exact duals; ties broken by robot order")
+    if small.leaf_bound(problem) <= small.MAX_LEAVES:
+        teams, leaves = small.best_teams(problem)
+        return teams, f"optimal: enumerated {leaves} allocations in the tie-break's order"
     model = _Model(problem)
     start = _counts_with_value(model, deadline)
     if start is not None:
