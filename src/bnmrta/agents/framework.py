@@ -110,14 +110,12 @@ class Agent:
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
-        """Begin: register handlers and timers (`setup`), then heartbeats if crucial."""
+        """Begin: register handlers and timers (`setup`). A crucial agent's heartbeats are
+        its agency's (`Agency.start_heartbeats`): they name it while it runs."""
         if self.state is not AgentState.CREATED:
             raise RuntimeError(f"{self.endpoint} cannot start from state {self.state}")
         self.state = AgentState.RUNNING
         self.setup()
-        if self.crucial:
-            period = self.settings.heartbeat_period
-            self.every(period, self._heartbeat, first=0.0)
 
     def setup(self) -> None:
         """Subscribe and set timers; called once by `start`."""
@@ -143,9 +141,6 @@ class Agent:
         self._timers.clear()
         self.ctx.runtime.unsubscribe(self.endpoint)
         self._routes.clear()
-
-    def _heartbeat(self) -> None:
-        self.local(f"heartbeat/{self.agency.value}", {"agent": self.name})
 
     # ------------------------------------------------------------------ messages
     def on(self, topic: str, handler: Handler,
@@ -250,6 +245,7 @@ class Agency:
         self.agents: dict[str, Agent] = {}
         self.factories: dict[str, AgentFactory] = {}
         self.takeovers: list[tuple[float, str]] = []
+        self._pulse: TimerHandle | None = None
 
     def add(self, cls: type[Agent]) -> Agent:
         if cls.agency is not self.kind:
@@ -278,11 +274,36 @@ class Agency:
             if a.state is AgentState.CREATED:
                 a.start()
 
+    def start_heartbeats(self) -> None:
+        """Every `heartbeat_period` from now, one heartbeat on the local bus naming each
+        crucial agent that runs (one that died or stopped is left out, as its own heartbeats
+        would stop): what one heartbeat per agent would tell the backup, for one timer and one
+        message per agency instead of one per agent (a simulated mission's busiest events)."""
+        if self._pulse is None:
+            self._pulse = self.ctx.runtime.call_later(0.0, self._heartbeat)
+
+    def _heartbeat(self) -> None:
+        alive = [n for n, a in self.agents.items() if a.crucial and a.running]
+        rid = self.ctx.robot_id
+        if alive:
+            self.ctx.runtime.publish(Message(
+                Performative.INFORM, f"{rid}/{self.kind.value}",
+                f"local/heartbeat/{self.kind.value}", {"agents": alive}, rid))
+        self._pulse = self.ctx.runtime.call_later(self.ctx.settings.heartbeat_period,
+                                                  self._heartbeat)
+
+    def _stop_heartbeats(self) -> None:
+        if self._pulse is not None:
+            self._pulse.cancel()
+            self._pulse = None
+
     def stop(self) -> None:
+        self._stop_heartbeats()
         for a in self.agents.values():
             a.stop()
 
     def kill(self) -> None:
+        self._stop_heartbeats()
         for a in self.agents.values():
             a.kill()
 
@@ -310,7 +331,9 @@ class BackupAgent(Agent):
         self.every(self.settings.heartbeat_period, self._check)
 
     def _beat(self, msg: Message) -> None:
-        self.last_beat[str(msg.content["agent"])] = self.now()
+        now = self.now()
+        for name in msg.content["agents"]:
+            self.last_beat[str(name)] = now
 
     def _check(self) -> None:
         now = self.now()
@@ -354,6 +377,7 @@ class RobotNode:
                 b = BackupAgent(self.ctx, ag)
                 self.backups[kind] = b
                 b.start()
+                ag.start_heartbeats()
 
     def stop(self) -> None:
         for ag in self.agencies.values():
