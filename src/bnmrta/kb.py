@@ -146,6 +146,10 @@ class KnowledgeBase:
         # every task's spec
         self._states: dict[str, tuple[str, bool | None]] | None = None
         self._specs: dict[str, Task] | None = None
+        # ... and it keeps the rows of the robot list and the meta values it read, dropping a
+        # row when it writes it (an agent reads its own robot's row every few ticks)
+        self._robot_rows: dict[str, tuple[Any, ...]] = {}
+        self._meta: dict[str, str | None] = {}
         if robot_id:
             self.set_meta("robot_id", robot_id)
 
@@ -184,6 +188,8 @@ class KnowledgeBase:
             self._states = None        # the mirrors may hold what was rolled back
             self._specs = None
             self._obstacles = None
+            self._robot_rows.clear()
+            self._meta.clear()
             raise
         self.db.execute("COMMIT")
 
@@ -192,14 +198,21 @@ class KnowledgeBase:
 
     # ------------------------------------------------------------------ meta
     def set_meta(self, key: str, value: Any) -> None:
-        self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, json.dumps(value)))
+        text = json.dumps(value)
+        self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, text))
+        self._meta[key] = text
 
     def get_meta(self, key: str, default: Any = None) -> Any:
-        row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
-        return default if row is None else json.loads(row[0])
+        if key in self._meta:
+            text = self._meta[key]
+        else:
+            row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+            text = self._meta[key] = None if row is None else str(row[0])
+        return default if text is None else json.loads(text)
 
     # ------------------------------------------------------------------ robot list
     def put_robot(self, robot: Robot) -> None:
+        self._robot_rows.pop(robot.id, None)
         n = self.db.execute("SELECT COUNT(*) FROM robots").fetchone()[0]
         self.db.execute(
             "INSERT OR REPLACE INTO robots (id, spec, x, y, battery, failed, conditions, task, "
@@ -238,19 +251,25 @@ class KnowledgeBase:
             sets.append("out_of_service = ?")
             args.append(int(out_of_service))
         if sets:
+            self._robot_rows.pop(rid, None)
             self.db.execute(f"UPDATE robots SET {', '.join(sets)} WHERE id = ?", (*args, rid))
 
     def set_robot_tasks(self, tasks: dict[str, str | None]) -> None:
         """Write the held task of many robots in one statement (an award's whole robot
         list: one `executemany` instead of a statement per robot). Unknown robots are skipped."""
+        for rid in tasks:
+            self._robot_rows.pop(rid, None)
         self.db.executemany("UPDATE robots SET task = ? WHERE id = ?",
                             [(t, rid) for rid, t in tasks.items()])
 
     def robot_record(self, rid: str) -> RobotRecord:
-        row = self.db.execute(
-            f"SELECT {_ROBOT_COLS} FROM robots WHERE id = ?", (rid,)).fetchone()
+        row = self._robot_rows.get(rid)
         if row is None:
-            raise KeyError(rid)
+            row = self.db.execute(
+                f"SELECT {_ROBOT_COLS} FROM robots WHERE id = ?", (rid,)).fetchone()
+            if row is None:
+                raise KeyError(rid)
+            self._robot_rows[rid] = row
         return self._robot_record(row)
 
     def robot(self, rid: str) -> Robot:
@@ -271,6 +290,7 @@ class KnowledgeBase:
     # ------------------------------------------------------------------ task list
     def seed(self, robots: Sequence[Robot], tasks: Sequence[Task]) -> None:
         """Fill the robot and task lists in one transaction (a robot's KB at mission start)."""
+        self._robot_rows.clear()
         self.db.execute("BEGIN")
         self.db.executemany(
             "INSERT OR REPLACE INTO robots (id, spec, x, y, battery, failed, conditions, task, "
