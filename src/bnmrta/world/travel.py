@@ -151,6 +151,10 @@ class GridCache:
         base = mission_grid(mission)
         self.spec: MapSpec = base.spec
         self._grids: dict[tuple[tuple[float, float, float, float], ...], Grid] = {(): base}
+        # the grids by the lattice points they block: obstacle lists that block the same
+        # points (a wall sensed piece by piece, each scan clipping it differently) share one
+        # grid and so its distance fields
+        self._by_cells: dict[bytes, Grid] = {base.blocked.tobytes(): base}
         self._stacks: dict[tuple[int, tuple[Point, ...]], NDArray[Any]] = {}
         self._asked: set[tuple[int, tuple[Point, ...]]] = set()
         self._legs: dict[tuple[int, str], float] = {}
@@ -162,7 +166,7 @@ class GridCache:
         if g is None:
             g = Grid(self.spec)
             g.add_obstacles(obstacles)
-            self._grids[key] = g
+            g = self._grids[key] = self._by_cells.setdefault(g.blocked.tobytes(), g)
         return g
 
     def warm(self, obstacles: Sequence[Box], tasks: Sequence[Task]) -> None:
