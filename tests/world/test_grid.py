@@ -5,7 +5,9 @@ from __future__ import annotations
 import itertools
 import math
 
+import numpy as np
 import pytest
+from scipy.sparse.csgraph import dijkstra
 
 from bnmrta.core.domain import Box, MapSpec
 from bnmrta.world.grid import Grid, PlanningError
@@ -60,3 +62,51 @@ def test_new_obstacle_changes_distances() -> None:
     assert g.add_obstacles([Box(min=(4, -5), max=(6, 5))])
     assert g.distance((0, 0), (10, 0)) > before
     assert not g.add_obstacles([Box(min=(4, -5), max=(6, 5))])
+
+
+def _reference_graph(g: Grid) -> list[tuple[int, int, float]]:
+    """The grid graph's edges written out cell by cell from the rules (8 steps, octile costs,
+    no step off the map or into a blocked point, no corner cutting)."""
+    edges = []
+    for i, j in itertools.product(range(g.nx), range(g.ny)):
+        if g.blocked[i, j]:
+            continue
+        for dx, dy in itertools.product((-1, 0, 1), repeat=2):
+            a, b = i + dx, j + dy
+            if (dx, dy) == (0, 0) or not (0 <= a < g.nx and 0 <= b < g.ny) or g.blocked[a, b]:
+                continue
+            if dx and dy and (g.blocked[a, j] or g.blocked[i, b]):
+                continue
+            edges.append((i * g.ny + j, a * g.ny + b,
+                          (math.sqrt(2.0) if dx and dy else 1.0) * g.spec.resolution))
+    return sorted(edges)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_graph_is_the_rules_and_symmetric(seed: int) -> None:
+    # The distance fields search the graph as directed from the goal, which gives the
+    # undirected distances only because every edge has its reverse at the same cost.
+    rng = np.random.default_rng(seed)
+    res = float(rng.choice([0.5, 1.0, 2.0]))
+    spec = MapSpec(bounds=((0, 0), (float(rng.integers(6, 16)), float(rng.integers(6, 16)))),
+                   resolution=res)
+    g = Grid(spec)
+    g.add_obstacles([Box(min=(float(x), float(y)), max=(float(x + w), float(y + h)))
+                     for x, y, w, h in rng.uniform(0, 8, (int(rng.integers(0, 6)), 4))])
+    graph = g._build().tocoo()
+    got = sorted(zip(graph.row.tolist(), graph.col.tolist(), graph.data.tolist(), strict=True))
+    assert got == _reference_graph(g)
+    assert (graph != graph.T).nnz == 0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_fields_equal_an_undirected_search(seed: int) -> None:
+    # To the last bit, from every free goal of a random map.
+    rng = np.random.default_rng(100 + seed)
+    g = Grid(MapSpec(bounds=((0, 0), (24, 20))))
+    g.add_obstacles([Box(min=(float(x), float(y)), max=(float(x + w), float(y + h)))
+                     for x, y, w, h in rng.uniform(0, 12, (8, 4))])
+    graph = g._build()
+    for c in zip(*np.nonzero(~g.blocked), strict=True):
+        want = dijkstra(graph, indices=int(c[0]) * g.ny + int(c[1]), directed=False)
+        assert np.array_equal(g.distance_field(g.point((int(c[0]), int(c[1])))).ravel(), want)

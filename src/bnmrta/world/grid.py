@@ -95,26 +95,32 @@ class Grid:
 
     # ------------------------------------------------------------------ search
     def _build(self) -> csr_matrix:
+        """The grid graph in CSR form, built row by row: node i's edges are its free
+        neighbours in `_STEPS` order (a diagonal only when both orthogonal neighbours are free,
+        no corner cutting). Every step has its reverse with the same cost and the same four
+        cells checked, so the graph is symmetric (tests/world/test_grid.py checks it)."""
         if self._graph is not None:
             return self._graph
         nx, ny = self.nx, self.ny
+        n = nx * ny
         free = ~self.blocked
-        idx = np.arange(nx * ny).reshape(nx, ny)
-        rows, cols, w = [], [], []
-        for dx, dy, cost in _STEPS:
-            xs = slice(max(0, -dx), nx - max(0, dx))
-            ys = slice(max(0, -dy), ny - max(0, dy))
-            xt = slice(max(0, dx), nx - max(0, -dx))
-            yt = slice(max(0, dy), ny - max(0, -dy))
-            ok = free[xs, ys] & free[xt, yt]
-            if dx and dy:  # no corner cutting: both orthogonal neighbours must be free
-                ok &= free[xt, ys] & free[xs, yt]
-            rows.append(idx[xs, ys][ok])
-            cols.append(idx[xt, yt][ok])
-            w.append(np.full(int(ok.sum()), cost * self.spec.resolution))
-        self._graph = csr_matrix((np.concatenate(w), (np.concatenate(rows),
-                                                      np.concatenate(cols))),
-                                 shape=(nx * ny, nx * ny))
+        pad = np.zeros((nx + 2, ny + 2), dtype=bool)     # off the map counts as blocked
+        pad[1:-1, 1:-1] = free
+        idx = np.arange(n).reshape(nx, ny)
+        ok = np.empty((len(_STEPS), nx, ny), dtype=bool)
+        target = np.empty((len(_STEPS), nx, ny), dtype=np.int64)
+        cost = np.empty(len(_STEPS))
+        for k, (dx, dy, c) in enumerate(_STEPS):
+            ok[k] = free & pad[1 + dx:nx + 1 + dx, 1 + dy:ny + 1 + dy]
+            if dx and dy:
+                ok[k] &= pad[1 + dx:nx + 1 + dx, 1:ny + 1] & pad[1:nx + 1, 1 + dy:ny + 1 + dy]
+            target[k] = idx + dx * ny + dy
+            cost[k] = c * self.spec.resolution
+        by_node = ok.reshape(len(_STEPS), n).T                     # (nodes, steps)
+        indptr = np.concatenate(([0], np.cumsum(by_node.sum(axis=1))))
+        self._graph = csr_matrix(
+            (np.broadcast_to(cost, by_node.shape)[by_node],
+             target.reshape(len(_STEPS), n).T[by_node], indptr), shape=(n, n))
         return self._graph
 
     def distance_field(self, goal: Point) -> NDArray[np.float64]:
@@ -124,7 +130,10 @@ class Grid:
             raise PlanningError(f"point {tuple(goal)} lies inside an obstacle")
         if c not in self._cache:
             src = c[0] * self.ny + c[1]
-            dist = dijkstra(self._build(), indices=src, directed=False)
+            # the graph is symmetric, so the directed search gives the undirected distances
+            # (to the last bit: each is the least of the same sums over the same neighbours)
+            # without scipy symmetrising the graph first (a third of the time)
+            dist = dijkstra(self._build(), indices=src, directed=True)
             self._cache[c] = np.asarray(dist, dtype=np.float64).reshape(self.nx, self.ny)
         return self._cache[c]
 
