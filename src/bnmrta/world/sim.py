@@ -422,8 +422,20 @@ class World:
     def _blocking(self, a: Point, b: Point) -> Obstacle | None:
         """The first active obstacle the segment a-b enters (one the robot is already inside
         of, because it appeared on top of it, does not hold the robot)."""
+        # `segment_hits_box`'s own first test, made once for the segment: a box clear of the
+        # segment's bounding box (by the same slack) cannot be hit, so it is skipped before
+        # the two calls (a tick checks one short step against every obstacle of the map)
+        lo_x, hi_x = min(a[0], b[0]), max(a[0], b[0])
+        lo_y, hi_y = min(a[1], b[1]), max(a[1], b[1])
+        slack = 1e-6 * (1.0 + abs(b[0] - a[0]) + abs(b[1] - a[1]))
         for ob in self.obstacles:
-            if ob.active and not contains(ob.box, a) and segment_hits_box(a, b, ob.box):
+            if not ob.active:
+                continue
+            box = ob.box
+            if (hi_x < box.min[0] - slack or lo_x > box.max[0] + slack
+                    or hi_y < box.min[1] - slack or lo_y > box.max[1] + slack):
+                continue
+            if not contains(box, a) and segment_hits_box(a, b, box):
                 return ob
         return None
 
