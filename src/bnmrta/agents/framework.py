@@ -153,8 +153,14 @@ class Agent:
 
             def dispatch(msg: Message, routes: list[tuple[frozenset[Performative] | None,
                                                           Handler]] = routes) -> None:
+                if len(routes) == 1:      # the common case: one handler on the topic
+                    ps, h = routes[0]
+                    if self.state is AgentState.RUNNING and (ps is None
+                                                             or msg.performative in ps):
+                        h(msg)
+                    return
                 for ps, h in list(routes):
-                    if not self.running:
+                    if self.state is not AgentState.RUNNING:
                         return
                     if ps is None or msg.performative in ps:
                         h(msg)
@@ -183,15 +189,8 @@ class Agent:
     # ------------------------------------------------------------------ timers
     def after(self, delay: float, callback: Callable[[], None]) -> TimerHandle:
         """Run `callback` once after `delay`, only while this agent runs."""
-        holder: list[TimerHandle] = []
-
-        def fire() -> None:
-            if holder:
-                self._timers.discard(holder[0])
-            if self.running:
-                callback()
-        handle = self.ctx.runtime.call_later(delay, fire)
-        holder.append(handle)
+        timer = _Once(self, callback)
+        handle = timer.handle = self.ctx.runtime.call_later(delay, timer)
         self._timers.add(handle)
         return handle
 
@@ -207,6 +206,23 @@ class Agent:
         if handle is not None:
             handle.cancel()
             self._timers.discard(handle)
+
+
+class _Once:
+    """An agent's one-shot timer: forgotten when it fires, run only while the agent runs."""
+
+    __slots__ = ("agent", "callback", "handle")
+
+    def __init__(self, agent: Agent, callback: Callable[[], None]) -> None:
+        self.agent = agent
+        self.callback = callback
+        self.handle: TimerHandle | None = None
+
+    def __call__(self) -> None:
+        agent = self.agent
+        agent._timers.discard(self.handle)
+        if agent.state is AgentState.RUNNING:
+            self.callback()
 
 
 class _Periodic:

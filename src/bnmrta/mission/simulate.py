@@ -246,12 +246,14 @@ def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float |
     (time limit reached, stalled, stopped, an event storm)."""
     limit = mission.world.time_limit if until is None else min(mission.world.time_limit, until)
 
-    def done() -> str | None:
+    halt = pace.halt if pace is not None else None
+
+    def done() -> str | None:       # asked before every event
         if monitor.done:
             return ""
         if runtime.now() - monitor.last_progress > stall_limit:
             return "stalled"
-        if pace is not None and pace.halt is not None and pace.halt():
+        if halt is not None and halt():
             return "stopped"
         return None
     run = None if pace is None else (

@@ -42,6 +42,15 @@ class SimTimer:
         self.cancelled = True
 
 
+def _stamped(msg: Message, msg_id: str, sent_at: float) -> Message:
+    """`msg` with the runtime's id and time: the frozen dataclass's fields copied straight
+    into a new instance (its `__init__` sets them one by one through `object.__setattr__`,
+    3 us, and a mission publishes thousands; `dataclasses.replace` costs 2.5 times more)."""
+    out: Message = object.__new__(Message)
+    out.__dict__.update(msg.__dict__, msg_id=msg_id, sent_at=sent_at)
+    return out
+
+
 @dataclass
 class NetworkStats:
     """What the simulated network did, for reports and tests."""
@@ -77,7 +86,8 @@ class SimRuntime:
         return self._now
 
     def call_later(self, delay: float, callback: Callable[[], None]) -> SimTimer:
-        when = self._now + max(0.0, float(delay))
+        when = self._now + (delay if delay.__class__ is float and delay > 0.0
+                            else max(0.0, float(delay)))
         timer = SimTimer(when)
         self._seq += 1
         heapq.heappush(self._heap, (when, self._seq, timer, callback))
@@ -99,11 +109,8 @@ class SimRuntime:
 
     def publish(self, msg: Message) -> None:
         self._msg_seq += 1
-        # the stamped copy made field by field (dataclasses.replace costs ~2.5x as much, and a
-        # mission publishes ~10-20 thousand messages)
-        msg = Message(msg.performative, msg.sender, msg.topic, msg.content, msg.receiver,
-                      msg.conversation_id, msg.in_reply_to, f"m{self._msg_seq}", self._now)
-        src = node_of(msg.sender)
+        msg = _stamped(msg, f"m{self._msg_seq}", self._now)
+        src = msg.sender.partition("/")[0]          # node_of, inlined (a hot path)
         if src in self._down:
             return
         by_node = self._subs.get(msg.topic)
@@ -112,20 +119,22 @@ class SimRuntime:
         if msg.receiver is None:
             targets = list(by_node)
         else:
-            targets = [node_of(msg.receiver)] if node_of(msg.receiver) in by_node else []
+            dst = msg.receiver.partition("/")[0]
+            targets = [dst] if dst in by_node else []
+        stats = self.stats
         for node in targets:
             if node == src:
-                self.stats.local += 1
+                stats.local += 1
                 self._schedule_delivery(0.0, node, msg)
                 continue
-            self.stats.sent += 1
+            stats.sent += 1
             net = self.network
             if net.drop > 0.0 and self.rng.random() < net.drop:
-                self.stats.dropped += 1
+                stats.dropped += 1
                 continue
             self._schedule_delivery(self._latency(), node, msg)
             if net.duplicate > 0.0 and self.rng.random() < net.duplicate:
-                self.stats.duplicated += 1
+                stats.duplicated += 1
                 self._schedule_delivery(self._latency(), node, msg)
 
     # ------------------------------------------------------------------ simulation control
@@ -137,13 +146,20 @@ class SimRuntime:
         def deliver() -> None:
             if node in self._down:
                 return
-            eps = self._subs.get(msg.topic, {}).get(node)
+            by_node = self._subs.get(msg.topic)
+            eps = by_node.get(node) if by_node is not None else None
             if not eps:
                 return
             self.stats.delivered += 1
+            receiver = msg.receiver
+            if len(eps) == 1:        # the common case: one endpoint of the node subscribed
+                ((endpoint, handler),) = eps.items()
+                if receiver is None or receiver in (endpoint, node):
+                    handler(msg)
+                return
             for endpoint, handler in list(eps.items()):
                 # (the endpoint may have unsubscribed during an earlier handler)
-                if (msg.receiver is None or msg.receiver in (endpoint, node)) and \
+                if (receiver is None or receiver in (endpoint, node)) and \
                         eps.get(endpoint) is handler:
                     handler(msg)
         self.call_later(delay, deliver)
