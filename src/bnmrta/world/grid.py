@@ -54,8 +54,9 @@ class Grid:
         return cls(MapSpec(bounds=bounds))
 
     # ------------------------------------------------------------------ geometry
-    def _mark(self, box: Box) -> None:
-        """Block every lattice point strictly inside the box or on its boundary."""
+    def _mark(self, box: Box) -> bool:
+        """Block every lattice point strictly inside the box or on its boundary; True when
+        one of them was free."""
         (x0, y0) = self.spec.bounds[0]
         res = self.spec.resolution
         i0 = max(math.ceil((box.min[0] - x0) / res - 1e-9), 0)
@@ -63,14 +64,17 @@ class Grid:
         j0 = max(math.ceil((box.min[1] - y0) / res - 1e-9), 0)
         j1 = min(math.floor((box.max[1] - y0) / res + 1e-9), self.ny - 1)
         if i0 <= i1 and j0 <= j1:
-            self.blocked[i0:i1 + 1, j0:j1 + 1] = True
+            part = self.blocked[i0:i1 + 1, j0:j1 + 1]
+            if not part.all():
+                part[...] = True
+                return True
+        return False
 
     def add_obstacles(self, boxes: Iterable[Box]) -> bool:
         """Block more cells (a newly sensed obstacle); True when anything changed."""
-        before = int(self.blocked.sum())
+        changed = False
         for b in boxes:
-            self._mark(b)
-        changed = int(self.blocked.sum()) != before
+            changed |= self._mark(b)
         if changed:
             self._graph = None
             self._cache.clear()

@@ -626,10 +626,15 @@ class World:
         if not r.alive or not self._works(robot_id, SENSOR):
             return []
         out: list[Box] = []
+        (x, y), reach = r.position, r.spec.sensor_range
         for ob in self.obstacles:
             if not ob.active:
                 continue
-            part = sensed_part(r.position, ob.box, r.spec.sensor_range)
+            box = ob.box    # farther than reach along one axis: out of range (`sensed_part`)
+            if (box.min[0] - x > reach or x - box.max[0] > reach or box.min[1] - y > reach
+                    or y - box.max[1] > reach):
+                continue
+            part = sensed_part(r.position, box, reach)
             if part is None:
                 continue
             out.append(part)
