@@ -148,7 +148,7 @@ class KnowledgeBase:
         self._specs: dict[str, Task] | None = None
         # ... and it keeps the rows of the robot list and the meta values it read, dropping a
         # row when it writes it (an agent reads its own robot's row every few ticks)
-        self._robot_rows: dict[str, tuple[Any, ...]] = {}
+        self._robot_rows: dict[str, RobotRecord] = {}
         self._meta: dict[str, str | None] = {}
         if robot_id:
             self.set_meta("robot_id", robot_id)
@@ -263,14 +263,16 @@ class KnowledgeBase:
                             [(t, rid) for rid, t in tasks.items()])
 
     def robot_record(self, rid: str) -> RobotRecord:
-        row = self._robot_rows.get(rid)
-        if row is None:
+        """A robot's row (the same object until the row is written: read it, do not change
+        its `conditions`)."""
+        rec = self._robot_rows.get(rid)
+        if rec is None:
             row = self.db.execute(
                 f"SELECT {_ROBOT_COLS} FROM robots WHERE id = ?", (rid,)).fetchone()
             if row is None:
                 raise KeyError(rid)
-            self._robot_rows[rid] = row
-        return self._robot_record(row)
+            rec = self._robot_rows[rid] = self._robot_record(row)
+        return rec
 
     def robot(self, rid: str) -> Robot:
         return self.robot_record(rid).as_robot()
