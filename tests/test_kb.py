@@ -190,3 +190,40 @@ def test_out_of_service_flag_and_a_knowledge_base_written_before_it(tmp_path: Pa
         kb.put_robot(_robot())
         assert kb.task_record("T1").status == "released" and kb.task_record("T1").added is None
         assert not kb.robot_record("R1").out_of_service
+
+
+def test_kept_rows_and_meta_follow_every_write_and_a_rollback(tmp_path: Path) -> None:
+    # The KB keeps the robot records and meta values it read; each write must show at once,
+    # and a rolled-back transaction must not leave its values behind. Checked against a second
+    # connection reading the file itself.
+    import sqlite3
+
+    kb = KnowledgeBase(tmp_path / "R1.sqlite", "R1")
+    kb.seed([_robot(), _robot().model_copy(update={"id": "R2"})], [])
+    other = sqlite3.connect(tmp_path / "R1.sqlite")
+
+    def on_file(rid: str) -> tuple[float, float, str | None]:
+        row = other.execute("SELECT battery, x, task FROM robots WHERE id = ?", (rid,)).fetchone()
+        return float(row[0]), float(row[1]), row[2]
+
+    for rid in ("R1", "R2"):
+        kb.robot_record(rid)                       # read (and kept) before each write
+    kb.update_robot("R1", battery=3.0, position=(7.0, 1.0))
+    kb.set_robot_tasks({"R2": "T9"})
+    for rid in ("R1", "R2"):
+        rec = kb.robot_record(rid)
+        assert (rec.battery, rec.position[0], rec.task) == on_file(rid)
+    assert kb.robot_record("R1") is kb.robot_record("R1")     # kept until written
+    kb.set_meta("award_key", [1, "R1"])
+    assert kb.get_meta("award_key") == [1, "R1"] and kb.get_meta("nothing", 5) == 5
+    with pytest.raises(RuntimeError), kb.transaction():
+        kb.update_robot("R1", battery=2.5)
+        kb.set_meta("award_key", [2, "R2"])
+        assert kb.robot_record("R1").battery == 2.5 and kb.get_meta("award_key") == [2, "R2"]
+        raise RuntimeError("handler failed")
+    assert kb.robot_record("R1").battery == 3.0 == on_file("R1")[0]
+    assert kb.get_meta("award_key") == [1, "R1"]
+    kb.put_robot(_robot())                          # a new spec row replaces the state
+    assert kb.robot_record("R1").battery == 3.3 == on_file("R1")[0]
+    other.close()
+    kb.close()
