@@ -68,11 +68,29 @@ class PlanningAgent(Agent):
                          ("claim/granted", self._claim_granted), ("claim/lost", self._let_go),
                          ("claim/yield", self._let_go)):
             self.on_local(topic, h)
+        if self.kb.get_meta("restarted"):
+            self._give_back_after_restart()
+            return
         # a backup that takes over resumes the task the KB says this robot is executing
         resume = self.kb.get_meta("executing")
         if resume:
             self.attempt = self.kb.get_meta("attempt")
             self.after(0.0, lambda: self._begin(str(resume), resumed=True))
+
+    def _give_back_after_restart(self) -> None:
+        """A restarted robot process does not resume the task its KB says it was executing:
+        while it was down, its team may have given that task to another robot, which would
+        then do it a second time. It gives the task back (no attempt recorded: its computer
+        died, not the attempt) and asks for an MRTA process, which awards it again if it is
+        still the best robot for it. A backup agent taking over inside a running process
+        resumes instead (below): its knowledge base is current."""
+        self.kb.set_meta("restarted", None)
+        held = self.kb.get_meta("executing") or self.kb.robot_record(self.robot_id).task
+        self._clear()
+        self.kb.update_robot(self.robot_id, task=None, set_task=True)
+        if held:
+            self.emit("task_abandoned", task=held, reason="restarted")
+        self.after(0.0, lambda: trigger(self, "restarted", task=held))
 
     @property
     def task(self) -> Task | None:

@@ -58,7 +58,9 @@ def open_kb(mission: Mission, robot_id: str, path: Path, *, fresh: bool,
         raise InputError(str(path), None,
                          f"knowledge base of mission {owner!r}, not {mission.name!r}")
     rejoined = existed and owner == mission.name
-    if not rejoined:
+    if rejoined:
+        kb.set_meta("restarted", True)      # the planner gives its old task back (see there)
+    else:
         seed_kb(kb, mission, robot_id)
     return kb, rejoined
 
