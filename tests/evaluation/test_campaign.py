@@ -110,11 +110,13 @@ def test_a_rerun_of_a_finished_campaign_runs_nothing(finished: tuple[Path, Path]
 
 
 def test_a_stopped_campaign_resumes_without_repeating_finished_missions(tmp_path: Path) -> None:
-    """Ctrl-C (SIGINT) a real `bnmrta evaluate` once the first results are on disk; the rerun
-    runs only what is missing, and nothing is there twice."""
-    path = write_campaign(tmp_path, missions=6)
+    """Ctrl-C (SIGINT) a real `bnmrta evaluate` once the first results are on disk (written
+    after each unit here, so the interrupt lands with most of the campaign still to run); the
+    rerun runs only what is missing, and nothing is there twice."""
+    path = write_campaign(tmp_path, missions=10)
     out = tmp_path / "out"
-    cmd = [str(BIN / "bnmrta"), "evaluate", str(path), "--out", str(out), "--workers", "1"]
+    cmd = [str(BIN / "bnmrta"), "evaluate", str(path), "--out", str(out), "--workers", "1",
+           "--flush-every", "0"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, start_new_session=True)
     deadline = time.monotonic() + 240

@@ -256,11 +256,16 @@ def evaluate(
                                                        "local cluster).")] = None,
     workers: Annotated[int | None, typer.Option(help="Worker processes of the local cluster "
                                                      "(default: one per core).")] = None,
+    flush_every: Annotated[float, typer.Option(min=0.0, help="Write the results that arrived "
+                                                             "to DIR every so many seconds: "
+                                                             "the most a killed run loses.")
+                           ] = 2.0,
 ) -> None:
     """Run a campaign of generated missions under several policies, on Dask."""
     from bnmrta.cli.evaluate import evaluate_command
 
-    raise typer.Exit(guarded(lambda: evaluate_command(campaign, out, scheduler, workers)))
+    raise typer.Exit(guarded(lambda: evaluate_command(campaign, out, scheduler, workers,
+                                                      flush_every=flush_every)))
 
 
 Endpoints = Annotated[list[str] | None, typer.Option(help="zenoh endpoint, e.g. "

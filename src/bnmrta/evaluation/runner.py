@@ -55,8 +55,10 @@ def pending_units(campaign: Campaign, done: set[tuple[str, int, str]]
 
 def evaluate(campaign: Campaign, out: Path, *, scheduler: str | None = None,
              workers: int | None = None, console: Console | None = None,
-             report: Callable[[Path], Any] | None = None) -> Outcome:
-    """Run the campaign into `out` (see the module docstring)."""
+             report: Callable[[Path], Any] | None = None,
+             flush_every: float = FLUSH_EVERY) -> Outcome:
+    """Run the campaign into `out` (see the module docstring); the results that arrived are
+    written every `flush_every` seconds (0: after each unit)."""
     con = console or Console(stderr=True, highlight=False)
     t0 = time.perf_counter()
     store = ResultStore(out, campaign.fingerprint(), campaign.spec.model_dump(mode="json"))
@@ -71,7 +73,7 @@ def evaluate(campaign: Campaign, out: Path, *, scheduler: str | None = None,
             todo = pending_units(campaign, store.done())
             total = len(campaign.units()) * len(campaign.policies)
             runs = sum(len(ps) for _, ps in todo)
-            errors = _run(client, campaign, store, todo, total, con)
+            errors = _run(client, campaign, store, todo, total, con, flush_every)
             missions, attempts = store.compact()
         finally:
             store.unlock()
@@ -82,7 +84,8 @@ def evaluate(campaign: Campaign, out: Path, *, scheduler: str | None = None,
 
 
 def _run(client: Any, campaign: Campaign, store: ResultStore,
-         todo: list[tuple[Unit, list[PolicySpec]]], total: int, con: Console) -> int:
+         todo: list[tuple[Unit, list[PolicySpec]]], total: int, con: Console,
+         flush_every: float) -> int:
     tables = client.scatter(dict(campaign.tables), broadcast=True)
     futures = {}
     for i, (unit, pols) in enumerate(todo):
@@ -106,7 +109,7 @@ def _run(client: Any, campaign: Campaign, store: ResultStore,
                 errors += sum(1 for r in result.missions if r.get("error"))
                 store.add(result.missions, result.attempts)
                 bar.update(task, advance=len(pols), errors=errors)
-                if time.monotonic() - last > FLUSH_EVERY:
+                if time.monotonic() - last >= flush_every:
                     store.flush()
                     last = time.monotonic()
         finally:
