@@ -117,8 +117,11 @@ def test_a_stopped_campaign_resumes_without_repeating_finished_missions(tmp_path
     out = tmp_path / "out"
     cmd = [str(BIN / "bnmrta"), "evaluate", str(path), "--out", str(out), "--workers", "1",
            "--flush-every", "0"]
+    # SIGINT as a terminal delivers it, also when these tests run in a background job (whose
+    # children inherit SIGINT ignored, and Python then raises no KeyboardInterrupt)
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True, start_new_session=True)
+                            text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and not list((out / "parts").glob("*.missions.parquet")
                                                    if (out / "parts").exists() else []):

@@ -371,12 +371,10 @@ def test_added_tasks_are_completed_exactly_once_on_a_lossy_network(setup: str) -
         assert r.network["dropped"] > 20 and r.network["duplicated"] > 10, r.network
         assert {t: len(ts) for t, ts in r.completed.items()} == {"T1": 1, "T9": 1, "T10": 1}
         assert set(r.cancelled) == {"T2"} and set(r.added) == {"T9", "T10"}
-        # Allocations keep Rules I-II and no task is completed twice. What this loss rate can
-        # break is the agents' own protocol, not the requests: a robot whose poses were lost
-        # for the liveness timeout is taken for dead while it drives, its task re-awarded,
-        # and for one network latency the old and the new holder both execute it
-        # (issue noted in the report); nothing else may go wrong.
-        assert [v for v in r.violations if "robots execute" not in v] == [], r.violations
+        # every invariant, including no task executed by more robots than its team at any
+        # instant (a holder taken for dead while its poses were lost releases before a new
+        # team starts)
+        assert r.violations == [], r.violations
 
 
 def test_added_tasks_count_in_the_invariants() -> None:
