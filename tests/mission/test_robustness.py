@@ -306,3 +306,16 @@ def test_a_granted_claim_starts_under_the_award_that_gives_the_task_again() -> N
     assert r.success and r.violations == [], r.verdict
     assert [rs for rs in (p.assignments.get("T4") for p in r.processes) if rs][-1] == \
         ("R5", "R6")
+
+
+def test_a_release_the_auctioneer_missed_is_asked_for_again_under_heavy_loss() -> None:
+    """Chapter 8 centralized, heavy loss, seed 4 (found by the heavy-loss sweep): T4's
+    completion, which releases T5 and T6, never reaches the controller R1, and all five tries
+    of both robots' requests for an MRTA process are lost too. The robots ask again while a
+    released task has no holder, their requests carry their task list, and R1 learns the
+    release from it: every task is done, once."""
+    m = mission("ch8_centralized").model_copy(update={"network": HEAVY})
+    r = run_mission(m, seed=4)
+    abandoned = [e for e in r.events if e["kind"] == "need_abandoned"]
+    assert {e["robot"] for e in abandoned} >= {"R5", "R6"}      # the situation is reproduced
+    assert_invariants(r)

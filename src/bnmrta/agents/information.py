@@ -200,6 +200,10 @@ class ExchangeAgent(Agent):
             return
 
     def receive_need_task_allocation(self, msg: Message) -> None:
+        """A robot asks for an MRTA process: what it knows of the tasks first (a release it
+        saw may be why), then the request."""
+        if msg.content.get("statuses"):
+            self.local("tasks/fuse", {"statuses": msg.content["statuses"]}, to="task_list")
         self.local("mrta/need", dict(msg.content), to="selection")
 
     # ------------------------------------------------------------------ send_*

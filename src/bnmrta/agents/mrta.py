@@ -247,8 +247,11 @@ class SelectionAgent(Agent):
             self.pending = None
             return
         p["tries"] += 1
+        # the task list goes along: the completion that makes this robot ask may be news the
+        # auctioneer missed, and without it the auctioneer would see nothing to allocate
         send_via_exchange(self, Performative.REQUEST, NEED,
-                          {"reason": p["reason"], "origin": self.robot_id}, self.coordinator)
+                          {"reason": p["reason"], "origin": self.robot_id,
+                           "statuses": task_list(self.kb)}, self.coordinator)
         tries = p["tries"]
         self.after(self.settings.need_timeout, lambda: self._need_timeout(tries))
 
@@ -259,10 +262,23 @@ class SelectionAgent(Agent):
         if tries >= self.settings.need_retries:
             self.emit("need_abandoned", reason=p["reason"])
             self.pending = None
+            self.after(self.settings.need_timeout * self.settings.need_retries,
+                       self._need_again)
             return
         if tries >= 2 and self.settings.system.kind != "centralized":
             self.start_election()
         self._send_need()
+
+    def _need_again(self) -> None:
+        """Some time after a request nobody answered: ask again while a released task has
+        no holder that this robot knows of. Under heavy loss every try of a request can be
+        lost, and the completion that released the task with it; a task nobody asks for
+        would wait for ever."""
+        if self.pending is not None or self.is_coordinator:
+            return
+        if any(r.status == "released" and not r.holders for r in self.kb.task_records()):
+            self.pending = {"reason": "unallocated task", "tries": 0, "since": self.now()}
+            self._send_need()
 
     def _need(self, msg: Message) -> None:
         if self.is_coordinator:
