@@ -141,3 +141,17 @@ def test_an_obstacle_on_a_target_leaves_no_phantom_and_no_livelock() -> None:
     t1 = Counter(step["T1"] for step in r.allocation_sequence() if "T1" in step)
     assert max(t1.values()) <= 6, t1       # awarded again only when its map has news
     assert not any(e["kind"] == "task_failed" and e["robot"] == "R6" for e in r.events)
+
+
+def test_a_robot_whose_camera_died_leaves_every_robot_with_a_camera() -> None:
+    """Chapter 10's T7 takes every robot with a camera. R1's camera dies (degraded to 0) at
+    11 s, before T7 is done: the team is R2 and R3 now, and T7 is done by them (found by the
+    chaos campaign: R1 stayed in the team, its rate under the threshold, and T7 was announced
+    again every few seconds until the time limit)."""
+    m = mission("ch10_trained")
+    m = m.model_copy(update={"faults": (*m.faults, Fault(
+        at=10.95, kind="skill_degradation", robot="R1", skill="camera", condition=0.0))})
+    r = run_mission(m, seed=5896)
+    assert r.success and r.violations == [], r.verdict
+    done = [p.assignments["T7"] for p in r.processes if "T7" in p.assignments]
+    assert done and set(done[-1]) == {"R2", "R3"}

@@ -178,6 +178,8 @@ class AllocationProblem:
         >>> [[p.robots[r] for r in team] for team in p.fixed_team if team is not None]
         [['R1', 'R3']]
         """
+        from bnmrta.core.domain import skill_works
+
         ids = tuple(robot_ids) if robot_ids is not None else tuple(r.id for r in mission.robots)
         known = {r.id for r in mission.robots}
         for rid in ids:
@@ -188,7 +190,7 @@ class AllocationProblem:
         for task in tasks:
             if task.robots.all_with is not None:
                 skill = task.robots.all_with
-                teams.append([r.id for r in robots if r.working and skill in r.skills])
+                teams.append([r.id for r in robots if skill_works(r, skill)])
             else:
                 assert task.robots.count is not None
                 teams.append(task.robots.count)

@@ -181,6 +181,20 @@ class Robot(Frozen):
         return skill in self.failed_skills or (self.failed and skill == "driving")
 
 
+def skill_works(robot: Robot, skill: str) -> bool:
+    """Can `robot` still use `skill`: a working robot that has it, not failed and not degraded
+    to nothing. This is who an `all:SKILL` team takes (a camera that died takes its robot out
+    of "every robot with a camera").
+
+    >>> r = Robot(id="R1", skills=("driving", "camera"), battery=3.3, position=(0, 0))
+    >>> skill_works(r, "camera"), skill_works(r.model_copy(update={
+    ...     "skill_condition": {"camera": 0.0}}), "camera")
+    (True, False)
+    """
+    return (robot.working and skill in robot.skills and not robot.skill_failed(skill)
+            and robot.skill_condition.get(skill, 1.0) > 0.0)
+
+
 class TeamSize(Frozen):
     """How many robots a task takes: exactly `count`, or every working robot with `all_with`."""
 
