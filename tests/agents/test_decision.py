@@ -6,7 +6,8 @@ from __future__ import annotations
 from typing import Any
 
 from bnmrta.agents.decision import point_ahead
-from bnmrta.core.domain import Box, MapSpec
+from bnmrta.core.domain import Box, MapSpec, Mission
+from bnmrta.mission import run_mission
 from bnmrta.runtime.base import Performative
 from bnmrta.topics import AWARD, COOP, EXECUTE
 from tests.mission.conftest import mission
@@ -97,3 +98,22 @@ def test_a_bump_marks_the_step_the_robot_was_taking_not_the_path_s_start() -> No
     assert point_ahead(path, (20.0, 20.0)) is None
     bent = [(0.0, 0.0), (0.0, 5.0), (5.0, 5.0)]
     assert point_ahead(bent, (2.0, 5.0)) == (5.0, 5.0)
+
+
+def test_a_bump_on_a_diagonal_step_leaves_the_cell_ahead_free() -> None:
+    """A robot without a range sensor steps diagonally from (5, -11) to its task's point
+    (6, -12) and is stopped by the corner of an unknown box that ends 0.3 m short of the point
+    (found by the chaos campaign). It marks the two cells beside the step, not the point,
+    goes round and does the task; marking the point made the task impossible."""
+    m = Mission.model_validate({
+        "cpts": "expert", "threshold": 0.0,
+        "map": {"bounds": [[-15, -20], [15, 5]], "resolution": 1.0,
+                "obstacles": [{"min": [5.3, -11.7], "max": [10.1, -8.0], "known": False}]},
+        "robots": [{"id": "R1", "skills": ["driving", "camera"], "battery": 4.5,
+                    "position": [4, -10]}],
+        "tasks": [{"id": "T1", "skills": ["driving", "camera"], "target": [6, -12]}],
+        "world": {"time_limit": 120}})
+    r = run_mission(m)
+    blocked = [e for e in r.events if e["kind"] == "blocked"]
+    assert blocked and (blocked[0]["x"], blocked[0]["y"]) == (5.0, -11.0)
+    assert r.success and list(r.completed) == ["T1"], r.verdict

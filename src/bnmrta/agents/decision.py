@@ -295,10 +295,10 @@ class PlanningAgent(Agent):
         rec = self.kb.robot_record(self.robot_id)
         if "sensor" not in rec.spec.skills:
             # no range sensor: the bump tells where something is, on the step it was taking
-            ahead = point_ahead(self.path, rec.position)
-            if ahead is not None:
-                box = [[ahead[0] - 0.5, ahead[1] - 0.5], [ahead[0] + 0.5, ahead[1] + 0.5]]
-                self.local("map/bump", {"boxes": [box]}, to="map_update")
+            boxes = bump_boxes(self.path, rec.position,
+                               self.settings.mission.planning_map().resolution)
+            if boxes:
+                self.local("map/bump", {"boxes": boxes}, to="map_update")
         self.after(0.0, self._request_go)
 
     def _arrived_at_target(self) -> None:
@@ -432,6 +432,35 @@ def point_ahead(path: list[Point], position: Point) -> Point | None:
     k = min(range(len(path) - 1),
             key=lambda i: _segment_distance(position, path[i], path[i + 1]))
     return next((q for q in path[k + 1:] if math.dist(q, position) > 0.5), None)
+
+
+def bump_boxes(path: list[Point], position: Point, resolution: float) -> list[list[list[float]]]:
+    """What a robot without a range sensor marks on its map when it is stopped on `path`:
+    the cell it was stepping into, or, on a diagonal step from a lattice point, the two cells
+    beside the step instead (the planner takes a diagonal only when both are free, and what
+    stopped it may be in either; the cell ahead may well be free, and it may be the task's
+    point). Boxes as [[x0, y0], [x1, y1]], one cell each.
+
+    >>> bump_boxes([(0.0, 0.0), (1.0, 0.0)], (0.0, 0.0), 1.0)
+    [[[0.5, -0.5], [1.5, 0.5]]]
+    >>> bump_boxes([(0.0, 0.0), (1.0, 1.0)], (0.0, 0.0), 1.0)
+    [[[0.5, -0.5], [1.5, 0.5]], [[-0.5, 0.5], [0.5, 1.5]]]
+    """
+    ahead = point_ahead(path, position)
+    if ahead is None:
+        return []
+    h = resolution / 2.0
+
+    def cell(p: Point) -> list[list[float]]:
+        return [[p[0] - h, p[1] - h], [p[0] + h, p[1] + h]]
+
+    k = path.index(ahead)
+    start = path[k - 1] if k > 0 else None
+    if start is not None and math.dist(start, position) < h:
+        dx, dy = ahead[0] - start[0], ahead[1] - start[1]
+        if abs(abs(dx) - resolution) < 1e-9 and abs(abs(dy) - resolution) < 1e-9:
+            return [cell((start[0] + dx, start[1])), cell((start[0], start[1] + dy))]
+    return [cell(ahead)]
 
 
 def _segment_distance(p: Point, a: Point, b: Point) -> float:
