@@ -97,6 +97,14 @@ def check_policy_name(value: str, shipped: tuple[str, ...], what: str) -> str:
                      f"as module:function")
 
 
+#: An allocator's name as files give it (`allocation:` of a mission or a campaign's policy).
+AllocatorName = Annotated[str, AfterValidator(
+    lambda v: check_policy_name(v, ALLOCATORS, "allocator"))]
+#: A rate model's name as files give it (`rates:`).
+RateModelName = Annotated[str, AfterValidator(
+    lambda v: check_policy_name(v, RATE_MODELS, "rate model"))]
+
+
 class Frozen(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
@@ -707,9 +715,9 @@ class Mission(Frozen):
     tasks: tuple[Task, ...]
     cpts: str = "expert"
     #: the Selection Stage's allocator (`ALLOCATORS` or a plug-in `module:function`)
-    allocation: str = "exact"
+    allocation: AllocatorName = "exact"
     #: the model the robots compute their bids with (`RATE_MODELS` or a plug-in)
-    rates: str = "networks"
+    rates: RateModelName = "networks"
     skills: tuple[str, ...] | None = None
     map: MapSpec | None = None
     #: Travel seconds per robot and task from the robot's *start position*, overriding the
@@ -728,16 +736,6 @@ class Mission(Frozen):
     @classmethod
     def _sys(cls, v: Any) -> Any:
         return _system(v)
-
-    @field_validator("allocation")
-    @classmethod
-    def _allocation(cls, v: str) -> str:
-        return check_policy_name(v, ALLOCATORS, "allocator")
-
-    @field_validator("rates")
-    @classmethod
-    def _rates(cls, v: str) -> str:
-        return check_policy_name(v, RATE_MODELS, "rate model")
 
     @field_validator("requests", mode="before")
     @classmethod

@@ -40,9 +40,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from bnmrta.core.domain import ALLOCATORS, RATE_MODELS, Mission, check_policy_name
+from bnmrta.core.domain import AllocatorName, Mission, RateModelName
 from bnmrta.core.tables import TableSet
 from bnmrta.errors import InputError
 from bnmrta.evaluation.families import family_named, generate
@@ -60,19 +60,9 @@ class PolicySpec(_Strict):
     """An allocator, a rate model and the table set the networks use."""
 
     name: str | None = None
-    allocation: str = "exact"
-    rates: str = "networks"
+    allocation: AllocatorName = "exact"
+    rates: RateModelName = "networks"
     tables: str = "expert"
-
-    @field_validator("allocation")
-    @classmethod
-    def _allocation(cls, v: str) -> str:
-        return check_policy_name(v, ALLOCATORS, "allocator")
-
-    @field_validator("rates")
-    @classmethod
-    def _rates(cls, v: str) -> str:
-        return check_policy_name(v, RATE_MODELS, "rate model")
 
     @property
     def id(self) -> str:
