@@ -12,6 +12,9 @@
 * throughput: N missions of the quick campaign's families (exact/networks/expert) on 2 workers;
   seconds, missions per second, and the time 10,000 would take at that rate.
 * profile (only with --only profile): where a mission's CPU time goes, per part.
+* against (only with --only against --ref REF): the same missions in a campaign worker with
+  this tree's code and with git REF's (`git archive`, e.g. main), in alternating child
+  processes, CPU median of each; the ratio is REF's time over this tree's.
 
 Every figure is measured in the same run as its baseline; the machine's load average is printed
 with them (the build machine is shared).
@@ -28,7 +31,8 @@ import time
 import warnings
 from pathlib import Path
 
-from bnmrta.core.tables import expert_tables
+from bnmrta.core.domain import Mission
+from bnmrta.core.tables import TableSet, expert_tables
 from bnmrta.evaluation.campaign import Cell, PolicySpec, Unit
 from bnmrta.evaluation.cluster import dask_client
 from bnmrta.evaluation.families import generate
@@ -134,6 +138,68 @@ def bench_profile(repeat: int) -> None:
               f"the rest (runtime, messages, other agents) {rest:.0f} ms")
 
 
+def _worker_cases() -> list[tuple[str, Mission, TableSet]]:
+    ch9 = load_mission(ROOT / "missions" / "ch9_search_and_rescue.yaml")
+    cases = [("Chapter 9 (6 x 7, nominal world)", ch9, mission_tables(ch9))]
+    for family, seed in (("search_rescue", 1), ("search_rescue", 2), ("search_rescue", 4),
+                         ("warehouse", 1)):
+        m = generate(family, seed)
+        cases.append((f"{family} seed {seed} ({len(m.robots)} x {len(m.tasks)}, uncertain)",
+                      m, expert_tables()))
+    return cases
+
+
+def bench_worker_cpu(repeat: int) -> None:
+    """One JSON line: CPU median (ms) of each case in a campaign worker (`runs.run_policy`),
+    after one warm-up run (the child of `bench_against`)."""
+    import json
+
+    warnings.simplefilter("ignore")
+    out: dict[str, float] = {}
+    for name, m, tables in _worker_cases():
+        run_policy(m, tables, max_processes=BUDGET)
+        ts = []
+        for _ in range(repeat):
+            t0 = time.process_time()
+            run_policy(m, tables, max_processes=BUDGET)
+            ts.append(time.process_time() - t0)
+        out[name] = 1000 * statistics.median(ts)
+    print(json.dumps(out))
+
+
+def bench_against(ref: str, rounds: int, repeat: int) -> None:
+    """This tree against git `ref`: `bench_worker_cpu` in child processes, the two sources
+    alternating (`rounds` each, the order flipped every round), medians of the rounds."""
+    import json
+    import subprocess
+    import tarfile
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="bnmrta-against-") as tmp:
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", ref, "src"],
+                                 check=True, capture_output=True).stdout
+        tar = Path(tmp) / "src.tar"
+        tar.write_bytes(archive)
+        with tarfile.open(tar) as tf:
+            tf.extractall(tmp, filter="data")
+        sources = {ref: str(Path(tmp) / "src"), "this tree": str(ROOT / "src")}
+        got: dict[str, list[dict[str, float]]] = {k: [] for k in sources}
+        for i in range(rounds):
+            for name, src in (list(sources.items()) if i % 2 == 0
+                              else list(sources.items())[::-1]):
+                env = {**os.environ, "PYTHONPATH": src, "OPENBLAS_NUM_THREADS": "1"}
+                done = subprocess.run([sys.executable, __file__, "--only", "worker-cpu",
+                                       "--repeat", str(repeat)], env=env, check=True,
+                                      capture_output=True, text=True, cwd=tmp)
+                got[name].append(json.loads(done.stdout.strip().splitlines()[0]))
+    print(f"| mission (CPU median of {rounds} runs of {repeat}) | {ref} | this tree | ratio |")
+    print("|---|---:|---:|---:|")
+    for case in got[ref][0]:
+        a = statistics.median(r[case] for r in got[ref])
+        b = statistics.median(r[case] for r in got["this tree"])
+        print(f"| {case} | {a:.0f} ms | {b:.0f} ms | {a / b:.2f} |")
+
+
 def _units(n: int, start: int = 0) -> list[Unit]:
     cells = (SAR, WAREHOUSE)
     return [Unit(cells[i % 2], start + i // 2) for i in range(n)]
@@ -174,7 +240,10 @@ def bench_throughput(n: int) -> None:
 
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", choices=("mission", "scaling", "throughput", "profile"))
+    ap.add_argument("--only", choices=("mission", "scaling", "throughput", "profile",
+                                       "against", "worker-cpu"))
+    ap.add_argument("--ref", default="main", help="git revision for --only against")
+    ap.add_argument("--rounds", type=int, default=5, help="alternations for --only against")
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--scaling", type=int, default=80, help="missions for the scaling test")
     ap.add_argument("--throughput", type=int, default=200, help="missions for throughput")
@@ -189,6 +258,11 @@ def main(argv: list[str]) -> int:
         bench_throughput(args.throughput)
     if args.only == "profile":
         bench_profile(args.repeat)
+    if args.only == "worker-cpu":
+        bench_worker_cpu(args.repeat)
+        return 0
+    if args.only == "against":
+        bench_against(args.ref, args.rounds, args.repeat)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"\nMachine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"load average {load:.1f} at the end, Python {platform.python_version()}")
