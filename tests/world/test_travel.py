@@ -28,7 +28,14 @@ from bnmrta.rates import mission_rates
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.runtime.sim import SimRuntime
 from bnmrta.world.grid import Grid, mission_grid
-from bnmrta.world.travel import GridCache, corners, path_lengths, start_costs, travel_seconds
+from bnmrta.world.travel import (
+    GridCache,
+    corners,
+    path_lengths,
+    same_cost,
+    start_costs,
+    travel_seconds,
+)
 
 SKILLS = ("driving", "camera", "arm", "sensor")
 
@@ -152,3 +159,49 @@ def test_the_delivery_leg_is_added() -> None:
     m = Mission(robots=[r], tasks=[t])
     assert travel_seconds(m, mission_grid(m), [r], [t]).tolist() == [[(4.0 + 3.0) / 2.0]]
     np.testing.assert_array_equal(travel_seconds(m, mission_grid(m), [], [t]), np.zeros((0, 1)))
+
+
+@settings(max_examples=150, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(scenes(), st.data())
+def test_same_cost_only_when_the_cost_is_the_same(scene: tuple[Mission, list[Robot]],
+                                                  data: st.DataObject) -> None:
+    # A new obstacle leaves the cost of a robot's task as it was whenever `same_cost` says
+    # so, to the last bit (what the re-allocation agent relies on to skip the new grid's
+    # distance fields); each obstacle drawn between the robot and its target, so that it
+    # often cuts the route and often does not.
+    mission, state = scene
+    assert mission.map is not None
+    old = mission_grid(mission)
+    for robot, task in zip(state, mission.tasks, strict=False):
+        new = Grid(mission.map)
+        cx = data.draw(st.floats(min(robot.position[0], task.target[0]),
+                                 max(robot.position[0], task.target[0])))
+        cy = data.draw(st.floats(min(robot.position[1], task.target[1]),
+                                 max(robot.position[1], task.target[1])))
+        half = data.draw(st.floats(0.2, 3.0))
+        new.add_obstacles([Box(min=(cx - half, cy - half), max=(cx + half, cy + half))])
+        before = travel_seconds(mission.model_copy(update={"costs": {}}), old, [robot], [task])
+        after = travel_seconds(mission.model_copy(update={"costs": {}}), new, [robot], [task])
+        if math.isfinite(float(before[0, 0])) and same_cost(old, new, robot.position, task):
+            assert after.tobytes() == before.tobytes()
+
+
+def test_same_cost_sees_a_route_cut_and_one_left_open() -> None:
+    m = Mission(robots=[Robot(id="R1", skills=["driving"], battery=3.5, position=(0.0, 0.0))],
+                tasks=[Task(id="T1", skills=["driving"], target=(10.0, 0.0),
+                            deliver_to=(10.0, 8.0))],
+                map=MapSpec(bounds=((-2.0, -6.0), (14.0, 12.0))))
+    r, t = m.robots[0], m.tasks[0]
+    old = mission_grid(m)
+    aside, across, on_leg = Grid(m.map), Grid(m.map), Grid(m.map)
+    aside.add_obstacles([Box(min=(3.0, -5.0), max=(5.0, -3.0))])    # off the straight route
+    across.add_obstacles([Box(min=(4.5, -1.0), max=(5.5, 1.0))])    # across it
+    on_leg.add_obstacles([Box(min=(9.0, 3.5), max=(11.0, 4.5))])    # across the delivery leg
+    assert same_cost(old, aside, r.position, t)
+    assert not same_cost(old, across, r.position, t)
+    assert not same_cost(old, on_leg, r.position, t)
+    cost = travel_seconds(m, old, [r], [t])
+    assert travel_seconds(m, aside, [r], [t]).tobytes() == cost.tobytes()
+    assert travel_seconds(m, across, [r], [t])[0, 0] > cost[0, 0]
+    assert not same_cost(aside, old, r.position, t)   # not a grid with more points blocked

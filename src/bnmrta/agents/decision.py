@@ -24,7 +24,7 @@ from bnmrta.kb import FINAL_STATUSES
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.topics import BID, COOP
 from bnmrta.world.grid import Grid, PlanningError
-from bnmrta.world.travel import GridCache, corners
+from bnmrta.world.travel import GridCache, corners, same_cost
 
 
 def grids(agent: Agent) -> GridCache:
@@ -668,8 +668,11 @@ class ReallocationAgent(Agent):
         old = [b for b in known if (tuple(b.min), tuple(b.max)) not in new]
         robot = self.kb.robot(self.robot_id)
         mission = self.settings.mission
-        before = task_cost(mission, grids(self).grid_of(old), robot, task)
-        now = task_cost(mission, grids(self).grid_of(known), robot, task)
+        was, is_ = grids(self).grid_of(old), grids(self).grid_of(known)
+        before = task_cost(mission, was, robot, task)
+        if not math.isfinite(before) or same_cost(was, is_, robot.position, task):
+            return      # no cost to push up, or its route is open: the same cost
+        now = task_cost(mission, is_, robot, task)
         tables = self.settings.tables
 
         def bin_of(c: float) -> int:

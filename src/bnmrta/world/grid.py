@@ -177,6 +177,42 @@ class Grid:
         return out
 
 
+def path_still_open(old: Grid, new: Grid, field_: NDArray[np.float64], start: tuple[int, int],
+                    goal: tuple[int, int]) -> bool:
+    """Whether a shortest path from lattice point `start` to `goal` on `old` (whose distance
+    field to `goal` is `field_`) uses no point or step that `new`, a grid blocking more points,
+    blocks; then `new`'s distance from `start` is `old`'s to the last bit. False means "not
+    shown" (another shortest path may still be open).
+
+    Why exact: a field value is the least, over paths to the goal, of the path's edge costs
+    summed in floating point from the goal outward (Dijkstra's relaxations), and the walk
+    follows steps with field[next] + cost == field[here] exactly, so it is such a path with
+    that very sum; `new`'s paths are some of `old`'s, so its least sum is no smaller, and this
+    one is still among them."""
+    res = old.spec.resolution
+    nx, ny = old.nx, old.ny
+    ob, nb = old.blocked, new.blocked
+    cur = start
+    if nb[cur]:
+        return False
+    while cur != goal:
+        here = field_[cur]
+        i, j = cur
+        for dx, dy, cost in _STEPS:
+            a, b = i + dx, j + dy
+            if not (0 <= a < nx and 0 <= b < ny) or ob[a, b] or (
+                    dx and dy and (ob[a, j] or ob[i, b])):
+                continue
+            if field_[a, b] + cost * res == here:      # a step of a shortest path
+                break
+        else:
+            return False
+        if nb[a, b] or (dx and dy and (nb[a, j] or nb[i, b])):
+            return False
+        cur = (a, b)
+    return True
+
+
 def mission_grid(mission: Mission) -> Grid:
     """The planners' initial grid of a mission: its map with the obstacles known at the start,
     or, without a map, the open area `Mission.planning_map` gives (the same area the mission's

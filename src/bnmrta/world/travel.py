@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bnmrta.core.domain import Box, MapSpec, Mission, Point, Robot, Task
-from bnmrta.world.grid import Grid, PlanningError, mission_grid
+from bnmrta.world.grid import Grid, PlanningError, mission_grid, path_still_open
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -137,6 +137,33 @@ def travel_seconds(mission: Mission, grid: Grid, robots: Sequence[Robot],
             if t.id in fixed:
                 out[i, k] = fixed[t.id]
     return out
+
+
+def same_cost(old: Grid, new: Grid, position: Point, task: Task) -> bool:
+    """Whether the task's cost D from `position` is the same on `new` as on `old`, where `new`
+    blocks every point `old` does and more (newly sensed obstacles): shown by the route the
+    cost measures on `old` (the best corner, its path to the target, the delivery leg's path)
+    being open on `new` (`grid.path_still_open`). False: not shown, compute it. Cheaper than
+    the new grid's distance fields (a Dijkstra each)."""
+    if bool((old.blocked & ~new.blocked).any()):
+        return False
+    f = _field(old, _goal(task))
+    if f is None:
+        return False
+    ii, jj, step = corners(old, [position])
+    k = int(np.argmin(f[ii[0], jj[0]] + step[0]))
+    if not math.isfinite(float(f[ii[0, k], jj[0, k]] + step[0, k])):
+        return False
+    target = old.cell(_goal(task))
+    if not path_still_open(old, new, f, (int(ii[0, k]), int(jj[0, k])), target):
+        return False
+    if task.deliver_to is None:
+        return True
+    try:
+        leg = old.distance_field(task.deliver_to)
+    except PlanningError:
+        return False
+    return path_still_open(old, new, leg, target, old.cell(task.deliver_to))
 
 
 def _goal(task: Task) -> Point:
