@@ -150,8 +150,9 @@ def _worker_cases() -> list[tuple[str, Mission, TableSet]]:
 
 
 def bench_worker_cpu(repeat: int) -> None:
-    """One JSON line: CPU median (ms) of each case in a campaign worker (`runs.run_policy`),
-    after one warm-up run (the child of `bench_against`)."""
+    """One JSON line, the last of the output (HiGHS may print before it): CPU median (ms) of
+    each case in a campaign worker (`runs.run_policy`), after one warm-up run (the child of
+    `bench_against`)."""
     import json
 
     warnings.simplefilter("ignore")
@@ -191,7 +192,7 @@ def bench_against(ref: str, rounds: int, repeat: int) -> None:
                 done = subprocess.run([sys.executable, __file__, "--only", "worker-cpu",
                                        "--repeat", str(repeat)], env=env, check=True,
                                       capture_output=True, text=True, cwd=tmp)
-                got[name].append(json.loads(done.stdout.strip().splitlines()[0]))
+                got[name].append(json.loads(done.stdout.strip().splitlines()[-1]))
     print(f"| mission (CPU median of {rounds} runs of {repeat}) | {ref} | this tree | ratio |")
     print("|---|---:|---:|---:|")
     for case in got[ref][0]:
