@@ -1,6 +1,6 @@
 """The small-problem enumeration returns HiGHS's optimum, tie-break included.
 
-`exact.solve` enumerates problems with at most `small.MAX_LEAVES` allocations to try; here each
+`exact.solve` enumerates problems with at most `exact.MAX_LEAVES` allocations to try; each
 random problem is solved both ways, the enumeration and the MILP stages on HiGHS (the
 enumeration switched off), and everything the allocation reports must agree.
 """
@@ -25,7 +25,7 @@ def _milp(problem: AllocationProblem, *, by_level: bool = False) -> Allocation:
     """The exact solver with the enumeration off (and, `by_level`, Rule VI counted level by
     level instead of in one weighted solve)."""
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(small, "MAX_LEAVES", -1)
+        mp.setattr(exact, "MAX_LEAVES", -1)
         if by_level:
             mp.setattr(exact, "MAX_WEIGHTED_OBJECTIVE", 1)
         return exact.solve(problem)
@@ -33,7 +33,7 @@ def _milp(problem: AllocationProblem, *, by_level: bool = False) -> Allocation:
 
 def _agree(problem: AllocationProblem, *, by_level: bool = False) -> bool:
     """Both ways agree; False when the problem is too big for the enumeration (not compared)."""
-    if small.leaf_bound(problem) > small.MAX_LEAVES:
+    if small.leaf_bound(problem) > exact.MAX_LEAVES:
         return False
     got = exact.solve(problem)
     want = _milp(problem, by_level=by_level)
@@ -113,5 +113,5 @@ def test_big_problems_stay_on_the_milp() -> None:
     rng = np.random.default_rng(1)
     problem = AllocationProblem.build([f"R{i}" for i in range(12)], [f"T{j}" for j in range(9)],
                                       rng.uniform(0.1, 0.9, (12, 9)), teams=[2] * 9)
-    assert small.leaf_bound(problem) > small.MAX_LEAVES
+    assert small.leaf_bound(problem) > exact.MAX_LEAVES
     assert "enumerated" not in exact.solve(problem).status

@@ -42,7 +42,7 @@ How the order is solved, and why each step is exact:
    does the same on the whole model with binary x and the counts and V pinned. Every allocation
    a query returns is re-checked in integers.
 
-Small problems (`allocation.small`: at most `small.MAX_LEAVES` allocations to try, as in a
+Small problems (`allocation.small`: at most `MAX_LEAVES` allocations to try, as in a
 mission's auctions) skip steps 1-5: a depth-first enumeration in the tie-break's order returns
 the same optimum, tie-break included (tests/allocation/test_small.py checks it against HiGHS).
 
@@ -72,11 +72,11 @@ from scipy.sparse.csgraph import (
     connected_components,
 )
 
-from bnmrta.allocation import small
 from bnmrta.allocation.auction import solve as auction_solve
 from bnmrta.allocation.greedy import solve as greedy_solve
 from bnmrta.allocation.problem import AllocationProblem
 from bnmrta.allocation.result import Allocation, exact_value, make_allocation, rank_key
+from bnmrta.allocation.small import best_teams, leaf_bound
 
 Teams = dict[int, tuple[int, ...]]
 
@@ -90,6 +90,10 @@ MAX_VALUE_UNITS = 2**50
 MAX_ROUNDS = 50
 #: Candidates per task in the first, sparse exchange graph of `certify_teams`.
 SPARSE_CANDIDATES = 16
+#: Small problems, with at most this many leaves (`small.leaf_bound`), are enumerated
+#: (`small.best_teams`) rather than solved with HiGHS (measured on random 6-robot auctions: at
+#: most 4.4 ms, median 1.3 ms near the bound, where the MILP stages take 8.5 ms median).
+MAX_LEAVES = 100_000
 
 
 class _Deadline:
@@ -849,8 +853,8 @@ def _solve(problem: AllocationProblem, deadline: _Deadline) -> tuple[Teams, str]
             return every, f"optimal: {allocated}; assignment proven by exact duals"
         return (_tie_break_teams(problem, every, cert, deadline),
                 f"optimal: {allocated}; exact duals; ties broken by robot order")
-    if small.leaf_bound(problem) <= small.MAX_LEAVES:
-        teams, leaves = small.best_teams(problem)
+    if leaf_bound(problem) <= MAX_LEAVES:
+        teams, leaves = best_teams(problem)
         return teams, f"optimal: enumerated {leaves} allocations in the tie-break's order"
     model = _Model(problem)
     start = _counts_with_value(model, deadline)

@@ -3,7 +3,7 @@
 A mission's auctions are tiny (six robots, a few open tasks, few robots above the threshold
 for each) and HiGHS's set-up dominates them: a 6 x 4 MILP takes 5-30 ms where trying every
 allocation takes well under one. `exact.solve` uses this search when `leaf_bound` says the
-enumeration is small (`MAX_LEAVES`); the MILP stays the method for everything else.
+enumeration is small (`exact.MAX_LEAVES`); the MILP stays the method for everything else.
 
 Why the answer is the MILP's, tie-break included: the search compares allocations on the first
 four parts of `rank_key` (Rule VI counts, Rule IV, Rule V, Eq. 6.8 in integers), kept as
@@ -25,10 +25,6 @@ import math
 from bnmrta.allocation.problem import AllocationProblem
 
 Teams = dict[int, tuple[int, ...]]
-
-#: Enumerate only when `leaf_bound` is at most this (measured on random 6-robot auctions: at
-#: most 4.4 ms, median 1.3 ms near the bound, where the MILP takes 8.5 ms median).
-MAX_LEAVES = 100_000
 
 
 def _options(problem: AllocationProblem, t: int) -> list[tuple[int, ...]]:
