@@ -8,7 +8,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from bnmrta.core.domain import Mission, Robot, Task
+import pytest
+
+from bnmrta.core.domain import CancelTask, Mission, Robot, Task
 from bnmrta.mission.monitor import Monitor
 from bnmrta.mission.simulate import run_mission
 from bnmrta.runtime.sim import SimRuntime
@@ -113,3 +115,26 @@ def test_a_cyclic_mission_built_in_code_does_not_succeed() -> None:
     result = run_mission(mission, seed=0, stall_limit=30.0)
     assert result.completed.keys() == {"T0"} and set(result.released) == {"T0"}
     assert not result.success and result.verdict == "stalled"
+
+
+def test_a_run_ends_once_only_never_staffable_tasks_are_left() -> None:
+    """T2 needs an arm nobody has (the loader warns), T3 waits on T2: once T1 is done nothing
+    more can happen, and the run says so then instead of waiting out the stall limit (300 s
+    of mission time; live, as many seconds of the operator's)."""
+    m = Mission.model_validate({
+        "cpts": "expert",
+        "robots": [{"id": "R1", "skills": ["driving", "camera"], "battery": 4.5,
+                    "position": [0, 0]}],
+        "tasks": [{"id": "T1", "skills": ["driving", "camera"], "target": [6, 0]},
+                  {"id": "T2", "skills": ["driving", "arm"], "target": [3, 3]},
+                  {"id": "T3", "skills": ["driving"], "target": [1, 5],
+                   "release": "completed:T2"}],
+        "world": {"time_limit": 600}})
+    r = run_mission(m)
+    assert list(r.completed) == ["T1"] and not r.success
+    assert r.verdict == "stalled: T2 can never be staffed"
+    assert r.end_time == pytest.approx(r.completed["T1"][0])
+    # a cancellation still to come keeps the run going until it arrives
+    later = m.model_copy(update={"requests": (CancelTask(at=50.0, task="T2"),)})
+    r = run_mission(later)
+    assert set(r.cancelled) == {"T2"} and r.success and r.end_time >= 50.0

@@ -50,6 +50,10 @@ def dask_client(scheduler: str | None, workers: int | None,
     n = workers or os.cpu_count() or 1
     cluster = dist.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                            host="127.0.0.1", dashboard_address=None,
+                           # no dashboard; the scheduler's own HTTP endpoints (health, metrics)
+                           # on a free loopback port, not 8787, which another cluster may hold
+                           scheduler_kwargs={"dashboard": False,
+                                             "dashboard_address": "127.0.0.1:0"},
                            silence_logs=logging.ERROR, env=dict(_ONE_THREAD))
     client = dist.Client(cluster, set_as_default=False)
     client.run(_quiet_stdout)

@@ -32,6 +32,10 @@ PROGRESS = frozenset({"allocation", "task_started", "robot_done", "task_complete
 
 EventSink = Callable[[dict[str, Any]], None]
 
+#: mission seconds a scheduled request is given to reach the team (it is sent again until
+#: acknowledged) before a run with nothing else left may end early
+REQUEST_GRACE = 30.0
+
 
 class Monitor:
     """Collects agents' and world events; knows when the mission is over."""
@@ -53,6 +57,12 @@ class Monitor:
         self.on_event = on_event
         self.last_progress = 0.0
         self.done = False
+        #: tasks no team of the mission can ever staff (as the loader warns), and, once they
+        #: are all that is left, those that keep the run from its end (`hopeless`)
+        self.unstaffable = frozenset(mission.tasks[i].id for i, _ in mission.unstaffable_tasks())
+        self.hopeless: list[str] = []
+        self._requests_in_by = max((r.at or 0.0 for r in mission.requests),
+                                   default=-REQUEST_GRACE) + REQUEST_GRACE
         self._check_releases()
 
     def emit(self, kind: str, data: dict[str, Any]) -> None:
@@ -136,6 +146,34 @@ class Monitor:
                 if self.on_event is not None:
                     self.on_event(ev)
         self.done = all(self._resolved(tid) for tid in self.tasks)
+        self.hopeless = [] if self.done or not self.unstaffable else self._only_unstaffable_left()
+
+    def _only_unstaffable_left(self) -> list[str]:
+        """The never-staffable tasks, when every other task is done with or waits on one of
+        them (nothing more will happen), else []."""
+        stuck = set(self.unstaffable) - set(self.completed) - set(self.cancelled)
+        grew = True
+        while grew:
+            grew = False
+            for t in self.tasks.values():
+                if t.id in stuck or t.id in self.released or self._resolved(t.id):
+                    continue
+                if any(c.partition(":")[2] in stuck for c in t.release
+                       if c.partition(":")[0] in ("completed", "found")):
+                    stuck.add(t.id)
+                    grew = True
+        if not stuck or not all(self._resolved(t) or t in stuck for t in self.tasks):
+            return []
+        return sorted(stuck & self.unstaffable)
+
+    def nothing_more_can_happen(self) -> str | None:
+        """The verdict to end a run with early when only never-staffable tasks (and what
+        waits on them) are left and no scheduled request is still to come, else None. Only a
+        simulated run without a viewer ends so: where an operator may still cancel such a task
+        (a paced run, any live run, which a console may join), the stall limit ends it."""
+        if not self.hopeless or self.clock.now() < self._requests_in_by:
+            return None
+        return f"stalled: {', '.join(self.hopeless)} can never be staffed"
 
     def _ready(self, conds: tuple[str, ...], now: float) -> bool:
         for c in conds:

@@ -249,6 +249,10 @@ def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float |
     def done() -> str | None:
         if monitor.done:
             return ""
+        if monitor.hopeless and pace is None:
+            verdict = monitor.nothing_more_can_happen()
+            if verdict is not None:
+                return verdict
         if runtime.now() - monitor.last_progress > stall_limit:
             return "stalled"
         if pace is not None and pace.halt is not None and pace.halt():
