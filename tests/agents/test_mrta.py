@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import pytest
+
 from bnmrta.core.domain import Mission
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.topics import ACK, ANNOUNCE, AWARD, BID, CFP, EXECUTE, NEED
@@ -150,3 +152,42 @@ def test_a_new_team_waits_until_the_old_holder_lets_go(solo: Any) -> None:
     assert all(c["tasks"] == ["T2", "T3", "T4"] and not c["unanimous"] for _, c in sent)
     later = [e for e in r1.kinds("announcement") if e["t"] > second["t"]]
     assert later and later[0]["reasons"] == ["missing bids: allocate again"]
+
+
+def test_a_robot_whose_requests_all_went_unanswered_asks_again_while_a_task_is_unheld(
+        tmp_path: Any) -> None:
+    """Robot 2 of Chapter 8's centralized team alone, its controller R1 silent (every request
+    lost, as at 50% loss all five tries of a request can be, with the completion that released
+    the task): it gives the request up after five tries (need_abandoned), then asks again, its
+    task list with it, while a released task has no holder it knows of. Before, it never did,
+    and a task whose release the controller missed waited for ever."""
+    from bnmrta.agents.settings import Settings
+    from bnmrta.io.tables_file import mission_tables
+    from bnmrta.mission.node import assemble_robot
+    from bnmrta.runtime.sim import SimRuntime
+    from bnmrta.world.sim import World
+
+    m = mission("ch8_centralized")
+    rt = SimRuntime(m.network, seed=0)
+    needs: list[tuple[float, dict[str, Any]]] = []
+    rt.subscribe("R1/exchange", NEED, lambda msg: needs.append((rt.now(), dict(msg.content))))
+    events: list[tuple[str, dict[str, Any]]] = []
+    robot = assemble_robot(m, "R2", rt, World(m, rt, 0).hardware("R2"),
+                           lambda kind, data: events.append((kind, data)),
+                           kb_path=tmp_path / "R2.sqlite",
+                           settings=Settings.from_mission(m, mission_tables(m)))
+    robot.node.start()
+    # a task it completed makes it ask for a process (as its task-list agent does)
+    rt.call_later(1.0, lambda: rt.publish(Message(
+        Performative.INFORM, "R2/task_list", "local/mrta/trigger",
+        {"reason": "task completion", "originated": True}, receiver="R2/selection")))
+    rt.run(until=40.0)
+    s = robot.settings
+    abandoned = [d["t"] for k, d in events if k == "need_abandoned"]
+    assert abandoned, (needs, [k for k, _ in events])
+    first = [t for t, c in needs if t <= abandoned[0]]
+    again = [(t, c) for t, c in needs if t > abandoned[0]]
+    assert len(first) >= s.need_retries
+    assert again and again[0][1]["reason"] == "unallocated task"
+    assert again[0][0] == pytest.approx(abandoned[0] + s.need_timeout * s.need_retries, abs=0.1)
+    assert again[0][1]["statuses"]["T1"][0] == "released"       # its task list goes along

@@ -308,14 +308,17 @@ def test_a_granted_claim_starts_under_the_award_that_gives_the_task_again() -> N
         ("R5", "R6")
 
 
-def test_a_release_the_auctioneer_missed_is_asked_for_again_under_heavy_loss() -> None:
-    """Chapter 8 centralized, heavy loss, seed 4 (found by the heavy-loss sweep): T4's
-    completion, which releases T5 and T6, never reaches the controller R1, and all five tries
-    of both robots' requests for an MRTA process are lost too. The robots ask again while a
-    released task has no holder, their requests carry their task list, and R1 learns the
-    release from it: every task is done, once."""
-    m = mission("ch8_centralized").model_copy(update={"network": HEAVY})
-    r = run_mission(m, seed=4)
-    abandoned = [e for e in r.events if e["kind"] == "need_abandoned"]
-    assert {e["robot"] for e in abandoned} >= {"R5", "R6"}      # the situation is reproduced
-    assert_invariants(r)
+def test_a_robot_taken_for_silent_and_heard_again_gets_its_task_allocated_again() -> None:
+    """A generated centralized mission under heavy loss (found by the chaos campaign, seed 7
+    run 261): R4 waits at T3's point for its team mate when half its poses are lost and the
+    controller takes it for silent; the process that follows cannot staff T3 without it and
+    leaves it unallocated. R4 is heard again soon after; before, nothing asked for another
+    process and the run stalled with T3 undone. Now the controller allocates again."""
+    from bnmrta.mission.generate import random_mission
+
+    m = random_mission(42502).model_copy(update={
+        "network": HEAVY, "faults": (Fault(at=22.19, kind="crash", robot="R3"),)})
+    r = run_mission(m, seed=2953)
+    assert any(e["kind"] == "robots_silent" and e["robots"] == ["R4"] for e in r.events)
+    assert any("robot heard again: R4" in p.reasons for p in r.processes)
+    assert r.violations == [] and r.success, r.verdict

@@ -276,7 +276,7 @@ class SelectionAgent(Agent):
         would wait for ever."""
         if self.pending is not None or self.is_coordinator:
             return
-        if any(r.status == "released" and not r.holders for r in self.kb.task_records()):
+        if unheld_released(self.kb):
             self.pending = {"reason": "unallocated task", "tries": 0, "since": self.now()}
             self._send_need()
 
@@ -319,6 +319,8 @@ class AuctioneerAgent(Agent):
         self.on(BID, self._bid, [Performative.PROPOSE])
         self.on(ACK, self._ack, [Performative.AGREE])
         self.reported_silent: set[str] = set()
+        #: robots taken for silent and heard again since, with when (see `_liveness`)
+        self.heard_again: dict[str, float] = {}
         #: robots whose process is known to be gone (a live runtime's liveliness)
         self.gone: set[str] = set()
         self.on(LIVELINESS, self._presence, [Performative.INFORM])
@@ -347,13 +349,24 @@ class AuctioneerAgent(Agent):
         for rec in self.kb.robot_records():
             rid = rec.spec.id
             if rid == self.robot_id or not self._silent(rid, now):
-                self.reported_silent.discard(rid)       # heard again: it may fall silent again
+                if rid in self.reported_silent:     # heard again: it may fall silent again
+                    self.reported_silent.discard(rid)
+                    self.heard_again[rid] = now
             elif rec.task and rid not in self.reported_silent:
                 silent.append(rid)
         if silent:
             self.reported_silent.update(silent)
             self.emit("robots_silent", robots=silent)
             self._queue([f"robot silent: {', '.join(silent)}"])
+            return
+        self.heard_again = {r: t for r, t in self.heard_again.items()
+                            if now - t <= self.settings.liveness_timeout}
+        if self.heard_again and self.proc is None and unheld_released(self.kb):
+            # a robot taken for silent (its poses lost) is there after all, and a task it
+            # could help with was left without a team meanwhile: allocate again
+            back = sorted(self.heard_again)
+            self.heard_again = {}
+            self._queue([f"robot heard again: {', '.join(back)}"])
 
     @property
     def decentralized(self) -> bool:
@@ -795,6 +808,13 @@ class AuctioneerAgent(Agent):
                            lambda: self._queue(["missing bids: allocate again"]))
         if self.queue:
             self._queue([])
+
+
+def unheld_released(kb: KnowledgeBase) -> list[str]:
+    """The released tasks no robot holds, as far as this KB's robot list knows."""
+    held = {r.task for r in kb.robot_records() if r.task}
+    return [r.task.id for r in kb.task_records() if r.status == "released" and
+            r.task.id not in held]
 
 
 def keep_carriers(bids: dict[str, dict[str, Any]], assignments: dict[str, list[str]],
