@@ -1,6 +1,7 @@
 """The operator's console benchmarks: request-to-award latency live, and the dashboard's pace.
 
     python bench/console.py award --sizes 6,50 --requests 8      # live, router topology
+    python bench/console.py award --sizes 6 --baseline           # and with the old settle
     python bench/console.py dashboard --robots 50 --seconds 20   # Chromium on a 50-robot run
 
 `award`: a generated centralized mission (`bench/live.py`'s, plus an anchor task released at
@@ -12,6 +13,11 @@ by every robot (the `award_received` observation each robot's exchange agent fil
 of the first MRTA process that assigns the task. Reported: median / p90 / max over the
 requests of "request -> every robot has the award", and its two parts, request -> the
 announcement of that process and announcement -> every robot has the award.
+
+With `--baseline`, each size runs twice: first with `world.request_settle: 0.05` (before, a
+request's trigger waited the 0.05 s settle of every trigger), then with the default (its
+process starts when the auctioneer takes the request in). A second table splits each request's
+time into stages (`STAGES`), from the world's mission timeline (one clock: one machine).
 
 `dashboard`: a generated N-robot mission simulated on the wall clock (speed 1) in this
 process, its console on 127.0.0.1, and Debian's Chromium (Playwright, headless) on the page
@@ -42,16 +48,28 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from live import agents_mission, pct  # the sibling benchmark's mission
 
 TOKEN = "bench-console-token-0123456789"
+#: `--baseline`: the settle every trigger waited before requests started their process at once
+BASELINE_SETTLE = 0.05
+#: the stages of request -> every robot has the award, from the mission timeline
+STAGES = {
+    "post": "the POST until the console's sender published the request (`request_sent`)",
+    "to auctioneer": "until the auctioneer took it in (its `request_received`)",
+    "settle": "until its announcement",
+    "bids": "announcement until the allocation (every bid in, the solver)",
+    "award": "allocation until the last robot's first receipt of the award",
+}
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 
 
-def _award_mission(n: int) -> dict[str, Any]:
+def _award_mission(n: int, request_settle: float | None) -> dict[str, Any]:
     doc = agents_mission(n, seed=1)
     side = max(2, int(n ** 0.5 + 0.999))
     doc["tasks"].append({"id": "ANCHOR", "robots": 1, "skills": ["driving", "camera"],
                          "target": [float(10 * side), float(10 * side)],
                          "release": "t=45", "priority": "low"})
     doc["world"] = {"time_limit": 400.0}
+    if request_settle is not None:
+        doc["world"]["request_settle"] = request_settle
     return doc
 
 
@@ -71,10 +89,11 @@ def _first_receipts(kb_dir: Path, robots: list[str]) -> dict[str, dict[str, floa
     return first
 
 
-def award_run(n: int, requests: int, topology: str) -> dict[str, Any]:
+def award_run(n: int, requests: int, topology: str,
+              request_settle: float | None = None) -> dict[str, Any]:
     from bnmrta.mission.team import free_loopback_port, start_team
 
-    doc = _award_mission(n)
+    doc = _award_mission(n, request_settle)
     robots = [r["id"] for r in doc["robots"]]
     cams = [r for r in doc["robots"] if "camera" in r["skills"]]
     with tempfile.TemporaryDirectory(prefix="bnmrta-bench-console-") as tmp:
@@ -86,6 +105,7 @@ def award_run(n: int, requests: int, topology: str) -> dict[str, Any]:
                           world_log=Path(tmp) / "world.log", console=("127.0.0.1", port),
                           console_token=TOKEN)
         posted: dict[str, float] = {}
+        ids: dict[str, str] = {}            # task -> the id of the request that added it
         try:
             api = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10)
             deadline = time.monotonic() + 180
@@ -106,6 +126,7 @@ def award_run(n: int, requests: int, topology: str) -> dict[str, Any]:
                 r = api.post("/api/tasks", json=body, headers=AUTH)
                 if r.status_code != 202:
                     raise RuntimeError(f"{tid}: {r.status_code} {r.text}")
+                ids[tid] = str(r.json()["request"]["id"])
                 time.sleep(2.0)
             code = team.world.wait(timeout=400)
         finally:
@@ -114,8 +135,10 @@ def award_run(n: int, requests: int, topology: str) -> dict[str, Any]:
         events = json.loads((report / "timeline.json").read_text())
         first = _first_receipts(report / "kb", robots)
     epoch = float(live["epoch"])
-    ann = {e["process"]: float(e["t"]) for e in events if e["kind"] == "announcement"}
+    ann = {e["process"]: e for e in events if e["kind"] == "announcement"}
+    alloc = {e["process"]: float(e["t"]) for e in events if e["kind"] == "allocation"}
     total, to_ann, ann_award, reached = [], [], [], []
+    parts: dict[str, list[float]] = {k: [] for k in STAGES}
     for tid, wall in posted.items():
         t0 = wall - epoch                      # speed 1: mission seconds = wall seconds
         proc = next((e["process"] for e in events if e["kind"] == "allocation"
@@ -123,36 +146,63 @@ def award_run(n: int, requests: int, topology: str) -> dict[str, Any]:
         if proc is None or proc not in first:
             continue
         last = max(first[proc].values())
+        a = float(ann[proc]["t"])
         total.append((last - t0) * 1000)
-        to_ann.append((ann[proc] - t0) * 1000)
-        ann_award.append((last - ann[proc]) * 1000)
+        to_ann.append((a - t0) * 1000)
+        ann_award.append((last - a) * 1000)
         reached.append(len(first[proc]))
-    return {"n": n, "topology": topology, "code": code, "verdict": live["verdict"],
-            "total": total, "to_announcement": to_ann, "announcement_to_award": ann_award,
-            "reached": reached, "requests": len(posted), "load": os.getloadavg()}
+        rid = ids[tid]
+        sent = next(float(e["t"]) for e in events
+                    if e["kind"] == "request_sent" and e["request"] == rid)
+        taken = next(float(e["t"]) for e in events if e["kind"] == "request_received"
+                     and e["request"] == rid and e["robot"] == ann[proc]["robot"])
+        for k, dt in zip(STAGES, (sent - t0, taken - sent, a - taken, alloc[proc] - a,
+                                  last - alloc[proc]), strict=True):
+            parts[k].append(dt * 1000)
+    return {"n": n, "topology": topology, "request_settle": request_settle, "code": code,
+            "verdict": live["verdict"], "total": total, "to_announcement": to_ann,
+            "announcement_to_award": ann_award, "stages": parts, "reached": reached,
+            "requests": len(posted), "load": os.getloadavg()}
 
 
-def award_main(sizes: list[int], requests: int, topology: str, out: list[Any]) -> None:
+def _med(xs: list[float]) -> str:
+    return f"{statistics.median(xs):.0f}" if xs else "-"
+
+
+def award_main(sizes: list[int], requests: int, topology: str, baseline: bool,
+               out: list[Any]) -> None:
     print(f"request -> every robot has the award; live, topology {topology}, speed 1, "
           f"{requests} requests per size")
-    print("| robots | requests measured | request -> every robot has the award "
+    print("| robots | request settle | requests measured | request -> every robot has the award "
           "(median / p90 / max) | request -> announcement (median) "
           "| announcement -> every robot has the award (median) | robots reached "
           "| verdict | load average |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
+    runs = []
     for n in sizes:
-        r = award_run(n, requests, topology)
-        out.append(r)
-        tot = r["total"]
-
-        def med(xs: list[float]) -> str:
-            return f"{statistics.median(xs):.0f} ms" if xs else "-"
-        main = (f"**{statistics.median(tot):.0f}** / {pct(tot, 0.9):.0f} / {max(tot):.0f} ms"
-                if tot else "-")
-        reached = f"{min(r['reached'])}-{max(r['reached'])} of {n}" if r["reached"] else "-"
-        print(f"| {n} | {len(tot)} of {r['requests']} | {main} | {med(r['to_announcement'])} "
-              f"| {med(r['announcement_to_award'])} | {reached} | {r['verdict']} "
-              f"| {' '.join(f'{x:.1f}' for x in r['load'])} |", flush=True)
+        for settle in ((BASELINE_SETTLE, None) if baseline else (None,)):
+            r = award_run(n, requests, topology, settle)
+            out.append(r)
+            runs.append(r)
+            tot = r["total"]
+            main = (f"**{statistics.median(tot):.0f}** / {pct(tot, 0.9):.0f} / "
+                    f"{max(tot):.0f} ms" if tot else "-")
+            reached = (f"{min(r['reached'])}-{max(r['reached'])} of {n}" if r["reached"]
+                       else "-")
+            label = "0 (default)" if settle is None else f"{settle:g} (before)"
+            print(f"| {n} | {label} | {len(tot)} of {r['requests']} | {main} "
+                  f"| {_med(r['to_announcement'])} ms | {_med(r['announcement_to_award'])} ms "
+                  f"| {reached} | {r['verdict']} "
+                  f"| {' '.join(f'{x:.1f}' for x in r['load'])} |", flush=True)
+    print()
+    print("where the time goes (median ms): " + ", ".join(
+        f"{k}: {STAGES[k]}" for k in STAGES))
+    print("| robots | request settle | " + " | ".join(STAGES) + " |")
+    print("|---|---|" + "---|" * len(STAGES))
+    for r in runs:
+        label = "0 (default)" if r["request_settle"] is None else f"{r['request_settle']:g}"
+        print(f"| {r['n']} | {label} | "
+              + " | ".join(_med(r["stages"][k]) for k in STAGES) + " |")
 
 
 def dashboard_main(robots: int, seconds: float, out: list[Any]) -> None:
@@ -224,6 +274,9 @@ def main() -> None:
     a.add_argument("--sizes", default="6,50")
     a.add_argument("--requests", type=int, default=8)
     a.add_argument("--topology", choices=["mesh", "router"], default="router")
+    a.add_argument("--baseline", action="store_true",
+                   help=f"also run each size with world.request_settle {BASELINE_SETTLE:g} "
+                        "(requests waited the settle of every trigger)")
     d = sub.add_parser("dashboard")
     d.add_argument("--robots", type=int, default=50)
     d.add_argument("--seconds", type=float, default=20.0)
@@ -232,7 +285,8 @@ def main() -> None:
     args = p.parse_args()
     out: list[Any] = []
     if args.what == "award":
-        award_main([int(x) for x in args.sizes.split(",")], args.requests, args.topology, out)
+        award_main([int(x) for x in args.sizes.split(",")], args.requests, args.topology,
+                   args.baseline, out)
     else:
         dashboard_main(args.robots, args.seconds, out)
     if args.json:

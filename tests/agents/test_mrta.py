@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from typing import Any
 
+import pytest
+
 from bnmrta.core.domain import Mission
 from bnmrta.runtime.base import Message, Performative
-from bnmrta.topics import ACK, ANNOUNCE, AWARD, BID, CFP, EXECUTE, NEED
+from bnmrta.topics import ACK, ANNOUNCE, AWARD, BID, CFP, EXECUTE, NEED, OPS_REQUEST
 from tests.mission.conftest import mission
 
 
@@ -150,3 +152,45 @@ def test_a_new_team_waits_until_the_old_holder_lets_go(solo: Any) -> None:
     assert all(c["tasks"] == ["T2", "T3", "T4"] and not c["unanimous"] for _, c in sent)
     later = [e for e in r1.kinds("announcement") if e["t"] > second["t"]]
     assert later and later[0]["reasons"] == ["missing bids: allocate again"]
+
+
+def _add_task(r1: Any, tid: str) -> None:
+    """An operator's request adding task `tid`, as the console's sender publishes it."""
+    req = {"op": "add_task", "id": f"add-{tid}",
+           "task": {"id": tid, "skills": ["driving"], "target": [5.0, 5.0]}}
+    r1.tell(OPS_REQUEST, {"request": req, "issued": r1.rt.now(),
+                          "reply_to": "operator/console"},
+            sender="operator/console", performative=Performative.REQUEST, to_all=True)
+
+
+def test_an_operators_request_starts_its_process_without_the_settle(solo: Any) -> None:
+    """Issue 12: an operator's request is one deliberate event, so its MRTA process starts
+    when the auctioneer takes it in (`request_settle`, 0 by default), while other triggers wait
+    the 0.05 s `settle` that lets triggers close together share a process. A request arriving
+    during another trigger's settle brings that start forward and shares its process."""
+    m = mission("ch8_centralized")
+    for settle, expect in ((0.0, 0.0), (0.05, 0.05)):
+        r1 = solo(m, "R1", request_settle=settle)
+        r1.run(30.0)
+        before = len(r1.kinds("announcement"))
+        r1.rt.call_later(0.0, lambda r1=r1: _add_task(r1, "T9"))
+        r1.run(31.0)
+        got = r1.kinds("request_received", request="add-T9")
+        ann = r1.kinds("announcement")[before:]
+        assert [e["status"] for e in got] == ["applied"]
+        assert ann and "T9" in ann[0]["tasks"]
+        assert ann[0]["t"] - got[0]["t"] == pytest.approx(expect, abs=1e-9)
+
+    r1 = solo(m, "R1")
+    r1.run(30.0)
+    before = len(r1.kinds("announcement"))
+    r1.rt.call_later(0.0, lambda: r1.tell(NEED, {"reason": "task failure", "origin": "R2"},
+                                          sender="R2/exchange",
+                                          performative=Performative.REQUEST))
+    r1.rt.call_later(0.02, lambda: _add_task(r1, "T8"))
+    r1.run(31.0)
+    got = r1.kinds("request_received", request="add-T8")
+    ann = r1.kinds("announcement")[before:]
+    # the failure reached R1 at 30.005 (the network's 5 ms): alone it would start at 30.055
+    assert ann[0]["t"] == pytest.approx(got[0]["t"], abs=1e-9) == pytest.approx(30.025)
+    assert "task failure" in ann[0]["reasons"] and "T8" in ann[0]["tasks"]

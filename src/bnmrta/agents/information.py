@@ -346,7 +346,7 @@ class TaskListAgent(Agent):
         tids = [str(t) for t in msg.content.get("tasks", [])]
         self._added_deps = None
         self._arm_release_times(tids)
-        self.evaluate(tids)
+        self.evaluate(tids, prompt=bool(msg.content.get("prompt")))
 
     def _fuse(self, msg: Message) -> None:
         changed: list[str] = []
@@ -373,8 +373,9 @@ class TaskListAgent(Agent):
         self.local("mrta/trigger", {"reason": "task completion", "task": tid,
                                     "originated": True}, to="selection")
 
-    def evaluate(self, candidates: Iterable[str] | None = None) -> None:
-        """Release every pending task (of `candidates`, default all) whose conditions hold."""
+    def evaluate(self, candidates: Iterable[str] | None = None, prompt: bool = False) -> None:
+        """Release every pending task (of `candidates`, default all) whose conditions hold;
+        `prompt`: they come from an operator's request (its process starts without settling)."""
         states = self.kb.task_states()
         released = []
         for tid in (states if candidates is None else dict.fromkeys(candidates)):
@@ -385,7 +386,7 @@ class TaskListAgent(Agent):
                 released.append(tid)
         if released:
             self.local("mrta/trigger", {"reason": "task release", "tasks": released,
-                                        "originated": False}, to="selection")
+                                        "originated": False, "prompt": prompt}, to="selection")
 
 
 def release_ready(conds: tuple[tuple[str, str, float], ...],
@@ -602,7 +603,7 @@ class RequestAgent(Agent):
         self.kb.add_task(task, req.id)
         self.emit("task_added", task=task.id, spec=task.model_dump(mode="json"),
                   request=req.id, via="request")
-        self.local("tasks/added", {"tasks": [task.id]})
+        self.local("tasks/added", {"tasks": [task.id], "prompt": True})
         return "applied", None, ""
 
     def _cancel(self, req: CancelTask) -> tuple[str, str | None, str]:
@@ -647,4 +648,6 @@ class RequestAgent(Agent):
                           {"statuses": task_list(self.kb, tids), "robot": self.robot_id})
 
     def _trigger(self, reason: str) -> None:
-        self.local("mrta/trigger", {"reason": reason, "originated": False}, to="selection")
+        """One deliberate event: its process starts without the settle (`request_settle`)."""
+        self.local("mrta/trigger", {"reason": reason, "originated": False, "prompt": True},
+                   to="selection")

@@ -39,7 +39,7 @@ from bnmrta.allocation.result import make_allocation
 from bnmrta.core.domain import ALLOCATORS, Mission, Robot, Task
 from bnmrta.evaluation.policies import allocator
 from bnmrta.kb import KnowledgeBase
-from bnmrta.runtime.base import Message, Performative
+from bnmrta.runtime.base import Message, Performative, TimerHandle
 from bnmrta.topics import (
     ACK,
     ALIVE,
@@ -231,7 +231,8 @@ class SelectionAgent(Agent):
     def _trigger(self, msg: Message) -> None:
         c = dict(msg.content)
         if self.is_coordinator:
-            self.local("mrta/start", {"reasons": [c["reason"]]}, to="task_allocation")
+            self.local("mrta/start", {"reasons": [c["reason"]], "prompt": bool(c.get("prompt"))},
+                       to="task_allocation")
             return
         if not c.get("originated"):
             return
@@ -293,6 +294,10 @@ class AuctioneerAgent(Agent):
         self.proc: dict[str, Any] | None = None
         self.queue: list[str] = []
         self._starting = False
+        #: an operator's request is queued: the next process waits `request_settle` only
+        self._prompt = False
+        self._begin_at = 0.0
+        self._begin_timer: TimerHandle | None = None
         self._last_start = -1e9
         self._starts: deque[float] = deque(maxlen=max(1, self.settings.process_burst))
         #: how long bids are awaited: bid_timeout, longer while bids arrive late
@@ -344,18 +349,30 @@ class AuctioneerAgent(Agent):
         return self.settings.system.kind == "decentralized"
 
     def _start(self, msg: Message) -> None:
-        self._queue([str(r) for r in msg.content.get("reasons", [])])
+        self._queue([str(r) for r in msg.content.get("reasons", [])],
+                    prompt=bool(msg.content.get("prompt")))
 
-    def _queue(self, reasons: list[str]) -> None:
+    def _queue(self, reasons: list[str], prompt: bool = False) -> None:
+        """Queue the reasons of a process; start one after the settle (`request_settle` when
+        an operator's request is among them: a start already due later is brought forward)."""
         for r in reasons:
             if r not in self.queue:
                 self.queue.append(r)
-        if self.proc is None and not self._starting:
-            self._starting = True
-            wait = max(self.settings.settle,
-                       self._last_start + self.settings.min_interval - self.now(),
-                       self._throttle())
-            self.after(wait, self._begin)
+        self._prompt = self._prompt or prompt
+        if self.proc is not None or (self._starting and not prompt):
+            return
+        settle = self.settings.request_settle if self._prompt else self.settings.settle
+        if self._starting and self._begin_at <= self.now() + settle:
+            return
+        wait = max(settle, self._last_start + self.settings.min_interval - self.now(),
+                   self._throttle())
+        if self._starting:
+            if self._begin_at <= self.now() + wait:
+                return
+            self.cancel(self._begin_timer)
+        self._starting = True
+        self._begin_at = self.now() + wait
+        self._begin_timer = self.after(wait, self._begin)
 
     def _throttle(self) -> float:
         """How long the next process must wait to keep within `process_burst` starts per
@@ -371,6 +388,7 @@ class AuctioneerAgent(Agent):
     # ------------------------------------------------------------------ announcement
     def _begin(self) -> None:
         self._starting = False
+        self._prompt = False
         if self.proc is not None or not self.queue:
             return
         if self.kb.get_meta("coordinator") != self.robot_id:

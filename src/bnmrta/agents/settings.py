@@ -34,7 +34,11 @@ class Settings:
     award_retries: int = 10
     need_timeout: float = 3.0
     need_retries: int = 5
+    #: triggers arriving within this long of the first share one MRTA process
     settle: float = 0.05
+    #: the settle of a process an operator's request triggers (one deliberate event: nothing
+    #: to wait for, so 0 by default; `world.request_settle` in the mission)
+    request_settle: float = 0.0
     #: at least this long between the starts of two MRTA processes (triggers meanwhile are
     #: merged); 0 runs one process per trigger, as the thesis does
     min_interval: float = 0.0
@@ -56,6 +60,7 @@ class Settings:
     def from_mission(cls, mission: Mission, tables: TableSet, **overrides: float) -> Settings:
         w = mission.world
         base: dict[str, float] = {"bid_timeout": w.bid_timeout,
+                                  "request_settle": w.request_settle,
                                   "condition_period": max(w.tick, 0.25),
                                   "sensor_period": max(w.tick, 0.25)}
         base.update(overrides)

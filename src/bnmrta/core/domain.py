@@ -546,6 +546,10 @@ class WorldSpec(Frozen):
     #: At least 10 ms: a finer tick only multiplies the simulated events.
     tick: Annotated[Number, Field(ge=0.01)] = 0.25
     bid_timeout: Annotated[Number, Field(gt=0.0)] = 1.0
+    #: how long the auctioneer waits before the MRTA process an operator's request triggers
+    #: (0: it starts at once; other triggers wait 0.05 s, so that those close together share
+    #: one process)
+    request_settle: Annotated[Number, Field(ge=0.0)] = 0.0
     time_limit: Annotated[Number, Field(gt=0.0)] = 3600.0
     conditions: ConditionSpec = ConditionSpec()
     stall: StallRate = StallRate()
