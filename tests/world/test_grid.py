@@ -60,3 +60,27 @@ def test_new_obstacle_changes_distances() -> None:
     assert g.add_obstacles([Box(min=(4, -5), max=(6, 5))])
     assert g.distance((0, 0), (10, 0)) > before
     assert not g.add_obstacles([Box(min=(4, -5), max=(6, 5))])
+
+
+def test_distance_fields_are_the_undirected_search_bit_for_bit() -> None:
+    """The field is searched on the directed graph (faster: scipy need not symmetrise it),
+    which holds every step both ways with one weight, so the distances are the undirected
+    search's exactly: same floats, hence the same rates and allocations as before. Checked
+    on a map with obstacles, a sensed one added, from 60 goals spread over it (free ones)."""
+    import numpy as np
+    from scipy.sparse.csgraph import dijkstra
+
+    spec = MapSpec(bounds=((-30, -30), (30, 30)), obstacles=(
+        Box(min=(-20, -5), max=(10, -3)), Box(min=(12, -25), max=(14, 20))))
+    g = Grid(spec)
+    g.add_obstacles([Box(min=(-10, 5), max=(-8, 25))])
+    graph = g._build()
+    assert abs(graph - graph.T).max() == 0.0          # every step, both ways, one weight
+    rng = np.random.default_rng(7)
+    goals = [(float(x), float(y)) for x, y in rng.uniform(-30, 30, size=(200, 2))
+             if g.is_free((float(x), float(y)))][:60]
+    assert len(goals) == 60
+    for goal in goals:
+        i, j = g.cell(goal)
+        want = dijkstra(graph, indices=i * g.ny + j, directed=False).reshape(g.nx, g.ny)
+        assert np.array_equal(g.distance_field(goal), want)

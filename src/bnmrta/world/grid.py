@@ -124,7 +124,11 @@ class Grid:
             raise PlanningError(f"point {tuple(goal)} lies inside an obstacle")
         if c not in self._cache:
             src = c[0] * self.ny + c[1]
-            dist = dijkstra(self._build(), indices=src, directed=False)
+            # the graph holds both directions of every step (the same weight each way), so
+            # the directed search gives the undirected distances, bit for bit, without
+            # scipy symmetrising the graph on every call (4.3 -> 2.7 ms on a 121 x 121 grid:
+            # a live robot computes one field per task added at run time)
+            dist = dijkstra(self._build(), indices=src, directed=True)
             self._cache[c] = np.asarray(dist, dtype=np.float64).reshape(self.nx, self.ny)
         return self._cache[c]
 
