@@ -24,8 +24,12 @@ process, its console on 127.0.0.1, and Debian's Chromium (Playwright, headless) 
 for `--seconds`. The page's harness (`window.bnmrtaStats`) counts the websocket messages it
 received, the sequence numbers it missed, the lag of each message (server send -> received)
 and of its drawing (server send -> the next animation frame drew it), and the page's frame
-rate; the server counts what it sent. Baseline in the same run: the frames the simulation made
-(one per 0.1 wall s is the target), which the websocket should pass on one message each.
+rate and how often it drew the map; Chromium's DevTools metrics give how busy the page's main
+thread was (its tasks, and their script, style and layout parts, as a share of the wall time);
+the server counts what it sent. Baseline in the same run:
+the frames the simulation made (one per 0.1 wall s is the target) and those of them that
+changed the view (a robot moved, an event): the websocket should pass each of these on in a
+message of its own.
 """
 
 from __future__ import annotations
@@ -205,6 +209,16 @@ def award_main(sizes: list[int], requests: int, topology: str, baseline: bool,
               + " | ".join(_med(r["stages"][k]) for k in STAGES) + " |")
 
 
+#: Chromium's own accounting of the page's main thread (DevTools `Performance.getMetrics`,
+#: seconds): all its tasks, and the script, style and layout parts of them
+PAGE_METRICS = ("TaskDuration", "ScriptDuration", "RecalcStyleDuration", "LayoutDuration")
+
+
+def _page_metrics(cdp: Any) -> dict[str, float]:
+    got = {m["name"]: float(m["value"]) for m in cdp.send("Performance.getMetrics")["metrics"]}
+    return {k: got.get(k, 0.0) for k in PAGE_METRICS}
+
+
 def dashboard_main(robots: int, seconds: float, out: list[Any]) -> None:
     from playwright.sync_api import sync_playwright
 
@@ -219,7 +233,16 @@ def dashboard_main(robots: int, seconds: float, out: list[Any]) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         mission = mission_from_document(doc, "bench")
-    run = SimulatedRun(mission, speed=1.0).start()
+    run = SimulatedRun(mission, speed=1.0)
+    changed = [0, 0]        # frames that changed the view (a message is due), the last rev
+
+    def count() -> None:    # on the run's thread, after each frame
+        rev = run.hub.view.rev
+        if rev != changed[1]:
+            changed[0] += 1
+            changed[1] = rev
+    run.hub.listen(count)
+    run.start()
     app = create_app(run.source, TOKEN)
     server = ConsoleServer(app, port=0).start()
     flags = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
@@ -231,13 +254,18 @@ def dashboard_main(robots: int, seconds: float, out: list[Any]) -> None:
             page = b.new_page(viewport={"width": 1400, "height": 900})
             page.goto(server.url + "/")
             page.wait_for_selector(f"#robots tbody tr[data-id='R{robots}']", timeout=30_000)
+            cdp = page.context.new_cdp_session(page)
+            cdp.send("Performance.enable")
+            m0 = _page_metrics(cdp)
             s0 = page.evaluate("({...bnmrtaStats, lags: [], renders: [], pending: []})")
             assert run.feed is not None
             sent0, made0, w0 = app.state.stats["ws_sent"], run.feed.frames, time.monotonic()
+            changed0 = changed[0]
             time.sleep(seconds)
             stats = page.evaluate("bnmrtaStats")
+            m1 = _page_metrics(cdp)
             sent, wall = app.state.stats["ws_sent"] - sent0, time.monotonic() - w0
-            made = run.feed.frames - made0
+            made, due = run.feed.frames - made0, changed[0] - changed0
             b.close()
     finally:
         server.stop()
@@ -248,22 +276,29 @@ def dashboard_main(robots: int, seconds: float, out: list[Any]) -> None:
     frames = stats["frames"] - s0["frames"]
     r = {"robots": robots, "seconds": wall, "sent": sent, "received": got,
          "missed": stats["missed"] - s0["missed"], "frames_per_s": made / wall,
+         "changed_per_s": due / wall, "draws_per_s": (stats.get("draws", 0)
+                                                      - s0.get("draws", 0)) / wall,
          "sent_per_s": sent / wall, "received_per_s": got / wall,
          "lag_ms": [statistics.median(lags), pct(lags, 0.9), max(lags)],
          "render_ms": [statistics.median(renders), pct(renders, 0.9), max(renders)],
          "fps": frames / wall, "long_frames": stats["longFrames"] - s0["longFrames"],
+         "page_busy": {k: (m1[k] - m0[k]) / wall for k in PAGE_METRICS},
          "load": os.getloadavg()}
     out.append(r)
     print(f"dashboard, {robots} robots simulated at speed 1, {wall:.1f} s in headless Chromium")
-    print("| robots | frames made / updates sent / received per s | missed | receive lag "
-          "(median / p90 / max) | drawn lag (median / p90 / max) | page frames per s "
-          "| frames over 50 ms | load average |")
-    print("|---|---|---|---|---|---|---|---|")
-    print(f"| {robots} | {r['frames_per_s']:.1f} / {r['sent_per_s']:.1f} / "
-          f"{r['received_per_s']:.1f} "
+    print("| robots | frames made / with a change / updates sent / received per s | missed "
+          "| receive lag (median / p90 / max) | drawn lag (median / p90 / max) "
+          "| page frames / map draws per s | frames over 50 ms "
+          "| page main thread busy (all / script / style / layout) | load average |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    busy = r["page_busy"]
+    print(f"| {robots} | {r['frames_per_s']:.1f} / {r['changed_per_s']:.1f} / "
+          f"{r['sent_per_s']:.1f} / {r['received_per_s']:.1f} "
           f"| {r['missed']} | {' / '.join(f'{x:.0f}' for x in r['lag_ms'])} ms "
-          f"| {' / '.join(f'{x:.0f}' for x in r['render_ms'])} ms | {r['fps']:.0f} "
-          f"| {r['long_frames']} | {' '.join(f'{x:.1f}' for x in r['load'])} |", flush=True)
+          f"| {' / '.join(f'{x:.0f}' for x in r['render_ms'])} ms | {r['fps']:.0f} / "
+          f"{r['draws_per_s']:.0f} | {r['long_frames']} "
+          f"| {' / '.join(f'{100 * busy[k]:.0f}' for k in PAGE_METRICS)} % "
+          f"| {' '.join(f'{x:.1f}' for x in r['load'])} |", flush=True)
 
 
 def main() -> None:

@@ -7,10 +7,12 @@ never signs anything but a validated request. Bad input is one line naming the f
 4xx status: 401 without the token, 404 for an unknown robot or task, 409 when the source takes
 no requests (a replay, a mission that is over), 422 for a request that does not validate.
 
-The websocket sends a snapshot, then at most every `interval` seconds one message with
+The websocket sends a snapshot, then one message per frame of the source (ten a second) with
 everything that changed since the previous one (`MissionView.delta`): however fast events
-arrive, a page gets at most ten messages a second, each stamped with a sequence number and the
-server's send time so the page can tell what it missed and how late it is.
+arrive, they come in frames, and frames closer together than `SPACING` x `interval` share a
+message, so a page that falls behind gets the latest state in one message, never a backlog.
+Each message is stamped with a sequence number and the server's send time so the page can tell
+what it missed and how late it is.
 
 OpenAPI at `/openapi.json`; `/docs` is a page of the package listing it (no CDN).
 """
@@ -41,8 +43,11 @@ STATIC = files("bnmrta.serve") / "static"
 #: seconds between two websocket messages to one page (ten a second)
 INTERVAL = 0.1
 #: a page's websocket sends a change no sooner than this share of INTERVAL after its previous
-#: message, so a source's 10 Hz frames, jittered, each get their message and bursts coalesce
-SPACING = 0.5
+#: message: a source's 10 Hz frames each get their message even when the run's thread, busy,
+#: hands two over 30 ms apart (at 0.5, one in ten was merged into the next under load), and
+#: what arrives together (a burst, or frames made while the page's last message was sent)
+#: goes in one message
+SPACING = 0.2
 
 
 class PriorityChange(BaseModel):
