@@ -48,6 +48,19 @@ def test_robot_list_keeps_state_apart_from_spec(tmp_path: Path) -> None:
         assert kb.robot_record("R1").task == "T1"      # task is kept unless set_task
 
 
+def test_robot_tasks_are_the_records_holders_in_robot_order(tmp_path: Path) -> None:
+    """What a bid carries of who holds what, read in one query: the same pairs, in the same
+    order, as the full robot records give."""
+    with KnowledgeBase(tmp_path / "kb.sqlite", "R1") as kb:
+        for k in (3, 1, 2, 4):
+            kb.put_robot(_robot().model_copy(update={"id": f"R{k}"}))
+        kb.set_robot_tasks({"R2": "T7", "R3": "T1", "R1": None})
+        kb.update_robot("R4", task="T7", set_task=True)
+        assert kb.robot_tasks() == {"R3": "T1", "R2": "T7", "R4": "T7"}
+        assert list(kb.robot_tasks().items()) == [
+            (r.spec.id, r.task) for r in kb.robot_records() if r.task is not None]
+
+
 def test_task_status_only_moves_forward(tmp_path: Path) -> None:
     with KnowledgeBase(tmp_path / "kb.sqlite") as kb:
         kb.put_task(Task(id="T1", skills=("driving",), target=(1.0, 1.0)))

@@ -261,6 +261,12 @@ class KnowledgeBase:
             f"SELECT {_ROBOT_COLS} FROM robots ORDER BY ord").fetchall()
         return [self._robot_record(r) for r in rows]
 
+    def robot_tasks(self) -> dict[str, str]:
+        """Every robot that holds a task, with the task, in the robot order (one query, no
+        record built: what each bid carries of who holds what)."""
+        return {str(r): str(t) for r, t in self.db.execute(
+            "SELECT id, task FROM robots WHERE task IS NOT NULL ORDER BY ord")}
+
     def robot_ids(self) -> list[str]:
         return [r[0] for r in self.db.execute("SELECT id FROM robots ORDER BY ord")]
 

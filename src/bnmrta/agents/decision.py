@@ -517,7 +517,7 @@ def held_view(agent: Agent, tids: list[str]) -> dict[str, Any]:
     what a newly elected auctioneer, which may have missed that award, learns from the bids;
     and the task whose target this robot is carrying, if any (it keeps that one)."""
     offered = set(tids)
-    held = {r.spec.id: r.task for r in agent.kb.robot_records() if r.task in offered}
+    held = {r: t for r, t in agent.kb.robot_tasks().items() if t in offered}
     return {"award_key": agent.kb.get_meta("award_key"), "held": held,
             "carrying": agent.kb.get_meta("carrying")}
 
@@ -544,10 +544,11 @@ class SuccessRateAgent(Agent):
         for j, t in enumerate(tids):
             if t in gave_up:
                 rates[j] = 0.0      # it gave this task up and nothing has changed since
-        self.kb.store_rates(str(cfp["process"]), self.now(), self.robot_id, tids,
-                            [float(x) for x in rates])
-        self.kb.set_meta("bid_costs", {t: (float(c) if math.isfinite(c) else None)
-                                       for t, c in zip(tids, travel, strict=True)})
+        with self.kb.transaction():     # one commit for what the bid files
+            self.kb.store_rates(str(cfp["process"]), self.now(), self.robot_id, tids,
+                                [float(x) for x in rates])
+            self.kb.set_meta("bid_costs", {t: (float(c) if math.isfinite(c) else None)
+                                           for t, c in zip(tids, travel, strict=True)})
         rec = self.kb.robot_record(self.robot_id)
         states = self.kb.task_states()
         statuses = {t: [states[t][0], states[t][1]] for t in tids if states[t][0] != "released"}
