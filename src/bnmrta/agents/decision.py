@@ -68,11 +68,29 @@ class PlanningAgent(Agent):
                          ("claim/granted", self._claim_granted), ("claim/lost", self._let_go),
                          ("claim/yield", self._let_go)):
             self.on_local(topic, h)
+        if self.kb.get_meta("restarted"):
+            self._give_back_after_restart()
+            return
         # a backup that takes over resumes the task the KB says this robot is executing
         resume = self.kb.get_meta("executing")
         if resume:
             self.attempt = self.kb.get_meta("attempt")
             self.after(0.0, lambda: self._begin(str(resume), resumed=True))
+
+    def _give_back_after_restart(self) -> None:
+        """A restarted robot process does not resume the task its KB says it was executing:
+        while it was down, its team may have given that task to another robot, which would
+        then do it a second time. It gives the task back (no attempt recorded: its computer
+        died, not the attempt) and asks for an MRTA process, which awards it again if it is
+        still the best robot for it. A backup agent taking over inside a running process
+        resumes instead (below): its knowledge base is current."""
+        self.kb.set_meta("restarted", None)
+        held = self.kb.get_meta("executing") or self.kb.robot_record(self.robot_id).task
+        self._clear()
+        self.kb.update_robot(self.robot_id, task=None, set_task=True)
+        if held:
+            self.emit("task_abandoned", task=held, reason="restarted")
+        self.after(0.0, lambda: trigger(self, "restarted", task=held))
 
     @property
     def task(self) -> Task | None:
@@ -277,10 +295,10 @@ class PlanningAgent(Agent):
         rec = self.kb.robot_record(self.robot_id)
         if "sensor" not in rec.spec.skills:
             # no range sensor: the bump tells where something is, on the step it was taking
-            ahead = point_ahead(self.path, rec.position)
-            if ahead is not None:
-                box = [[ahead[0] - 0.5, ahead[1] - 0.5], [ahead[0] + 0.5, ahead[1] + 0.5]]
-                self.local("map/bump", {"boxes": [box]}, to="map_update")
+            boxes = bump_boxes(self.path, rec.position,
+                               self.settings.mission.planning_map().resolution)
+            if boxes:
+                self.local("map/bump", {"boxes": boxes}, to="map_update")
         self.after(0.0, self._request_go)
 
     def _arrived_at_target(self) -> None:
@@ -414,6 +432,35 @@ def point_ahead(path: list[Point], position: Point) -> Point | None:
     k = min(range(len(path) - 1),
             key=lambda i: _segment_distance(position, path[i], path[i + 1]))
     return next((q for q in path[k + 1:] if math.dist(q, position) > 0.5), None)
+
+
+def bump_boxes(path: list[Point], position: Point, resolution: float) -> list[list[list[float]]]:
+    """What a robot without a range sensor marks on its map when it is stopped on `path`:
+    the cell it was stepping into, or, on a diagonal step from a lattice point, the two cells
+    beside the step instead (the planner takes a diagonal only when both are free, and what
+    stopped it may be in either; the cell ahead may well be free, and it may be the task's
+    point). Boxes as [[x0, y0], [x1, y1]], one cell each.
+
+    >>> bump_boxes([(0.0, 0.0), (1.0, 0.0)], (0.0, 0.0), 1.0)
+    [[[0.5, -0.5], [1.5, 0.5]]]
+    >>> bump_boxes([(0.0, 0.0), (1.0, 1.0)], (0.0, 0.0), 1.0)
+    [[[0.5, -0.5], [1.5, 0.5]], [[-0.5, 0.5], [0.5, 1.5]]]
+    """
+    ahead = point_ahead(path, position)
+    if ahead is None:
+        return []
+    h = resolution / 2.0
+
+    def cell(p: Point) -> list[list[float]]:
+        return [[p[0] - h, p[1] - h], [p[0] + h, p[1] + h]]
+
+    k = path.index(ahead)
+    start = path[k - 1] if k > 0 else None
+    if start is not None and math.dist(start, position) < h:
+        dx, dy = ahead[0] - start[0], ahead[1] - start[1]
+        if abs(abs(dx) - resolution) < 1e-9 and abs(abs(dy) - resolution) < 1e-9:
+            return [cell((start[0] + dx, start[1])), cell((start[0], start[1] + dy))]
+    return [cell(ahead)]
 
 
 def _segment_distance(p: Point, a: Point, b: Point) -> float:

@@ -97,6 +97,14 @@ def check_policy_name(value: str, shipped: tuple[str, ...], what: str) -> str:
                      f"as module:function")
 
 
+#: An allocator's name as files give it (`allocation:` of a mission or a campaign's policy).
+AllocatorName = Annotated[str, AfterValidator(
+    lambda v: check_policy_name(v, ALLOCATORS, "allocator"))]
+#: A rate model's name as files give it (`rates:`).
+RateModelName = Annotated[str, AfterValidator(
+    lambda v: check_policy_name(v, RATE_MODELS, "rate model"))]
+
+
 class Frozen(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
@@ -179,6 +187,20 @@ class Robot(Frozen):
     def skill_failed(self, skill: str) -> bool:
         """A failed robot loses its driving (Table 6.9); `failed_skills` names others."""
         return skill in self.failed_skills or (self.failed and skill == "driving")
+
+
+def skill_works(robot: Robot, skill: str) -> bool:
+    """Can `robot` still use `skill`: a working robot that has it, not failed and not degraded
+    to nothing. This is who an `all:SKILL` team takes (a camera that died takes its robot out
+    of "every robot with a camera").
+
+    >>> r = Robot(id="R1", skills=("driving", "camera"), battery=3.3, position=(0, 0))
+    >>> skill_works(r, "camera"), skill_works(r.model_copy(update={
+    ...     "skill_condition": {"camera": 0.0}}), "camera")
+    (True, False)
+    """
+    return (robot.working and skill in robot.skills and not robot.skill_failed(skill)
+            and robot.skill_condition.get(skill, 1.0) > 0.0)
 
 
 class TeamSize(Frozen):
@@ -697,9 +719,9 @@ class Mission(Frozen):
     tasks: tuple[Task, ...]
     cpts: str = "expert"
     #: the Selection Stage's allocator (`ALLOCATORS` or a plug-in `module:function`)
-    allocation: str = "exact"
+    allocation: AllocatorName = "exact"
     #: the model the robots compute their bids with (`RATE_MODELS` or a plug-in)
-    rates: str = "networks"
+    rates: RateModelName = "networks"
     skills: tuple[str, ...] | None = None
     map: MapSpec | None = None
     #: Travel seconds per robot and task from the robot's *start position*, overriding the
@@ -718,16 +740,6 @@ class Mission(Frozen):
     @classmethod
     def _sys(cls, v: Any) -> Any:
         return _system(v)
-
-    @field_validator("allocation")
-    @classmethod
-    def _allocation(cls, v: str) -> str:
-        return check_policy_name(v, ALLOCATORS, "allocator")
-
-    @field_validator("rates")
-    @classmethod
-    def _rates(cls, v: str) -> str:
-        return check_policy_name(v, RATE_MODELS, "rate model")
 
     @field_validator("requests", mode="before")
     @classmethod
