@@ -39,7 +39,7 @@ from bnmrta.allocation.result import make_allocation
 from bnmrta.core.domain import ALLOCATORS, Mission, Robot, Task
 from bnmrta.evaluation.policies import allocator
 from bnmrta.kb import KnowledgeBase
-from bnmrta.runtime.base import Message, Performative
+from bnmrta.runtime.base import Message, Performative, TimerHandle
 from bnmrta.topics import (
     ACK,
     ALIVE,
@@ -231,7 +231,8 @@ class SelectionAgent(Agent):
     def _trigger(self, msg: Message) -> None:
         c = dict(msg.content)
         if self.is_coordinator:
-            self.local("mrta/start", {"reasons": [c["reason"]]}, to="task_allocation")
+            self.local("mrta/start", {"reasons": [c["reason"]], "prompt": bool(c.get("prompt"))},
+                       to="task_allocation")
             return
         if not c.get("originated"):
             return
@@ -276,7 +277,7 @@ class SelectionAgent(Agent):
         would wait for ever."""
         if self.pending is not None or self.is_coordinator:
             return
-        if any(r.status == "released" and not r.holders for r in self.kb.task_records()):
+        if unheld_released(self.kb):
             self.pending = {"reason": "unallocated task", "tries": 0, "since": self.now()}
             self._send_need()
 
@@ -309,6 +310,10 @@ class AuctioneerAgent(Agent):
         self.proc: dict[str, Any] | None = None
         self.queue: list[str] = []
         self._starting = False
+        #: an operator's request is queued: the next process waits `request_settle` only
+        self._prompt = False
+        self._begin_at = 0.0
+        self._begin_timer: TimerHandle | None = None
         self._last_start = -1e9
         self._starts: deque[float] = deque(maxlen=max(1, self.settings.process_burst))
         #: how long bids are awaited: bid_timeout, longer while bids arrive late
@@ -319,6 +324,8 @@ class AuctioneerAgent(Agent):
         self.on(BID, self._bid, [Performative.PROPOSE])
         self.on(ACK, self._ack, [Performative.AGREE])
         self.reported_silent: set[str] = set()
+        #: robots taken for silent and heard again since, with when (see `_liveness`)
+        self.heard_again: dict[str, float] = {}
         #: robots whose process is known to be gone (a live runtime's liveliness)
         self.gone: set[str] = set()
         self.on(LIVELINESS, self._presence, [Performative.INFORM])
@@ -347,31 +354,54 @@ class AuctioneerAgent(Agent):
         for rec in self.kb.robot_records():
             rid = rec.spec.id
             if rid == self.robot_id or not self._silent(rid, now):
-                self.reported_silent.discard(rid)       # heard again: it may fall silent again
+                if rid in self.reported_silent:     # heard again: it may fall silent again
+                    self.reported_silent.discard(rid)
+                    self.heard_again[rid] = now
             elif rec.task and rid not in self.reported_silent:
                 silent.append(rid)
         if silent:
             self.reported_silent.update(silent)
             self.emit("robots_silent", robots=silent)
             self._queue([f"robot silent: {', '.join(silent)}"])
+            return
+        self.heard_again = {r: t for r, t in self.heard_again.items()
+                            if now - t <= self.settings.liveness_timeout}
+        if self.heard_again and self.proc is None and unheld_released(self.kb):
+            # a robot taken for silent (its poses lost) is there after all, and a task it
+            # could help with was left without a team meanwhile: allocate again
+            back = sorted(self.heard_again)
+            self.heard_again = {}
+            self._queue([f"robot heard again: {', '.join(back)}"])
 
     @property
     def decentralized(self) -> bool:
         return self.settings.system.kind == "decentralized"
 
     def _start(self, msg: Message) -> None:
-        self._queue([str(r) for r in msg.content.get("reasons", [])])
+        self._queue([str(r) for r in msg.content.get("reasons", [])],
+                    prompt=bool(msg.content.get("prompt")))
 
-    def _queue(self, reasons: list[str]) -> None:
+    def _queue(self, reasons: list[str], prompt: bool = False) -> None:
+        """Queue the reasons of a process; start one after the settle (`request_settle` when
+        an operator's request is among them: a start already due later is brought forward)."""
         for r in reasons:
             if r not in self.queue:
                 self.queue.append(r)
-        if self.proc is None and not self._starting:
-            self._starting = True
-            wait = max(self.settings.settle,
-                       self._last_start + self.settings.min_interval - self.now(),
-                       self._throttle())
-            self.after(wait, self._begin)
+        self._prompt = self._prompt or prompt
+        if self.proc is not None or (self._starting and not prompt):
+            return
+        settle = self.settings.request_settle if self._prompt else self.settings.settle
+        if self._starting and self._begin_at <= self.now() + settle:
+            return
+        wait = max(settle, self._last_start + self.settings.min_interval - self.now(),
+                   self._throttle())
+        if self._starting:
+            if self._begin_at <= self.now() + wait:
+                return
+            self.cancel(self._begin_timer)
+        self._starting = True
+        self._begin_at = self.now() + wait
+        self._begin_timer = self.after(wait, self._begin)
 
     def _throttle(self) -> float:
         """How long the next process must wait to keep within `process_burst` starts per
@@ -387,6 +417,7 @@ class AuctioneerAgent(Agent):
     # ------------------------------------------------------------------ announcement
     def _begin(self) -> None:
         self._starting = False
+        self._prompt = False
         if self.proc is not None or not self.queue:
             return
         if self.kb.get_meta("coordinator") != self.robot_id:
@@ -795,6 +826,13 @@ class AuctioneerAgent(Agent):
                            lambda: self._queue(["missing bids: allocate again"]))
         if self.queue:
             self._queue([])
+
+
+def unheld_released(kb: KnowledgeBase) -> list[str]:
+    """The released tasks no robot holds, as far as this KB's robot list knows."""
+    held = {r.task for r in kb.robot_records() if r.task}
+    return [r.task.id for r in kb.task_records() if r.status == "released" and
+            r.task.id not in held]
 
 
 def keep_carriers(bids: dict[str, dict[str, Any]], assignments: dict[str, list[str]],

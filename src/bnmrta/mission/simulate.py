@@ -251,6 +251,10 @@ def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float |
     def done() -> str | None:       # asked before every event
         if monitor.done:
             return ""
+        if monitor.hopeless and pace is None:
+            verdict = monitor.nothing_more_can_happen()
+            if verdict is not None:
+                return verdict
         if runtime.now() - monitor.last_progress > stall_limit:
             return "stalled"
         if halt is not None and halt():
