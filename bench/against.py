@@ -19,12 +19,13 @@ import os
 import statistics
 import subprocess
 import sys
-import tarfile
 import tempfile
 import time
 import warnings
 from pathlib import Path
 from typing import Any
+
+from revision import unpack_src
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = ("ch8_centralized", "ch8_decentralized", "ch8_distributed", "ch9_search_and_rescue",
@@ -58,13 +59,7 @@ def child(repeat: int) -> None:
 
 def against(ref: str, rounds: int, repeat: int) -> None:
     with tempfile.TemporaryDirectory(prefix="bnmrta-against-") as tmp:
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", ref, "src"],
-                                 check=True, capture_output=True).stdout
-        tar = Path(tmp) / "src.tar"
-        tar.write_bytes(archive)
-        with tarfile.open(tar) as tf:
-            tf.extractall(tmp, filter="data")
-        sources = {ref: str(Path(tmp) / "src"), "this tree": str(ROOT / "src")}
+        sources = {ref: str(unpack_src(ref, Path(tmp))), "this tree": str(ROOT / "src")}
         got: dict[str, list[dict[str, Any]]] = {k: [] for k in sources}
         loads = []
         for i in range(rounds):

@@ -173,17 +173,12 @@ def bench_against(ref: str, rounds: int, repeat: int) -> None:
     alternating (`rounds` each, the order flipped every round), medians of the rounds."""
     import json
     import subprocess
-    import tarfile
     import tempfile
 
+    from revision import unpack_src
+
     with tempfile.TemporaryDirectory(prefix="bnmrta-against-") as tmp:
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", ref, "src"],
-                                 check=True, capture_output=True).stdout
-        tar = Path(tmp) / "src.tar"
-        tar.write_bytes(archive)
-        with tarfile.open(tar) as tf:
-            tf.extractall(tmp, filter="data")
-        sources = {ref: str(Path(tmp) / "src"), "this tree": str(ROOT / "src")}
+        sources = {ref: str(unpack_src(ref, Path(tmp))), "this tree": str(ROOT / "src")}
         got: dict[str, list[dict[str, float]]] = {k: [] for k in sources}
         for i in range(rounds):
             for name, src in (list(sources.items()) if i % 2 == 0
