@@ -37,7 +37,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sqlite3
 import statistics
 import sys
 import tempfile
@@ -49,7 +48,7 @@ from typing import Any
 import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from live import agents_mission, pct  # the sibling benchmark's mission
+from live import agents_mission, first_receipts, pct  # shared with the sibling benchmark
 
 TOKEN = "bench-console-token-0123456789"
 #: `--baseline`: the settle every trigger waited before requests started their process at once
@@ -75,22 +74,6 @@ def _award_mission(n: int, request_settle: float | None) -> dict[str, Any]:
     if request_settle is not None:
         doc["world"]["request_settle"] = request_settle
     return doc
-
-
-def _first_receipts(kb_dir: Path, robots: list[str]) -> dict[str, dict[str, float]]:
-    """process -> robot -> first receipt of its award (mission seconds)."""
-    first: dict[str, dict[str, float]] = {}
-    for rid in robots:
-        db = sqlite3.connect(f"file:{kb_dir / f'{rid}.sqlite'}?mode=ro", uri=True)
-        try:
-            rows = db.execute("SELECT t, data FROM observations "
-                              "WHERE kind = 'award_received'").fetchall()
-        finally:
-            db.close()
-        for t, data in rows:
-            got = first.setdefault(json.loads(data)["process"], {})
-            got[rid] = min(float(t), got.get(rid, float("inf")))
-    return first
 
 
 def award_run(n: int, requests: int, topology: str,
@@ -137,7 +120,7 @@ def award_run(n: int, requests: int, topology: str,
             team.close()
         live = json.loads((report / "live.json").read_text())
         events = json.loads((report / "timeline.json").read_text())
-        first = _first_receipts(report / "kb", robots)
+        first = first_receipts(report / "kb", robots)
     epoch = float(live["epoch"])
     ann = {e["process"]: e for e in events if e["kind"] == "announcement"}
     alloc = {e["process"]: float(e["t"]) for e in events if e["kind"] == "allocation"}

@@ -303,14 +303,11 @@ def _round_latencies(events: list[dict[str, Any]]) -> tuple[list[float], list[fl
     return alloc, closed
 
 
-def _award_latencies(events: list[dict[str, Any]], kb_dir: Any,
-                     robots: list[str]) -> tuple[list[float], list[int]]:
-    """Per process, announcement -> the last robot's first receipt of the award, in ms (from
-    the `award_received` observations every robot's exchange agent files in its KB), and how
-    many robots received it."""
+def first_receipts(kb_dir: Any, robots: list[str]) -> dict[str, dict[str, float]]:
+    """process -> robot -> its first receipt of the award (mission seconds), from the
+    `award_received` observations every robot's exchange agent files in its KB."""
     import sqlite3
 
-    ann = {e["process"]: float(e["t"]) for e in events if e["kind"] == "announcement"}
     first: dict[str, dict[str, float]] = {}
     for rid in robots:
         db = sqlite3.connect(f"file:{kb_dir / f'{rid}.sqlite'}?mode=ro", uri=True)
@@ -322,6 +319,15 @@ def _award_latencies(events: list[dict[str, Any]], kb_dir: Any,
         for t, data in rows:
             got = first.setdefault(json.loads(data)["process"], {})
             got[rid] = min(float(t), got.get(rid, float("inf")))
+    return first
+
+
+def _award_latencies(events: list[dict[str, Any]], kb_dir: Any,
+                     robots: list[str]) -> tuple[list[float], list[int]]:
+    """Per process, announcement -> the last robot's first receipt of the award, in ms, and
+    how many robots received it."""
+    ann = {e["process"]: float(e["t"]) for e in events if e["kind"] == "announcement"}
+    first = first_receipts(kb_dir, robots)
     last, count = [], []
     for pid, t0 in ann.items():
         if pid in first:
