@@ -134,3 +134,34 @@ def test_distance_fields_are_the_undirected_search_bit_for_bit() -> None:
         i, j = g.cell(goal)
         want = dijkstra(graph, indices=i * g.ny + j, directed=False).reshape(g.nx, g.ny)
         assert np.array_equal(g.distance_field(goal), want)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_bounded_field_is_the_whole_one_within_its_bound(seed: int) -> None:
+    """From 20 free goals of a random map with walls, bounds from 0 to past the map: every
+    value up to the bound is the whole field's to the last bit, everything beyond it inf; a
+    smaller bound asked later is served from the kept field, a larger one searched anew, and
+    a new obstacle forgets them."""
+    rng = np.random.default_rng(200 + seed)
+    g = Grid(MapSpec(bounds=((0, 0), (30, 24))))
+    g.add_obstacles([Box(min=(float(x), float(y)), max=(float(x + w), float(y + h)))
+                     for x, y, w, h in rng.uniform(0, 14, (8, 4))])
+    free = list(zip(*np.nonzero(~g.blocked), strict=True))
+    for k in rng.choice(len(free), 20, replace=False):
+        goal = g.point((int(free[k][0]), int(free[k][1])))
+        whole = Grid(g.spec)
+        whole.blocked[...] = g.blocked
+        full = whole.distance_field(goal)
+        for limit in (0.0, 3.5, 11.0, 60.0):
+            near = g.field_within(goal, limit)
+            inside = full <= limit
+            assert np.array_equal(near[inside], full[inside])
+            assert bool(np.isinf(near[~inside]).all())
+            assert g.field_within(goal, limit / 2) is near
+        g._near.clear()
+    g.field_within(goal, 5.0)
+    assert g._near
+    g.add_obstacles([Box(min=(29.0, 23.0), max=(30.0, 24.0))])
+    assert not g._near
+    with pytest.raises(PlanningError, match="inside an obstacle"):
+        g.field_within((30.0, 24.0), 5.0)

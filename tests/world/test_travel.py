@@ -31,6 +31,7 @@ from bnmrta.world.grid import Grid, mission_grid
 from bnmrta.world.travel import (
     GridCache,
     corners,
+    delivery_leg,
     path_lengths,
     same_cost,
     start_costs,
@@ -205,3 +206,65 @@ def test_same_cost_sees_a_route_cut_and_one_left_open() -> None:
     assert travel_seconds(m, aside, [r], [t]).tobytes() == cost.tobytes()
     assert travel_seconds(m, across, [r], [t])[0, 0] > cost[0, 0]
     assert not same_cost(aside, old, r.position, t)   # not a grid with more points blocked
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenes())
+def test_a_live_robots_bounded_searches_give_the_same_costs(
+        scene: tuple[Mission, list[Robot]]) -> None:
+    """80 random scenes (walls, detours, goals cut off, delivery legs): a live robot's cache
+    (`one_robot`, fields searched only as far as the robot) prices every task to the last bit
+    as whole fields do, on its first bid and on later ones from elsewhere (a bounded field
+    kept, a longer one searched, the whole field)."""
+    mission, state = scene
+    grid = mission_grid(mission)
+    for robot, later in zip(mission.robots, state, strict=True):
+        mine = GridCache(mission, one_robot=True)
+        for where in (robot, later, robot):
+            want = travel_seconds(mission, mission_grid(mission), [where], mission.tasks)
+            got = travel_seconds(mission, mine.grid_of([]), [where], mission.tasks, cache=mine)
+            assert got.tolist() == want.tolist()
+    assert not grid._near                 # the plain path never searches bounded
+
+
+def test_a_detour_past_the_bound_gets_the_whole_field() -> None:
+    # A wall between robot and target: the octile distance is 20, the path round the wall's
+    # end (y = 31) about 72, past 1.25 * 20 + 3; the bounded search misses it and the whole field
+    # gives the cost, which the grid then keeps.
+    spec = MapSpec(bounds=((-40.0, -40.0), (40.0, 40.0)),
+                   obstacles=(Box(min=(-1.0, -30.0), max=(1.0, 30.0)),))
+    robot = Robot(id="R1", skills=["driving"], battery=3.5, position=(-10.0, 0.0))
+    task = Task(id="T1", skills=["driving"], target=(10.0, 0.0))
+    mission = Mission(robots=[robot], tasks=[task], map=spec)
+    mine = GridCache(mission, one_robot=True)
+    grid = mine.grid_of([])
+    got = path_lengths(grid, [robot.position], [task.target], near=True)
+    want = path_lengths(mission_grid(mission), [robot.position], [task.target])
+    assert got.tolist() == want.tolist()
+    assert 70.0 < float(got[0, 0]) < 75.0          # round the wall's end
+    assert grid.cell(task.target) in grid._near and grid.cell(task.target) in grid._cache
+    # near the target the bounded search suffices and the grid searches no whole field
+    grid2 = GridCache(mission, one_robot=True).grid_of([])
+    near = path_lengths(grid2, [(13.0, 2.0)], [task.target], near=True)
+    assert near.tolist() == path_lengths(mission_grid(mission), [(13.0, 2.0)],
+                                         [task.target]).tolist()
+    assert grid2.cell(task.target) not in grid2._cache
+
+
+def test_a_bounded_delivery_leg_is_the_whole_fields() -> None:
+    spec = MapSpec(bounds=((-40.0, -40.0), (40.0, 40.0)),
+                   obstacles=(Box(min=(-1.0, -30.0), max=(1.0, 30.0)),))
+    robot = Robot(id="R1", skills=["driving"], battery=3.5, position=(-10.0, 0.0))
+    tasks = [Task(id="T1", skills=["driving"], target=(10.0, 0.0), deliver_to=(-10.0, 5.0)),
+             Task(id="T2", skills=["driving"], target=(10.0, 0.0), deliver_to=(14.0, 7.5)),
+             Task(id="T3", skills=["driving"], target=(10.0, 0.0), deliver_to=(0.0, 0.0))]
+    mission = Mission(robots=[robot], tasks=tasks[:2], map=spec)
+    mine = GridCache(mission, one_robot=True)
+    grid = mine.grid_of([])
+    plain = mission_grid(mission)
+    legs = [mine.leg(grid, t) for t in tasks]
+    assert legs[:2] == [delivery_leg(plain, t) for t in tasks[:2]]
+    assert 65.0 < legs[0] < 70.0                    # round the wall: the whole field
+    assert grid.cell((-10.0, 5.0)) in grid._cache
+    assert grid.cell((14.0, 7.5)) in grid._near and grid.cell((14.0, 7.5)) not in grid._cache
+    assert legs[2] == math.inf                      # the delivery point is inside the wall

@@ -54,7 +54,7 @@ class RobotProcess:
         robot = mission.robot(robot_id)
         self.hw = (hardware(rt, robot) if hardware is not None
                    else RemoteHardware(rt, robot, WORLD_NODE))
-        grids = GridCache(mission)
+        grids = GridCache(mission, one_robot=True)
         assembled = assemble_robot(mission, robot_id, rt, self.hw, self._emit, kb_path=kb_path,
                                    settings=self.settings, grids=grids, fresh=fresh)
         self.kb, self.node, self.rejoined = assembled.kb, assembled.node, assembled.rejoined

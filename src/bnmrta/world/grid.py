@@ -38,6 +38,9 @@ class Grid:
     _graph: csr_matrix | None = field(init=False, default=None, repr=False)
     _cache: dict[tuple[int, int], NDArray[np.float64]] = field(init=False, default_factory=dict,
                                                                repr=False)
+    #: bounded fields (`field_within`) by goal cell, with their bound
+    _near: dict[tuple[int, int], tuple[float, NDArray[np.float64]]] = field(
+        init=False, default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         (x0, y0), (x1, y1) = self.spec.bounds
@@ -78,6 +81,7 @@ class Grid:
         if changed:
             self._graph = None
             self._cache.clear()
+            self._near.clear()
         return changed
 
     def cell(self, p: Point) -> tuple[int, int]:
@@ -141,6 +145,35 @@ class Grid:
             dist = dijkstra(self._build(), indices=src, directed=True)
             self._cache[c] = np.asarray(dist, dtype=np.float64).reshape(self.nx, self.ny)
         return self._cache[c]
+
+    def field_within(self, goal: Point, limit: float) -> NDArray[np.float64]:
+        """The distance field to `goal` as far as `limit` inches: every value up to `limit` is
+        the full field's to the last bit (a bounded Dijkstra settles those points through the
+        same relaxations), inf beyond (or further: the full field when it is known, a bounded
+        one kept from an earlier call with a larger bound).
+
+        Why: a live robot bids on a task added at run time with its distance to the robot
+        alone, and searching only as far as the robot costs a fraction of the whole map.
+
+        >>> from bnmrta.core.domain import MapSpec
+        >>> g = Grid(MapSpec(bounds=((0.0, 0.0), (10.0, 10.0))))
+        >>> near = g.field_within((0.0, 0.0), 3.0)
+        >>> float(near[2, 2]) == float(g.distance_field((0.0, 0.0))[2, 2]), float(near[9, 9])
+        (True, inf)
+        """
+        c = self.cell(goal)
+        if self.blocked[c]:
+            raise PlanningError(f"point {tuple(goal)} lies inside an obstacle")
+        full = self._cache.get(c)
+        if full is not None:
+            return full
+        kept = self._near.get(c)
+        if kept is None or kept[0] < limit:
+            dist = dijkstra(self._build(), indices=c[0] * self.ny + c[1], directed=True,
+                            limit=limit)
+            kept = self._near[c] = (limit, np.asarray(dist, dtype=np.float64).reshape(
+                self.nx, self.ny))
+        return kept[1]
 
     def distance(self, start: Point, goal: Point) -> float:
         i, j = self.cell(start)

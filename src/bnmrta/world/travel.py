@@ -48,6 +48,11 @@ IntArray = NDArray[np.intp]
 
 #: how far (inches) a robot may be from its start position for the mission's `costs:` to hold
 AT_START = 1e-6
+#: a bounded search (`Grid.field_within`) reaches this factor times the octile distance, the
+#: shortest any path can be, plus this many lattice steps; a detour longer than that costs the
+#: whole field
+NEAR_FACTOR = 1.25
+NEAR_MARGIN = 3.0
 
 
 def start_costs(mission: Mission, robot: Robot) -> dict[str, float]:
@@ -90,26 +95,72 @@ def _field(grid: Grid, goal: Point) -> FloatArray | None:
         return None
 
 
+def _octile(grid: Grid, ii: IntArray, jj: IntArray, goal: tuple[int, int]) -> FloatArray:
+    """The octile distance (inches) from lattice points to a goal's: no path is shorter."""
+    di, dj = np.abs(ii - goal[0]), np.abs(jj - goal[1])
+    return (np.maximum(di, dj) + (math.sqrt(2.0) - 1.0) * np.minimum(di, dj)) \
+        * grid.spec.resolution
+
+
+def _near_lengths(grid: Grid, ii: IntArray, jj: IntArray, step: FloatArray,
+                  goal: Point) -> FloatArray | None:
+    """`path_lengths`' column of one goal from a search bounded just past the positions: the
+    same floats (every corner that can give the least sum is within the bound when the least
+    sum is below it; else the whole field decides). None when the goal is cut off."""
+    try:
+        c = grid.cell(goal)
+    except PlanningError:
+        return None
+    finite = np.isfinite(step)
+    if not finite.any():
+        return np.full(len(ii), math.inf)
+    limit = float(np.max(_octile(grid, ii[finite], jj[finite], c))) * NEAR_FACTOR \
+        + NEAR_MARGIN * grid.spec.resolution
+    try:
+        col = np.min(grid.field_within(goal, limit)[ii, jj] + step, axis=1)
+    except PlanningError:
+        return None
+    if bool(np.all(col < limit)):
+        return np.asarray(col, dtype=np.float64)
+    f = _field(grid, goal)
+    return None if f is None else np.asarray(np.min(f[ii, jj] + step, axis=1), dtype=np.float64)
+
+
 def path_lengths(grid: Grid, positions: Sequence[Point], goals: Sequence[Point], *,
-                 fields: NDArray[Any] | None = None) -> FloatArray:
+                 fields: NDArray[Any] | None = None, near: bool = False) -> FloatArray:
     """Shortest-path lengths (inches), positions x goals, from continuous positions.
 
     `fields` may hold the goals' distance fields stacked (goals x nx x ny, inf where a goal is
-    inside an obstacle); without it each goal's field is read from the grid's cache."""
+    inside an obstacle); without it each goal's field is read from the grid's cache, searched
+    only as far as the positions with `near` (the same numbers: `Grid.field_within`)."""
     ii, jj, step = corners(grid, positions)
     out = np.full((len(ii), len(goals)), math.inf)
     for k, goal in enumerate(goals):
+        if fields is None and near:
+            col = _near_lengths(grid, ii, jj, step, goal)
+            if col is not None:
+                out[:, k] = col
+            continue
         f = fields[k] if fields is not None else _field(grid, goal)
         if f is not None:
             out[:, k] = np.min(f[ii, jj] + step, axis=1)
     return out
 
 
-def delivery_leg(grid: Grid, task: Task) -> float:
-    """Inches from the task's target to its delivery point (0 without one; inf if cut off)."""
+def delivery_leg(grid: Grid, task: Task, *, near: bool = False) -> float:
+    """Inches from the task's target to its delivery point (0 without one; inf if cut off);
+    with `near`, from a search bounded just past the target (the same number)."""
     if task.deliver_to is None:
         return 0.0
     try:
+        if near:
+            i, j = grid.cell(task.target)
+            goal = grid.cell(task.deliver_to)
+            limit = float(_octile(grid, np.array([i]), np.array([j]), goal)[0]) * NEAR_FACTOR \
+                + NEAR_MARGIN * grid.spec.resolution
+            value = float(grid.field_within(task.deliver_to, limit)[i, j])
+            if value < limit:
+                return value
         return grid.distance(task.target, task.deliver_to)
     except PlanningError:
         return math.inf
@@ -124,8 +175,9 @@ def travel_seconds(mission: Mission, grid: Grid, robots: Sequence[Robot],
     if not tasks or not robots:
         return np.zeros((len(robots), len(tasks)))
     goals = tuple(_goal(t) for t in tasks)
-    fields = cache.fields(grid, goals) if cache is not None else None
-    length = path_lengths(grid, [r.position for r in robots], goals, fields=fields)
+    near = cache is not None and cache.one_robot
+    fields = cache.fields(grid, goals) if cache is not None and not near else None
+    length = path_lengths(grid, [r.position for r in robots], goals, fields=fields, near=near)
     legs = np.array([cache.leg(grid, t) if cache is not None else delivery_leg(grid, t)
                      for t in tasks])
     speed = np.array([r.speed for r in robots])[:, None]
@@ -171,10 +223,15 @@ def _goal(task: Task) -> Point:
 
 
 class GridCache:
-    """Grids by known-map content; the base map is the mission's (known obstacles only)."""
+    """Grids by known-map content; the base map is the mission's (known obstacles only).
 
-    def __init__(self, mission: Mission) -> None:
+    `one_robot`: the cache serves one robot's bids (a live robot process), so the fields of
+    goals not warmed up are searched only as far as the robot (`path_lengths`' `near`) and
+    never stacked; a simulated team's shared cache searches whole fields, one for all."""
+
+    def __init__(self, mission: Mission, *, one_robot: bool = False) -> None:
         self.mission = mission
+        self.one_robot = one_robot
         base = mission_grid(mission)
         self.spec: MapSpec = base.spec
         self._grids: dict[tuple[tuple[float, float, float, float], ...], Grid] = {(): base}
@@ -235,5 +292,5 @@ class GridCache:
         """`delivery_leg`, cached per grid and task."""
         key = (id(grid), task.id)
         if key not in self._legs:
-            self._legs[key] = delivery_leg(grid, task)
+            self._legs[key] = delivery_leg(grid, task, near=self.one_robot)
         return self._legs[key]
