@@ -68,7 +68,7 @@ READY = "mission/ready"
 START = "mission/start"
 #: the world ends the mission
 END = "mission/end"
-#: a robot's agents' events, to the world's monitor
+#: a robot's agents' events, to the world's monitor (a batch per message: `{"events": [...]}`)
 EVENTS = "mission/events"
 #: a robot's attempts and counters, answered to END
 REPORT = "mission/report"

@@ -5,7 +5,7 @@ robots report `READY` (who they see) until the world, once every robot sees the 
 broadcasts `START` with the mission epoch (mission time 0 a moment later, `START_LEAD`, so all
 start together, as in simulation); a robot process that (re)appears later is sent the start at
 once and joins the running mission. Robots send their agents' events on `EVENTS` to the world's
-monitor. At the end the world broadcasts `END`; robots answer `REPORT` (their attempts, for the
+monitor (a robot's events of one turn of its loop in one message, `{"events": [...]}`). At the end the world broadcasts `END`; robots answer `REPORT` (their attempts, for the
 training records) and exit. Every wait is bounded.
 """
 
@@ -42,7 +42,14 @@ def robot_control(robot_id: str) -> str:
 
 
 def plain(obj: Any) -> Any:
-    """A JSON value for `obj` (numpy scalars and arrays, tuples, sets, paths included)."""
+    """A JSON value for `obj` (numpy scalars and arrays, tuples, sets, paths included).
+
+    >>> plain({"rates": np.array([0.5]), 1: (np.int64(2), {"a"}), "ok": [True, None, "x"]})
+    {'rates': [0.5], '1': [2, ['a']], 'ok': [True, None, 'x']}
+    """
+    kind = type(obj)
+    if kind is str or kind is float or kind is int or kind is bool or obj is None:
+        return obj          # the leaves of nearly every event, before any isinstance
     if isinstance(obj, dict):
         return {str(k): plain(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple | set | frozenset):

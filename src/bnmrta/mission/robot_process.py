@@ -34,6 +34,9 @@ from bnmrta.world.travel import GridCache
 
 log = logging.getLogger("bnmrta.live")
 
+#: events sent in one frame at most (a frame stays far below `runtime.wire.MAX_FRAME`)
+EVENTS_PER_FRAME = 32
+
 HardwareFactory = Callable[[LiveRuntime, Robot], Hardware]
 """Makes a robot's `Hardware` (default: `RemoteHardware`, served by the world process)."""
 
@@ -68,16 +71,33 @@ class RobotProcess:
         self.ending = False
         self._sees: set[str] = set()
         self.events_sent = 0
+        self._outbox: list[dict[str, Any]] = []
         rt.subscribe(self.me, START, self._on_start)
         rt.subscribe(self.me, END, self._on_end)
         rt.subscribe(self.me, CRASH, self._on_crash)
         rt.subscribe(self.me, LIVELINESS, self._on_presence)
 
     def _emit(self, kind: str, data: dict[str, Any]) -> None:
-        """The agents' event sink: every event goes to the world's monitor."""
+        """The agents' event sink: every event goes to the world's monitor, those of one turn
+        of the loop (a handler's, and any queued meanwhile) in one frame (`_flush`).
+
+        Why: taking an operator's request in files two events and acknowledges it, three
+        signed frames per robot and request when each event went alone; with 50 robot
+        processes on two cores, every frame is CPU the round of bids waits on."""
         self.events_sent += 1
+        self._outbox.append(plain({"kind": kind, **data}))
+        if len(self._outbox) >= EVENTS_PER_FRAME:
+            self._flush()
+        elif len(self._outbox) == 1:
+            self.rt.call_soon(self._flush)
+
+    def _flush(self) -> None:
+        """Send the events not sent yet, in the order they happened (`{"events": [...]}`)."""
+        if not self._outbox:
+            return
+        batch, self._outbox = self._outbox, []
         self.rt.publish(Message(Performative.INFORM, f"{self.robot_id}/events", EVENTS,
-                                plain({"kind": kind, **data}), receiver=MONITOR))
+                                {"events": batch}, receiver=MONITOR))
 
     def _on_presence(self, msg: Message) -> None:
         node, alive = str(msg.content["node"]), bool(msg.content["alive"])
@@ -136,6 +156,7 @@ class RobotProcess:
         if node_of(msg.sender) != WORLD_NODE or msg.content.get("robot") != self.robot_id:
             return
         log.warning("%s: crash fault: killing this process", self.robot_id)
+        self._flush()       # what happened before the crash is sent, as without batching
         for h in logging.getLogger().handlers:
             h.flush()
         os.kill(os.getpid(), signal.SIGKILL)
@@ -146,6 +167,7 @@ class RobotProcess:
         self.ending = True
         if self.started.is_set():
             self.node.stop()
+        self._flush()
         self.rt.publish(Message(
             Performative.INFORM, self.me, REPORT,
             plain({"attempts": self.kb.attempts(), "published": self.rt.published,

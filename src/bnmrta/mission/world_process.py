@@ -203,9 +203,17 @@ class WorldProcess:
     # the mission
 
     def _on_event(self, msg: Message) -> None:
-        if self.monitor is None or self._ending:
-            return
-        data = dict(msg.content)
+        """One event (a console's request sender) or a robot's batch of them, `{"events":
+        [...]}` in the order they happened (`RobotProcess._emit`)."""
+        batch = msg.content.get("events")
+        for ev in batch if isinstance(batch, list) else [msg.content]:
+            if self.monitor is None or self._ending:
+                return
+            if isinstance(ev, dict):
+                self._take_event(dict(ev))
+
+    def _take_event(self, data: dict[str, Any]) -> None:
+        assert self.monitor is not None
         kind = str(data.pop("kind", "event"))
         if kind == "task_added" and self.world is not None and \
                 str(data.get("task")) not in self.monitor.added:

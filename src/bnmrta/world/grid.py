@@ -146,6 +146,10 @@ class Grid:
             self._cache[c] = np.asarray(dist, dtype=np.float64).reshape(self.nx, self.ny)
         return self._cache[c]
 
+    def known_field(self, goal: Point) -> NDArray[np.float64] | None:
+        """The whole distance field to `goal` if it was searched already, else None."""
+        return self._cache.get(self.cell(goal))
+
     def field_within(self, goal: Point, limit: float) -> NDArray[np.float64]:
         """The distance field to `goal` as far as `limit` inches: every value up to `limit` is
         the full field's to the last bit (a bounded Dijkstra settles those points through the

@@ -111,6 +111,9 @@ def _near_lengths(grid: Grid, ii: IntArray, jj: IntArray, step: FloatArray,
         c = grid.cell(goal)
     except PlanningError:
         return None
+    whole = grid.known_field(goal)
+    if whole is not None:       # warmed up, or searched whole before: no bound to work out
+        return np.asarray(np.min(whole[ii, jj] + step, axis=1), dtype=np.float64)
     finite = np.isfinite(step)
     if not finite.any():
         return np.full(len(ii), math.inf)
