@@ -139,14 +139,22 @@ def load_team_key(path: str | Path | None = None, env: Mapping[str, str] | None 
 # --- encoding --------------------------------------------------------------------------------
 
 
+#: one encoder for every frame (`json.dumps` with these options builds one per call)
+_CANONICAL = json.JSONEncoder(sort_keys=True, separators=(",", ":"), ensure_ascii=False,
+                              allow_nan=False)
+
+
 def canonical(obj: Any) -> bytes:
-    """The one byte encoding of a JSON value that is signed and verified."""
-    return json.dumps(
-        obj, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False
-    ).encode("utf-8")
+    """The one byte encoding of a JSON value that is signed and verified.
+
+    >>> canonical({"b": [1.5, None], "a": "é"})
+    b'{"a":"\\xc3\\xa9","b":[1.5,null]}'
+    """
+    return _CANONICAL.encode(obj).encode("utf-8")
 
 
 _FIELDS = tuple(f.name for f in dataclasses.fields(Message))
+_PERFORMATIVES: dict[Any, Performative] = {p.value: p for p in Performative}
 
 
 def message_to_dict(msg: Message) -> dict[str, Any]:
@@ -161,7 +169,7 @@ def message_from_dict(d: Mapping[str, Any]) -> Message:
     extra fields do not break an older receiver."""
     try:
         kwargs = {name: d[name] for name in _FIELDS if name in d}
-        kwargs["performative"] = Performative(d["performative"])
+        kwargs["performative"] = _PERFORMATIVES[d["performative"]]
         msg = Message(**kwargs)
     except (KeyError, TypeError, ValueError) as e:
         raise WireError(f"not a message: {e}") from None
