@@ -5,8 +5,9 @@ robots report `READY` (who they see) until the world, once every robot sees the 
 broadcasts `START` with the mission epoch (mission time 0 a moment later, `START_LEAD`, so all
 start together, as in simulation); a robot process that (re)appears later is sent the start at
 once and joins the running mission. Robots send their agents' events on `EVENTS` to the world's
-monitor (a robot's events of one turn of its loop in one message, `{"events": [...]}`). At the end the world broadcasts `END`; robots answer `REPORT` (their attempts, for the
-training records) and exit. Every wait is bounded.
+monitor (a robot's events of one turn of its loop in one message, `{"events": [...]}`). At the
+end the world broadcasts `END`; robots answer `REPORT` (their attempts, for the training
+records) and exit. Every wait is bounded.
 """
 
 from __future__ import annotations
