@@ -83,3 +83,52 @@ def test_a_robot_whose_world_never_comes_exits_by_itself(tmp_path: Path, option:
     assert code == 1
     assert elapsed < 2.0 + 5.0
     assert "no mission start within 2 s" in rest
+
+
+def test_a_robots_events_of_one_loop_turn_go_in_one_frame(tmp_path: Path) -> None:
+    """A real robot process's node on a real zenoh session, and a second session standing in
+    for the world's monitor: the events one handler emits reach the monitor in one message,
+    in the order they happened; more than `EVENTS_PER_FRAME` go in several; every event is
+    counted."""
+    from bnmrta.io.mission_file import load_mission
+    from bnmrta.mission.protocol import MONITOR, mission_key
+    from bnmrta.mission.robot_process import EVENTS_PER_FRAME, RobotProcess
+    from bnmrta.runtime.base import Message
+    from bnmrta.runtime.live import LiveRuntime, TransportConfig
+    from bnmrta.topics import EVENTS, WORLD_NODE
+    from tests.runtime.conftest import free_port
+
+    mission = load_mission(MISSIONS / "ch8_distributed.yaml")
+    key, port = TEAM_KEY.encode(), free_port()
+    world = LiveRuntime(mission_key(mission), WORLD_NODE, key,
+                        transport=TransportConfig(listen=[f"tcp/127.0.0.1:{port}"]))
+    rt = LiveRuntime(mission_key(mission), "R1", key,
+                     transport=TransportConfig(connect=[f"tcp/127.0.0.1:{port}"]))
+    got: list[Message] = []
+    world.subscribe(MONITOR, EVENTS, got.append)
+    proc = RobotProcess(mission, "R1", rt, tmp_path / "R1.sqlite")
+    try:
+        world.start()
+        rt.start()
+        deadline = time.monotonic() + 20
+        while rt.alive_nodes() != {"R1", WORLD_NODE} and time.monotonic() < deadline:
+            time.sleep(0.02)
+
+        def turn(n: int) -> None:
+            for k in range(n):
+                proc._emit("probe", {"t": float(k), "k": k})
+        rt.run_sync(lambda: turn(3))
+        rt.run_sync(lambda: turn(EVENTS_PER_FRAME + 5))
+        deadline = time.monotonic() + 10
+        while sum(len(m.content["events"]) for m in got) < 3 + EVENTS_PER_FRAME + 5 \
+                and time.monotonic() < deadline:
+            time.sleep(0.02)
+    finally:
+        rt.close()
+        world.close()
+        proc.close()
+    assert [len(m.content["events"]) for m in got] == [3, EVENTS_PER_FRAME, 5]
+    ks = [e["k"] for m in got for e in m.content["events"]]
+    assert ks == [0, 1, 2, *range(EVENTS_PER_FRAME + 5)]
+    assert all(e["kind"] == "probe" for m in got for e in m.content["events"])
+    assert proc.events_sent == 3 + EVENTS_PER_FRAME + 5
