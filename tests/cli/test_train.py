@@ -219,3 +219,75 @@ def test_several_sources_and_report_folders(tmp_path: Path,
     assert str(e.value) == f"{tmp_path / 'empty'}: a folder, but not a report folder (no " \
                            "records.sqlite)"
     assert not (tmp_path / "x.yaml").exists()
+
+
+def write_attempts(path: Path, missions: int, seed: int = 0) -> Path:
+    """A campaign's attempts.parquet of `missions` missions (two policies each), 10 attempts
+    per run of two tasks, outcomes at 0.7 whatever the evidence."""
+    import json
+    import random
+
+    import pandas as pd
+
+    rng = random.Random(seed)
+    needs = {"T1": ["driving", "camera"], "T2": ["driving", "arm"]}
+    rows = []
+    for m in range(missions):
+        for policy in ("exact/networks/expert", "exact/cost"):
+            for _ in range(10):
+                task = rng.choice(list(needs))
+                rows.append({"campaign": "c", "cell": "sar", "seed": m, "policy": policy,
+                             "task": task, "skills_needed": json.dumps(needs[task]),
+                             "a": rng.randrange(3), "b": "ST", "d": rng.uniform(0.5, 14.0),
+                             "e": rng.uniform(3.0, 3.9),
+                             "skills": json.dumps({s: True for s in needs[task]}),
+                             "outcome": rng.random() < 0.7})
+    pd.DataFrame(rows).to_parquet(path)
+    return path
+
+
+def test_holdout_trains_with_the_count_that_predicts_held_out_missions_best(
+        tmp_path: Path) -> None:
+    from bnmrta.learning.em import EMLearner
+    from bnmrta.learning.holdout import held_out_curve
+    from bnmrta.learning.store import attempts_by_mission, read_attempts_parquet
+
+    attempts = write_attempts(tmp_path / "attempts.parquet", missions=8)
+    missions = attempts_by_mission(attempts)
+    assert [len(m) for m in missions] == [20] * 8     # both policies' runs of a mission
+    tasks = {"T1": ("driving", "camera"), "T2": ("driving", "arm")}
+    out, plot = tmp_path / "t.yaml", tmp_path / "ll.png"
+    buf = io.StringIO()
+    code = train_command(attempts, None, out, None, None, None, 60, plot,
+                         console=Console(file=buf, width=200), holdout=4)
+    want = held_out_curve(missions, tasks, EMLearner("expert", max_iter=60), folds=4)
+    assert code == 0 and 0 < want.best < 60
+    assert f"held-out log-likelihood (4 folds of 8 missions): {want.held_out[0]:.2f} with " \
+           f"the initial tables, best {want.held_out[want.best]:.2f} after {want.best} " \
+           f"updates, {want.held_out[60]:.2f} after 60" in buf.getvalue()
+    tables = load_tables(str(out))
+    assert tables.meta["iterations"] == want.best
+    assert tables.meta["held_out"]["best_updates"] == want.best
+    em = EMLearner("expert", tol=None, max_iter=want.best).fit(
+        read_attempts_parquet(attempts), tasks)
+    for t in tasks:
+        np.testing.assert_allclose(tables.f_for(t), em.tables_.f_for(t), rtol=0, atol=1e-12)
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize(("folds", "tol", "message"), [
+    (1, None, "--holdout: needs at least 2 folds, not 1"),
+    (5, None, "--holdout: 4 missions cannot fill 5 folds (a campaign's attempts.parquet gives "
+              "one per mission, any other source one)"),
+    (2, 1e-3, "--holdout: chooses the number of updates itself; give it without --tol "
+              "(--max-iter bounds the search)"),
+])
+def test_holdout_refusals_write_nothing(tmp_path: Path, folds: int, tol: float | None,
+                                        message: str) -> None:
+    attempts = write_attempts(tmp_path / "attempts.parquet", missions=4)
+    out = tmp_path / "t.yaml"
+    with pytest.raises(InputError) as e:
+        train_command(attempts, None, out, None, None, tol, None, None,
+                      console=Console(file=io.StringIO()), holdout=folds)
+    assert str(e.value) == message
+    assert not out.exists()

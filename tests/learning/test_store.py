@@ -101,3 +101,25 @@ def test_shares_a_file_with_other_tables(tmp_path: Path) -> None:
     csv_file.write_text("task,A,B,C,D,E,H\n")
     with pytest.raises(InputError, match="knowledge base error"):
         append_records(csv_file, RECS)
+
+
+def test_attempts_by_mission_keeps_a_missions_runs_together_and_needs_the_mission_columns(
+        tmp_path: Path) -> None:
+    import pandas as pd
+
+    from bnmrta.learning.store import attempts_by_mission
+
+    row = {"task": "T1", "skills_needed": '["driving"]', "a": 0, "b": "ST", "d": 2.0,
+           "e": 3.5, "skills": '{"driving": true}', "outcome": True}
+    rows = [{**row, "campaign": "c", "cell": cell, "seed": seed, "outcome": ok}
+            for cell, seed, ok in (("x", 1, True), ("x", 2, False), ("y", 1, True),
+                                   ("x", 1, False))]
+    pd.DataFrame(rows).to_parquet(tmp_path / "a.parquet")
+    got = attempts_by_mission(tmp_path / "a.parquet")
+    assert [[r.h for r in m] for m in got] == [[True, False], [False], [True]]
+    pd.DataFrame([row]).to_parquet(tmp_path / "b.parquet")
+    with pytest.raises(InputError) as e:
+        attempts_by_mission(tmp_path / "b.parquet")
+    assert str(e.value) == f"{tmp_path / 'b.parquet'}: campaign: not a campaign's " \
+                           "attempts.parquet (no such column: the mission of each attempt is " \
+                           "unknown)"

@@ -149,12 +149,16 @@ def train(
     tol: Annotated[float | None, typer.Option(help="Stop on this relative improvement.")] = None,
     max_iter: Annotated[int | None, typer.Option(help="Stop after this many iterations.")] = None,
     plot: Annotated[Path | None, typer.Option(help="Draw log-likelihood per iteration.")] = None,
+    holdout: Annotated[int | None, typer.Option(help="Choose the number of updates that best "
+                                                     "predicts held-out missions, in this "
+                                                     "many folds (searched up to --max-iter, "
+                                                     "default 100).")] = None,
 ) -> None:
     """Learn the tables from mission records by EM."""
     from bnmrta.cli.train import train_command
 
     code = guarded(lambda: train_command(records, mission, out_path, augment, until_ll, tol,
-                                         max_iter, plot, cpts=cpts))
+                                         max_iter, plot, cpts=cpts, holdout=holdout))
     raise typer.Exit(code)
 
 

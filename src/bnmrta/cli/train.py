@@ -34,14 +34,17 @@ from bnmrta.io.tables_file import (
 from bnmrta.learning.augment import PRESETS, Augmentation
 from bnmrta.learning.augment import augment as augment_records
 from bnmrta.learning.em import EMLearner, task_skills
+from bnmrta.learning.holdout import HoldoutCurve, held_out_curve
 from bnmrta.learning.records import Record
-from bnmrta.learning.store import attempt_tasks, is_parquet, load_records
+from bnmrta.learning.store import attempt_tasks, attempts_by_mission, is_parquet, load_records
 from bnmrta.mission.records import records_source
 
 #: Iteration cap when only a threshold or a tolerance is given (or nothing at all).
 DEFAULT_MAX_ITER = 1000
 #: Relative improvement that stops training when no criterion is given.
 DEFAULT_TOL = 1e-6
+#: Most updates `--holdout` scores when `--max-iter` is not given.
+DEFAULT_HOLDOUT_MAX_ITER = 100
 
 
 def stopping(until_ll: float | None, tol: float | None,
@@ -75,8 +78,10 @@ def plot_log_likelihood(history: Sequence[float], path: str | Path, *,
 
 def render_log_likelihood(history: Sequence[float], fmt: str, *,
                           threshold: float | None = None,
-                          title: str = "Log-likelihood vs iterations during training") -> bytes:
-    """The log-likelihood plot as PNG, SVG or PDF bytes."""
+                          title: str = "Log-likelihood vs iterations during training",
+                          held_out: HoldoutCurve | None = None) -> bytes:
+    """The log-likelihood plot as PNG, SVG or PDF bytes (with `held_out`, the held-out
+    missions' curve on its own axis, and the count chosen)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -93,7 +98,17 @@ def render_log_likelihood(history: Sequence[float], fmt: str, *,
     ax.set_ylabel("log-likelihood")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="lower right")
+    lines, labels = ax.get_legend_handles_labels()
+    if held_out is not None:
+        right = ax.twinx()
+        right.plot(range(len(held_out.held_out)), held_out.held_out, color="tab:green",
+                   linewidth=1.2, label=f"held-out missions ({held_out.folds} folds)")
+        right.axvline(held_out.best, color="tab:green", linestyle=":", linewidth=1,
+                      label=f"chosen: {held_out.best} updates")
+        right.set_ylabel("held-out log-likelihood")
+        more, names = right.get_legend_handles_labels()
+        lines, labels = lines + more, labels + names
+    ax.legend(lines, labels, loc="lower right")
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format=fmt)
@@ -103,7 +118,8 @@ def render_log_likelihood(history: Sequence[float], fmt: str, *,
 def train_command(records_path: Path | Sequence[Path], mission_path: Path | None,
                   out_path: Path, augment: str | None, until_ll: float | None,
                   tol: float | None, max_iter: int | None, plot_path: Path | None, *,
-                  console: Console | None = None, cpts: str | None = None) -> int:
+                  console: Console | None = None, cpts: str | None = None,
+                  holdout: int | None = None) -> int:
     """Train the mission's tables on the records (one source or several); write them to
     `out_path`. Returns 0.
 
@@ -113,7 +129,9 @@ def train_command(records_path: Path | Sequence[Path], mission_path: Path | None
 
     Without a mission the records must be a campaign's attempts.parquet: its tasks (and the
     skills each needs) come from the attempts, the initial tables from `cpts` (expert by
-    default). Progress and notes go to `console` (stderr by default); bad input raises
+    default). With `holdout` (K folds) the number of updates is the one that predicts
+    held-out missions best (`bnmrta.learning.holdout`), searched up to `max_iter` (default
+    100). Progress and notes go to `console` (stderr by default); bad input raises
     `InputError` before anything is written, and nothing is written unless every output can be.
     """
     con = console or Console(stderr=True, highlight=False)
@@ -122,6 +140,9 @@ def train_command(records_path: Path | Sequence[Path], mission_path: Path | None
         con.print(message, markup=False, soft_wrap=True)
 
     _check_outputs(Path(out_path), None if plot_path is None else Path(plot_path))
+    if holdout is not None:
+        _check_holdout(holdout, until_ll, tol)
+        max_iter = DEFAULT_HOLDOUT_MAX_ITER if max_iter is None else max_iter
     until_ll, tol, cap = stopping(until_ll, tol, max_iter)
     spec = _augmentation(augment)
     sources = [Path(records_path)] if isinstance(records_path, str | Path) else \
@@ -133,24 +154,80 @@ def train_command(records_path: Path | Sequence[Path], mission_path: Path | None
     else:
         init, tasks = _campaign_tasks(sources, cpts)
     mine = _mission_records(sources, tasks, say)
+
+    def prepare(records: list[Record]) -> list[Record]:
+        if spec is None:
+            return records
+        return augment_records(records, tasks, spec, bin_width=init.cost_bin_width,
+                               n_bins=init.n_cost_bins)
+
+    curve = None
+    if holdout is not None:
+        curve = _choose_updates(_missions(sources, tasks, holdout), tasks,
+                                EMLearner(init, max_iter=cap), holdout, prepare, con)
+        say(_curve_summary(curve))
+        until_ll, tol, cap = None, None, curve.best
     if spec is not None:
         before = len(mine)
-        mine = augment_records(mine, tasks, spec, bin_width=init.cost_bin_width,
-                               n_bins=init.n_cost_bins)
+        mine = prepare(mine)
         say(f"augmented {before} records to {len(mine)} ({augment})")
     learner = EMLearner(init, until_ll=until_ll, tol=tol, max_iter=cap,
                         name=Path(out_path).stem)
     _fit_with_progress(learner, mine, tasks, ", ".join(map(str, sources)), cap, con)
     _write_outputs(learner, Path(out_path), None if plot_path is None else Path(plot_path),
-                   until_ll)
+                   until_ll, curve)
     why = {"until_ll": f"log-likelihood reached {until_ll:g}" if until_ll is not None else "",
            "tol": f"relative improvement below {tol:g}" if tol is not None else "",
-           "max_iter": f"{cap} iterations"}[learner.stop_reason_]
+           "max_iter": f"{cap} iterations" if curve is None else
+           f"{cap} iterations, the best on held-out missions"}[learner.stop_reason_]
     say(f"trained on {learner.n_records_} records ({learner.n_patterns_} patterns) of "
         f"{len({r.task for r in mine})} tasks: {learner.n_iter_} iterations, log-likelihood "
         f"{learner.log_likelihood_[-1]:.2f} (stopped: {why})")
     say(f"wrote {out_path}" + (f" and {plot_path}" if plot_path else ""))
     return 0
+
+
+def _check_holdout(folds: int, until_ll: float | None, tol: float | None) -> None:
+    if folds < 2:
+        raise InputError("--holdout", None, f"needs at least 2 folds, not {folds}")
+    given = "--until-ll" if until_ll is not None else "--tol" if tol is not None else None
+    if given is not None:
+        raise InputError("--holdout", None, f"chooses the number of updates itself; give it "
+                                            f"without {given} (--max-iter bounds the search)")
+
+
+def _missions(sources: Sequence[Path], tasks: Mapping[str, Sequence[str]],
+              folds: int) -> list[list[Record]]:
+    """Each mission's records of the tasks: one per mission of a campaign's attempts.parquet,
+    one per other source (a knowledge base or records file holds one run or is taken as one)."""
+    out: list[list[Record]] = []
+    for p in sources:
+        src = records_source(p)
+        groups = attempts_by_mission(src) if is_parquet(src) else [load_records(src)]
+        out += [kept for g in groups if (kept := [r for r in g if r.task in tasks])]
+    if len(out) < folds:
+        raise InputError("--holdout", None, f"{len(out)} missions cannot fill {folds} folds (a "
+                                            "campaign's attempts.parquet gives one per "
+                                            "mission, any other source one)")
+    return out
+
+
+def _choose_updates(missions: list[list[Record]], tasks: Mapping[str, Sequence[str]],
+                    learner: EMLearner, folds: int,
+                    prepare: Callable[[list[Record]], list[Record]],
+                    con: Console) -> HoldoutCurve:
+    with Progress(TextColumn("held-out folds"), BarColumn(), MofNCompleteColumn(),
+                  TimeElapsedColumn(), console=con, transient=False) as progress:
+        bar = progress.add_task("folds", total=folds)
+        curve = held_out_curve(missions, tasks, learner, folds, prepare=prepare,
+                               on_fold=lambda n: progress.update(bar, completed=n))
+    return curve
+
+
+def _curve_summary(c: HoldoutCurve) -> str:
+    return (f"held-out log-likelihood ({c.folds} folds of {c.missions} missions): "
+            f"{c.held_out[0]:.2f} with the initial tables, best {c.held_out[c.best]:.2f} "
+            f"after {c.best} updates, {c.held_out[-1]:.2f} after {c.max_iter}")
 
 
 def _check_outputs(out_path: Path, plot_path: Path | None) -> None:
@@ -239,7 +316,7 @@ def _fit_with_progress(learner: EMLearner, records: list[Record],
 
 
 def _write_outputs(learner: EMLearner, out_path: Path, plot_path: Path | None,
-                   until_ll: float | None) -> None:
+                   until_ll: float | None, curve: HoldoutCurve | None = None) -> None:
     """The learned tables and the plot, together (`write_together`): both are drawn and
     written in full beside their destinations before either is moved into place."""
     if not learner.tables_.normalised:
@@ -247,8 +324,14 @@ def _write_outputs(learner: EMLearner, out_path: Path, plot_path: Path | None,
                                               "not learned and the initial H is not); a "
                                               "mission could not load them")
     plot = None if plot_path is None else render_log_likelihood(
-        learner.log_likelihood_, _plot_format(plot_path), threshold=until_ll)
-    files: dict[Path, str | bytes] = {out_path: tables_text(learner.tables_, out_path)}
+        learner.log_likelihood_, _plot_format(plot_path), threshold=until_ll, held_out=curve)
+    tables = learner.tables_
+    if curve is not None:
+        tables = tables.with_tables(meta={**tables.meta, "held_out": {
+            "folds": curve.folds, "missions": curve.missions, "best_updates": curve.best,
+            "log_likelihood": round(curve.held_out[curve.best], 6),
+            "initial_log_likelihood": round(curve.held_out[0], 6)}})
+    files: dict[Path, str | bytes] = {out_path: tables_text(tables, out_path)}
     if plot_path is not None and plot is not None:
         files[plot_path] = plot
     try:

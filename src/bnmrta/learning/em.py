@@ -573,7 +573,8 @@ class EMLearner:
                 f"max_iter={self.max_iter})")
 
     # ----------------------------------------------------------------- helpers
-    def _init_tables(self) -> TableSet:
+    def initial_tables(self) -> TableSet:
+        """The table set EM starts from (`init`, loaded when it is a name or a file)."""
         if isinstance(self.init, TableSet):
             return self.init
         from bnmrta.io.tables_file import load_tables
@@ -594,11 +595,14 @@ class EMLearner:
 
     # ----------------------------------------------------------------- fit
     def fit(self, records: Iterable[Record], tasks: TaskSpec, *,
-            callback: Callback | None = None) -> EMLearner:
+            callback: Callback | None = None,
+            on_tables: Callable[[int, TableSet], None] | None = None) -> EMLearner:
         """Run EM from `init` on `records` of `tasks`; `callback(n_updates, ll)` follows each
-        update with the log-likelihood its E-step computed."""
+        update with the log-likelihood its E-step computed, `on_tables(n_updates, tables)`
+        with the tables that update made (what `bnmrta.learning.holdout` scores on held-out
+        missions)."""
         self._check_params()
-        init = self._init_tables()
+        init = self.initial_tables()
         sharing = self.sharing or Sharing()
         priors = self.priors or Priors()
         spec = task_skills(tasks)
@@ -625,6 +629,9 @@ class EMLearner:
             n_iter += 1
             if callback is not None:
                 callback(n_iter, ll)
+            if on_tables is not None:
+                on_tables(n_iter, self._tables(init, cur, sharing, groups, skills_of,
+                                               f"EM update {n_iter} from {init.name!r}", {}))
             if self.until_ll is not None and ll >= self.until_ll:
                 reason = "until_ll"
                 break
@@ -683,6 +690,27 @@ class EMLearner:
     def _result(self, init: TableSet, cur: Mapping[str, TaskTables], sharing: Sharing,
                 groups: Mapping[str, Mapping[str, list[str]]],
                 skills_of: Mapping[str, tuple[str, ...]], priors: Priors) -> TableSet:
+        ll = self.log_likelihood_[-1]
+        meta = {
+            "trained_by": "bnmrta EM (bnmrta.learning.em.EMLearner)",
+            "initial_tables": init.name,
+            "records": self.n_records_,
+            "patterns": self.n_patterns_,
+            "iterations": self.n_iter_,
+            "stop": self.stop_reason_,
+            "log_likelihood": round(ll, 6),
+            "sharing": sharing.describe(),
+            "clamp": self.clamp,
+        }
+        desc = (f"Learned by EM from {init.name!r} on {self.n_records_} records of "
+                f"{len(cur)} tasks: {self.n_iter_} iterations, log-likelihood {ll:.2f}.")
+        return self._tables(init, cur, sharing, groups, skills_of, desc, meta)
+
+    def _tables(self, init: TableSet, cur: Mapping[str, TaskTables], sharing: Sharing,
+                groups: Mapping[str, Mapping[str, list[str]]],
+                skills_of: Mapping[str, tuple[str, ...]], description: str,
+                meta: dict[str, Any]) -> TableSet:
+        """The table set of the tasks' current tables (shared ones under their group's key)."""
         f, g, h, k = dict(init.f), dict(init.g), dict(init.h), dict(init.k)
         for node, scoped in (("f", f), ("g", g), ("h", h)):
             if node not in groups:
@@ -705,22 +733,8 @@ class EMLearner:
         d = first.d if sharing.d == "all" else init.d
         normalised = all(abs(arr.sum(axis=-1) - 1.0).max() <= ROW_TOLERANCE
                          for arr in h.values())
-        ll = self.log_likelihood_[-1]
-        meta = {
-            "trained_by": "bnmrta EM (bnmrta.learning.em.EMLearner)",
-            "initial_tables": init.name,
-            "records": self.n_records_,
-            "patterns": self.n_patterns_,
-            "iterations": self.n_iter_,
-            "stop": self.stop_reason_,
-            "log_likelihood": round(ll, 6),
-            "sharing": sharing.describe(),
-            "clamp": self.clamp,
-        }
-        desc = (f"Learned by EM from {init.name!r} on {self.n_records_} records of "
-                f"{len(cur)} tasks: {self.n_iter_} iterations, log-likelihood {ll:.2f}.")
-        return init.with_tables(name=self.name, description=desc, f=f, g=g, h=h, k=k, c=c, d=d,
-                                normalised=normalised or init.normalised, meta=meta)
+        return init.with_tables(name=self.name, description=description, f=f, g=g, h=h, k=k,
+                                c=c, d=d, normalised=normalised or init.normalised, meta=meta)
 
     # ----------------------------------------------------------------- after fit
     def score(self, records: Iterable[Record], tasks: TaskSpec) -> float:

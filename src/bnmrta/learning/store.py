@@ -36,6 +36,8 @@ SQLITE_MAGIC = b"SQLite format 3\x00"
 PARQUET_MAGIC = b"PAR1"
 #: The columns of a campaign's attempts.parquet that a record is made of.
 ATTEMPT_RECORD_COLUMNS = ("task", "skills_needed", "a", "b", "d", "e", "skills", "outcome")
+#: the columns of attempts.parquet that name the mission an attempt belongs to
+MISSION_KEY = ("campaign", "cell", "seed")
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS records (
@@ -222,6 +224,26 @@ def read_attempts_parquet(path: str | Path) -> list[Record]:
         except (ValueError, TypeError) as err:
             raise InputError(str(p), f"row {i}", str(err)) from None
     return out
+
+
+def attempts_by_mission(path: str | Path) -> list[list[Record]]:
+    """A campaign's attempts as training records (`read_attempts_parquet`), one list per
+    mission (campaign, cell and seed: every policy's run of a mission together, since they
+    share its world), in the order the missions first appear."""
+    import pyarrow.parquet as pq
+
+    p = Path(path)
+    records = read_attempts_parquet(p)
+    names = pq.read_schema(p).names
+    missing = [c for c in MISSION_KEY if c not in names]
+    if missing:
+        raise InputError(str(p), missing[0], "not a campaign's attempts.parquet (no such "
+                                             "column: the mission of each attempt is unknown)")
+    keys = pq.read_table(p, columns=list(MISSION_KEY)).to_pylist()
+    out: dict[tuple[Any, ...], list[Record]] = {}
+    for key, rec in zip(keys, records, strict=True):
+        out.setdefault(tuple(key[k] for k in MISSION_KEY), []).append(rec)
+    return list(out.values())
 
 
 def attempt_tasks(path: str | Path) -> dict[str, tuple[str, ...]]:
