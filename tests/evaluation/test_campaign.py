@@ -347,3 +347,22 @@ def test_two_evaluations_of_one_folder_do_not_mix(small_campaign: Path, tmp_path
                                          "running on this folder")
     finally:
         first.unlock()
+
+
+def test_the_shipped_campaigns_load_with_their_table_sets() -> None:
+    shipped = Path(__file__).resolve().parents[2] / "campaigns"
+    ids = {p.stem: [pol.id for pol in load_campaign(p).policies]
+           for p in sorted(shipped.glob("*.yaml")) if p.stem not in TABLE_FILES}
+    assert ids["thesis-after"] == ["exact/networks/expert", "exact/networks/thesis-learned",
+                                   "exact/networks/thesis-held-out", "exact/cost"]
+    assert set(ids) == {"plugin", "quick", "thesis", "thesis-after"}
+    from bnmrta.io.tables_file import load_tables
+    for name in TABLE_FILES:
+        meta = load_tables(str(shipped / f"{name}.yaml")).meta
+        assert meta["initial_tables"] == "expert"
+    held = load_tables(str(shipped / "thesis-held-out.yaml")).meta
+    assert (held["iterations"], held["held_out"]["best_updates"]) == (8, 8)
+
+
+#: the table sets the study learned (campaigns/, beside the campaigns that use them)
+TABLE_FILES = ("thesis-learned", "thesis-held-out")
