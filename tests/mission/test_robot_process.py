@@ -88,12 +88,13 @@ def test_a_robot_whose_world_never_comes_exits_by_itself(tmp_path: Path, option:
 def test_a_robots_events_of_one_loop_turn_go_in_one_frame(tmp_path: Path) -> None:
     """A real robot process's node on a real zenoh session, and a second session standing in
     for the world's monitor: the events one handler emits reach the monitor in one message,
-    in the order they happened; more than `EVENTS_PER_FRAME` go in several; every event is
-    counted."""
+    in the order they happened; more than `EVENTS_PER_FRAME` go in several; a frame the
+    robot sends after an event goes after it (the monitor checks what robots do in the order
+    their events arrive); every event is counted."""
     from bnmrta.io.mission_file import load_mission
     from bnmrta.mission.protocol import MONITOR, mission_key
     from bnmrta.mission.robot_process import EVENTS_PER_FRAME, RobotProcess
-    from bnmrta.runtime.base import Message
+    from bnmrta.runtime.base import Message, Performative
     from bnmrta.runtime.live import LiveRuntime, TransportConfig
     from bnmrta.topics import EVENTS, WORLD_NODE
     from tests.runtime.conftest import free_port
@@ -105,7 +106,9 @@ def test_a_robots_events_of_one_loop_turn_go_in_one_frame(tmp_path: Path) -> Non
     rt = LiveRuntime(mission_key(mission), "R1", key,
                      transport=TransportConfig(connect=[f"tcp/127.0.0.1:{port}"]))
     got: list[Message] = []
-    world.subscribe(MONITOR, EVENTS, got.append)
+    arrived: list[str] = []             # the world's receipts, events and a probe, in order
+    world.subscribe(MONITOR, EVENTS, lambda m: (got.append(m), arrived.append("events")))
+    world.subscribe(f"{WORLD_NODE}/probe", "probe", lambda m: arrived.append("probe"))
     proc = RobotProcess(mission, "R1", rt, tmp_path / "R1.sqlite")
     try:
         world.start()
@@ -119,16 +122,23 @@ def test_a_robots_events_of_one_loop_turn_go_in_one_frame(tmp_path: Path) -> Non
                 proc._emit("probe", {"t": float(k), "k": k})
         rt.run_sync(lambda: turn(3))
         rt.run_sync(lambda: turn(EVENTS_PER_FRAME + 5))
+
+        def then_a_message() -> None:
+            # an event, then a frame to the team in the same turn: the event goes first
+            proc._emit("probe", {"t": 9.0, "k": -1})
+            rt.publish(Message(Performative.INFORM, "R1/x", "probe", {},
+                               receiver=f"{WORLD_NODE}/probe"))
+        rt.run_sync(then_a_message)
         deadline = time.monotonic() + 10
-        while sum(len(m.content["events"]) for m in got) < 3 + EVENTS_PER_FRAME + 5 \
-                and time.monotonic() < deadline:
+        while len(arrived) < 5 and time.monotonic() < deadline:
             time.sleep(0.02)
     finally:
         rt.close()
         world.close()
         proc.close()
-    assert [len(m.content["events"]) for m in got] == [3, EVENTS_PER_FRAME, 5]
+    assert [len(m.content["events"]) for m in got] == [3, EVENTS_PER_FRAME, 5, 1]
     ks = [e["k"] for m in got for e in m.content["events"]]
-    assert ks == [0, 1, 2, *range(EVENTS_PER_FRAME + 5)]
+    assert ks == [0, 1, 2, *range(EVENTS_PER_FRAME + 5), -1]
     assert all(e["kind"] == "probe" for m in got for e in m.content["events"])
-    assert proc.events_sent == 3 + EVENTS_PER_FRAME + 5
+    assert arrived == ["events"] * 4 + ["probe"]
+    assert proc.events_sent == 3 + EVENTS_PER_FRAME + 5 + 1

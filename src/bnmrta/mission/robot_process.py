@@ -72,6 +72,8 @@ class RobotProcess:
         self._sees: set[str] = set()
         self.events_sent = 0
         self._outbox: list[dict[str, Any]] = []
+        self._outbox_lock = threading.RLock()   # re-entered: the flush's own publish asks
+        rt.before_send = self._flush
         rt.subscribe(self.me, START, self._on_start)
         rt.subscribe(self.me, END, self._on_end)
         rt.subscribe(self.me, CRASH, self._on_crash)
@@ -79,25 +81,31 @@ class RobotProcess:
 
     def _emit(self, kind: str, data: dict[str, Any]) -> None:
         """The agents' event sink: every event goes to the world's monitor, those of one turn
-        of the loop (a handler's, and any queued meanwhile) in one frame (`_flush`).
+        of the loop (a handler's, and any queued meanwhile) in one frame (`_flush`), sent
+        before any other frame this process sends after them (`LiveRuntime.before_send`):
+        the monitor checks what robots do in the order their events arrive (a new holder's
+        start after its old holder's abandoning the task).
 
         Why: taking an operator's request in files two events and acknowledges it, three
         signed frames per robot and request when each event went alone; with 50 robot
         processes on two cores, every frame is CPU the round of bids waits on."""
         self.events_sent += 1
-        self._outbox.append(plain({"kind": kind, **data}))
-        if len(self._outbox) >= EVENTS_PER_FRAME:
+        with self._outbox_lock:
+            self._outbox.append(plain({"kind": kind, **data}))
+            n = len(self._outbox)
+        if n >= EVENTS_PER_FRAME:
             self._flush()
-        elif len(self._outbox) == 1:
+        elif n == 1:
             self.rt.call_soon(self._flush)
 
     def _flush(self) -> None:
         """Send the events not sent yet, in the order they happened (`{"events": [...]}`)."""
-        if not self._outbox:
-            return
-        batch, self._outbox = self._outbox, []
-        self.rt.publish(Message(Performative.INFORM, f"{self.robot_id}/events", EVENTS,
-                                {"events": batch}, receiver=MONITOR))
+        with self._outbox_lock:
+            if not self._outbox:
+                return
+            batch, self._outbox = self._outbox, []
+            self.rt.publish(Message(Performative.INFORM, f"{self.robot_id}/events", EVENTS,
+                                    {"events": batch}, receiver=MONITOR))
 
     def _on_presence(self, msg: Message) -> None:
         node, alive = str(msg.content["node"]), bool(msg.content["alive"])

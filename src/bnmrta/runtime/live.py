@@ -204,6 +204,10 @@ class LiveRuntime:
         self.handler_errors = 0
         self.published = 0  # frames sent to the team
         self.local_published = 0  # messages that stayed in this process (the local bus)
+        #: called before a frame leaves this process (not for a local delivery): a sender that
+        #: holds messages back to merge them (a robot's event batch) sends them first, so what
+        #: happened before a message reaches the team before what follows from it
+        self.before_send: Callable[[], None] | None = None
         self.received = 0  # frames from the team that passed verification
 
         # Subscriptions (touched on the loop thread, and by callers before start).
@@ -348,6 +352,8 @@ class LiveRuntime:
             self.local_published += 1
             self._post(lambda: self._dispatch(msg))
             return
+        if self.before_send is not None:
+            self.before_send()
         frame = self._signer.seal(msg)  # also checks that the message is JSON
         self._post(lambda: self._dispatch(msg))
         s = self._session
