@@ -3,6 +3,7 @@
     python bench/console.py award --sizes 6,50 --requests 8      # live, router topology
     python bench/console.py award --sizes 6 --baseline           # and with the old settle
     python bench/console.py dashboard --robots 50 --seconds 20   # Chromium on a 50-robot run
+    python bench/console.py fields --robots 50                   # a new task's D per robot
 
 `award`: a generated centralized mission (`bench/live.py`'s, plus an anchor task released at
 t = 45 s so the mission outlasts the requests) launched with `start_team` through the router
@@ -18,6 +19,11 @@ With `--baseline`, each size runs twice: first with `world.request_settle: 0.05`
 request's trigger waited the 0.05 s settle of every trigger), then with the default (its
 process starts when the auctioneer takes the request in). A second table splits each request's
 time into stages (`STAGES`), from the world's mission timeline (one clock: one machine).
+
+`fields`: the CPU a live robot's bid spends on a task added at run time, its cost D: for
+every robot of the `award` mission's map and the places its requests put tasks, the whole
+distance field (as before) against the search bounded just past the robot (now), the same
+floats checked, in one process.
 
 `dashboard`: a generated N-robot mission simulated on the wall clock (speed 1) in this
 process, its console on 127.0.0.1, and Debian's Chromium (Playwright, headless) on the page
@@ -284,6 +290,46 @@ def dashboard_main(robots: int, seconds: float, out: list[Any]) -> None:
           f"| {' '.join(f'{x:.1f}' for x in r['load'])} |", flush=True)
 
 
+def fields_main(robots: int, rounds: int, out: list[Any]) -> None:
+    """A new task's cost D for every robot of the award benchmark's map, as each live robot
+    computes it in its bid: the whole distance field (before) against the search bounded
+    just past the robot (`GridCache(one_robot=True)`, now), alternated per robot on fresh
+    grids (graph built outside the timing), the same floats checked."""
+    import math
+
+    from bnmrta.core.domain import Mission
+    from bnmrta.world.grid import mission_grid
+    from bnmrta.world.travel import path_lengths
+
+    mission = Mission.model_validate(_award_mission(robots, None))
+    cams = [r for r in mission.robots if "camera" in r.skills]
+    whole: list[float] = []
+    near: list[float] = []
+    for k in range(rounds):
+        p = cams[k % len(cams)].position
+        goal = (p[0] + 3.0, p[1] + 3.0)        # where the benchmark's k-th request puts it
+        for r in mission.robots:
+            got = []
+            for times, bounded in ((whole, False), (near, True)):
+                g = mission_grid(mission)
+                g._build()
+                t0 = time.perf_counter()
+                got.append(path_lengths(g, [r.position], [goal], near=bounded))
+                times.append((time.perf_counter() - t0) * 1000)
+            if got[0].tolist() != got[1].tolist() or not math.isfinite(float(got[0][0, 0])):
+                raise RuntimeError(f"{r.id}: bounded {got[1]} != whole {got[0]}")
+    print(f"a new task's cost D per robot ({robots} robots, {rounds} task positions, "
+          f"{len(whole)} robot-task pairs, same floats in every pair); load "
+          + " ".join(f"{x:.1f}" for x in os.getloadavg()))
+    print("| search | median | mean | p90 | max |")
+    print("|---|---|---|---|---|")
+    for name, xs in (("whole field (before)", whole), ("bounded (now)", near)):
+        print(f"| {name} | {statistics.median(xs):.3f} ms | {statistics.mean(xs):.3f} ms "
+              f"| {pct(xs, 0.9):.3f} ms | {max(xs):.3f} ms |")
+    print(f"bounded / whole, means: {statistics.mean(near) / statistics.mean(whole):.2f}")
+    out.append({"robots": robots, "whole_ms": whole, "bounded_ms": near})
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawTextHelpFormatter)
@@ -298,13 +344,18 @@ def main() -> None:
     d = sub.add_parser("dashboard")
     d.add_argument("--robots", type=int, default=50)
     d.add_argument("--seconds", type=float, default=20.0)
-    for x in (a, d):
+    f = sub.add_parser("fields")
+    f.add_argument("--robots", type=int, default=50)
+    f.add_argument("--rounds", type=int, default=8)
+    for x in (a, d, f):
         x.add_argument("--json", help="also write the raw numbers here")
     args = p.parse_args()
     out: list[Any] = []
     if args.what == "award":
         award_main([int(x) for x in args.sizes.split(",")], args.requests, args.topology,
                    args.baseline, out)
+    elif args.what == "fields":
+        fields_main(args.robots, args.rounds, out)
     else:
         dashboard_main(args.robots, args.seconds, out)
     if args.json:
