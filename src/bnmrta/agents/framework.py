@@ -199,7 +199,8 @@ class Agent:
         """Run `callback` every `period` seconds (the first time after `first`, default one
         period); cancel the returned handle to stop."""
         p = _Periodic(self, period, callback)
-        p.arm(period if first is None else first)
+        p.handle = self.ctx.runtime.call_later(period if first is None else first, p)
+        self._timers.add(p)
         return p
 
     def cancel(self, handle: TimerHandle | None) -> None:
@@ -226,7 +227,13 @@ class _Once:
 
 
 class _Periodic:
-    """A repeating timer owned by an agent."""
+    """A repeating timer owned by an agent: the runtime calls it, and it sets its next firing
+    before running the callback (as a chain of one-shot timers would, so the order of events
+    at equal times is the same), without a one-shot wrapper per firing (the periodic timers
+    are most of a simulated mission's events). The agent keeps this object, not each firing's
+    handle, among its timers: stopping the agent cancels the firing due."""
+
+    __slots__ = ("agent", "callback", "cancelled", "handle", "period")
 
     def __init__(self, agent: Agent, period: float, callback: Callable[[], None]) -> None:
         self.agent = agent
@@ -235,18 +242,18 @@ class _Periodic:
         self.handle: TimerHandle | None = None
         self.cancelled = False
 
-    def arm(self, delay: float) -> None:
-        self.handle = self.agent.after(delay, self._fire)
-
-    def _fire(self) -> None:
-        if self.cancelled:
+    def __call__(self) -> None:
+        agent = self.agent
+        if self.cancelled or agent.state is not AgentState.RUNNING:
             return
-        self.arm(self.period)
+        self.handle = agent.ctx.runtime.call_later(self.period, self)
         self.callback()
 
     def cancel(self) -> None:
         self.cancelled = True
-        self.agent.cancel(self.handle)
+        if self.handle is not None:
+            self.handle.cancel()
+        self.agent._timers.discard(self)
 
 
 AgentFactory = Callable[[RobotContext], Agent]

@@ -16,6 +16,7 @@ same runtime, so the network loses and repeats them like every other message.
 from __future__ import annotations
 
 import contextlib
+import math
 import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -215,22 +216,25 @@ def run_bounded(runtime: SimRuntime, limit: float, budget: EventBudget,
     'event storm: more than 1000 events within one simulated second (at t=1.50 s)'
     """
     verdict: str | None = None
-    window = [-1, runtime.events_run]      # the simulated second counted, events before it
+    # the simulated second counted (its end: the clock never runs backwards, so the second
+    # changes exactly when the clock reaches its end) and the events run before it
+    second_ends, before = -math.inf, runtime.events_run
+    max_rate, max_queued = budget.max_rate, budget.max_queued
 
-    def stop() -> bool:
-        nonlocal verdict
+    def stop() -> bool:         # asked before every event: kept to a few comparisons
+        nonlocal verdict, second_ends, before
         verdict = done()
         if verdict is not None:
             return True
-        second = int(runtime.now())
-        if second != window[0]:
-            window[0], window[1] = second, runtime.events_run
-        elif runtime.events_run - window[1] > budget.max_rate:
-            verdict = (f"event storm: more than {budget.max_rate} events within one simulated "
-                       f"second (at t={runtime.now():.2f} s)")
-        elif runtime.queued > budget.max_queued:
-            verdict = (f"event storm: more than {budget.max_queued} events queued "
-                       f"(at t={runtime.now():.2f} s)")
+        now = runtime.now()
+        if now >= second_ends:
+            second_ends, before = math.floor(now) + 1.0, runtime.events_run
+        elif runtime.events_run - before > max_rate:
+            verdict = (f"event storm: more than {max_rate} events within one simulated "
+                       f"second (at t={now:.2f} s)")
+        elif runtime.queued > max_queued:
+            verdict = (f"event storm: more than {max_queued} events queued "
+                       f"(at t={now:.2f} s)")
         return verdict is not None
     if run is None:
         runtime.run(until=limit, stop=stop)

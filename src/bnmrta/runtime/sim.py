@@ -18,12 +18,15 @@ neither loses nor delays (it still goes through the heap, so a handler never run
 from __future__ import annotations
 
 import heapq
+import math
 import random
+import sys
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 from bnmrta.core.domain import NetworkSpec
 from bnmrta.runtime.base import Handler, Message, node_of
@@ -40,6 +43,10 @@ class SimTimer:
 
     def cancel(self) -> None:
         self.cancelled = True
+
+
+#: the timer of every message delivery (none is ever cancelled)
+_LIVE = SimTimer(0.0)
 
 
 def _stamped(msg: Message, msg_id: str, sent_at: float) -> Message:
@@ -109,18 +116,30 @@ class SimRuntime:
 
     def publish(self, msg: Message) -> None:
         self._msg_seq += 1
-        msg = _stamped(msg, f"m{self._msg_seq}", self._now)
         src = msg.sender.partition("/")[0]          # node_of, inlined (a hot path)
         if src in self._down:
             return
         by_node = self._subs.get(msg.topic)
         if not by_node:
             return
-        if msg.receiver is None:
-            targets = list(by_node)
-        else:
-            dst = msg.receiver.partition("/")[0]
+        receiver = msg.receiver
+        if receiver is not None:
+            dst = receiver.partition("/")[0]
+            if dst == src and msg.topic.startswith("local/"):
+                # the local bus (most messages): delivered as sent, at once, in order; the
+                # runtime's id and time are not stamped on it, as nothing reads those of a
+                # local topic's message (the exchange agent's dedup reads the ids of network
+                # topics' messages, a node's messages to itself included)
+                if dst in by_node:
+                    self.stats.local += 1
+                    self._seq += 1
+                    heapq.heappush(self._heap, (self._now, self._seq, _LIVE,
+                                                partial(self._deliver, dst, msg)))
+                return
             targets = [dst] if dst in by_node else []
+        else:
+            targets = list(by_node)
+        msg = _stamped(msg, f"m{self._msg_seq}", self._now)
         stats = self.stats
         for node in targets:
             if node == src:
@@ -143,26 +162,31 @@ class SimRuntime:
         return net.delay + (self.rng.uniform(0.0, net.jitter) if net.jitter > 0.0 else 0.0)
 
     def _schedule_delivery(self, delay: float, node: str, msg: Message) -> None:
-        def deliver() -> None:
-            if node in self._down:
-                return
-            by_node = self._subs.get(msg.topic)
-            eps = by_node.get(node) if by_node is not None else None
-            if not eps:
-                return
-            self.stats.delivered += 1
-            receiver = msg.receiver
-            if len(eps) == 1:        # the common case: one endpoint of the node subscribed
-                ((endpoint, handler),) = eps.items()
+        # a delivery is never cancelled: it shares one timer that never is, and its callback
+        # is a partial of `_deliver` (no timer object or closure per message)
+        self._seq += 1
+        heapq.heappush(self._heap, (self._now + (delay if delay > 0.0 else 0.0), self._seq,
+                                    _LIVE, partial(self._deliver, node, msg)))
+
+    def _deliver(self, node: str, msg: Message) -> None:
+        if node in self._down:
+            return
+        by_node = self._subs.get(msg.topic)
+        eps = by_node.get(node) if by_node is not None else None
+        if not eps:
+            return
+        self.stats.delivered += 1
+        receiver = msg.receiver
+        if len(eps) == 1:        # the common case: one endpoint of the node subscribed
+            for endpoint, handler in eps.items():
                 if receiver is None or receiver in (endpoint, node):
                     handler(msg)
-                return
-            for endpoint, handler in list(eps.items()):
-                # (the endpoint may have unsubscribed during an earlier handler)
-                if (receiver is None or receiver in (endpoint, node)) and \
-                        eps.get(endpoint) is handler:
-                    handler(msg)
-        self.call_later(delay, deliver)
+            return
+        for endpoint, handler in list(eps.items()):
+            # (the endpoint may have unsubscribed during an earlier handler)
+            if (receiver is None or receiver in (endpoint, node)) and \
+                    eps.get(endpoint) is handler:
+                handler(msg)
 
     def set_node_down(self, node: str, down: bool = True) -> None:
         """Cut a node off the network (its computer died): nothing in or out."""
@@ -194,29 +218,37 @@ class SimRuntime:
     def run(self, until: float | None = None, stop: Callable[[], bool] | None = None,
             max_events: int | None = None) -> float:
         """Run events until none is left, the clock would pass `until`, `stop()` is true, or
-        `max_events` ran. Returns the clock."""
+        `max_events` ran. Returns the clock. (`stop` is asked before every event that runs;
+        a cancelled entry is dropped without asking, as nothing changed since.)"""
         n = 0
         heap = self._heap
+        pop = heapq.heappop
+        limit = math.inf if until is None else until
+        cap = sys.maxsize if max_events is None else max_events
         while heap:
             if stop is not None and stop():
                 break
-            if max_events is not None and n >= max_events:
+            if n >= cap:
                 break
-            when, _, timer, cb = heap[0]
-            if timer.cancelled:
-                heapq.heappop(heap)
+            entry = pop(heap)
+            while entry[2].cancelled:
+                if not heap:
+                    break
+                entry = pop(heap)
+            else:
+                when = entry[0]
+                if when > limit:
+                    heapq.heappush(heap, entry)     # not run: back where it was
+                    self._now = limit
+                    break
+                self._now = when
+                self.events_run += 1
+                n += 1
+                entry[3]()
                 continue
-            if until is not None and when > until:
-                self._now = until
-                break
-            heapq.heappop(heap)
-            self._now = when
-            self.events_run += 1
-            n += 1
-            cb()
-        else:
-            if until is not None and self._now < until:
-                self._now = until
+            break                                   # only cancelled entries were left
+        if not heap and until is not None and self._now < until:
+            self._now = until                       # nothing left: the clock runs on
         return self._now
 
     # ------------------------------------------------------------------ real time
