@@ -150,6 +150,10 @@ class KnowledgeBase:
         # row when it writes it (an agent reads its own robot's row every few ticks)
         self._robot_rows: dict[str, RobotRecord] = {}
         self._meta: dict[str, str | None] = {}
+        # an in-memory KB (a campaign's runs) has no reader but itself: its observation rows,
+        # the most frequent writes, wait in a list until it reads them (one executemany)
+        self._observed: list[tuple[float, str, str | None, str]] | None = (
+            [] if str(path) == ":memory:" else None)
         if robot_id:
             self.set_meta("robot_id", robot_id)
 
@@ -180,11 +184,14 @@ class KnowledgeBase:
         if self.db.in_transaction:
             yield
             return
+        self._write_observed()      # what came before is not the transaction's to undo
         self.db.execute("BEGIN")
         try:
             yield
         except BaseException:
             self.db.execute("ROLLBACK")
+            if self._observed is not None:
+                self._observed.clear()
             self._states = None        # the mirrors may hold what was rolled back
             self._specs = None
             self._obstacles = None
@@ -251,8 +258,25 @@ class KnowledgeBase:
             sets.append("out_of_service = ?")
             args.append(int(out_of_service))
         if sets:
-            self._robot_rows.pop(rid, None)
             self.db.execute(f"UPDATE robots SET {', '.join(sets)} WHERE id = ?", (*args, rid))
+            rec = self._robot_rows.get(rid)
+            if rec is None:
+                return
+            if conditions is not None:      # re-read: the conditions as their JSON gives them
+                del self._robot_rows[rid]
+                return
+            # the row kept, written through with what reading it back would give (a robot's
+            # pose and battery change every few ticks, and its agents read its row as often)
+            self._robot_rows[rid] = RobotRecord(
+                spec=rec.spec,
+                position=rec.position if position is None else (float(position[0]),
+                                                                float(position[1])),
+                battery=rec.battery if battery is None else float(battery),
+                failed=rec.failed if failed is None else bool(failed),
+                conditions=rec.conditions, task=task if set_task else rec.task,
+                seen_at=rec.seen_at if seen_at is None else float(seen_at),
+                out_of_service=rec.out_of_service if out_of_service is None
+                else bool(out_of_service))
 
     def set_robot_tasks(self, tasks: dict[str, str | None]) -> None:
         """Write the held task of many robots in one statement (an award's whole robot
@@ -526,11 +550,20 @@ class KnowledgeBase:
 
     def store_observation(self, t: float, kind: str, task: str | None,
                           data: dict[str, Any]) -> None:
-        self.db.execute("INSERT INTO observations VALUES (?, ?, ?, ?)",
-                        (t, kind, task, json.dumps(data, sort_keys=True)))
+        row = (t, kind, task, json.dumps(data, sort_keys=True))
+        if self._observed is not None:
+            self._observed.append(row)
+            return
+        self.db.execute("INSERT INTO observations VALUES (?, ?, ?, ?)", row)
+
+    def _write_observed(self) -> None:
+        if self._observed:
+            self.db.executemany("INSERT INTO observations VALUES (?, ?, ?, ?)", self._observed)
+            self._observed.clear()
 
     def observations(self, kind: str | None = None) -> list[tuple[float, str, str | None,
                                                                   dict[str, Any]]]:
+        self._write_observed()
         q = "SELECT t, kind, task, data FROM observations"
         args: tuple[str, ...] = ()
         if kind is not None:

@@ -227,6 +227,10 @@ class ConditionAgent(Agent):
         diag: dict[str, Any] = probe() if callable(probe) else {}
         uses, faults = diag.get("uses", {}), diag.get("faults", {})
         seen_uses, seen_faults = self._seen.get("uses", {}), self._seen.get("faults", {})
+        odometer = float(diag.get("odometer", 0.0))
+        if uses == seen_uses and faults == seen_faults and \
+                odometer == float(self._seen.get("odometer", 0.0)):
+            return      # no counter moved (most checks): nothing to feed the estimate
         moved = False
         for s in est.skills:
             du = int(uses.get(s, 0)) - int(seen_uses.get(s, 0))
@@ -234,7 +238,6 @@ class ConditionAgent(Agent):
             if du > 0 or df > 0:
                 est.uses(s, worked=max(du - df, 0), failed=max(df, 0))
                 moved = True
-        odometer = float(diag.get("odometer", 0.0))
         driven = odometer - float(self._seen.get("odometer", 0.0))
         if driven > 0.0:
             est.driven(driven)

@@ -242,11 +242,22 @@ class MapUpdateAgent(Agent):
     def setup(self) -> None:
         self.on_local("sensor/scan", self._scan)
         self.on_local("map/bump", self._scan)
+        # boxes (as scanned) found inside an obstacle of the map: the map only grows, so such
+        # a box stays known, and a robot scans the same parts tick after tick
+        self._inside_known: set[tuple[float, float, float, float]] = set()
 
     def _scan(self, msg: Message) -> None:
+        raw = [b for b in msg.content["boxes"]
+               if (b[0][0], b[0][1], b[1][0], b[1][1]) not in self._inside_known]
+        if not raw:
+            return
         known = self.kb.obstacles()
-        seen = [b for b in boxes_from(msg.content["boxes"])
-                if not any(_inside(b, k) for k in known)]   # parts of what the map has
+        seen = []
+        for b in boxes_from(raw):
+            if any(_inside(b, k) for k in known):       # part of what the map has
+                self._inside_known.add((b.min[0], b.min[1], b.max[0], b.max[1]))
+            else:
+                seen.append(b)
         new = self.kb.add_obstacles(seen, self.robot_id, self.now())
         if not new:
             return

@@ -132,9 +132,7 @@ class SimRuntime:
                 # topics' messages, a node's messages to itself included)
                 if dst in by_node:
                     self.stats.local += 1
-                    self._seq += 1
-                    heapq.heappush(self._heap, (self._now, self._seq, _LIVE,
-                                                partial(self._deliver, dst, msg)))
+                    self._schedule_delivery(0.0, dst, msg)
                 return
             targets = [dst] if dst in by_node else []
         else:
@@ -164,9 +162,10 @@ class SimRuntime:
     def _schedule_delivery(self, delay: float, node: str, msg: Message) -> None:
         # a delivery is never cancelled: it shares one timer that never is, and its callback
         # is a partial of `_deliver` (no timer object or closure per message)
+        deliver: Callable[[], None] = partial(self._deliver, node, msg)
         self._seq += 1
         heapq.heappush(self._heap, (self._now + (delay if delay > 0.0 else 0.0), self._seq,
-                                    _LIVE, partial(self._deliver, node, msg)))
+                                    _LIVE, deliver))
 
     def _deliver(self, node: str, msg: Message) -> None:
         if node in self._down:
