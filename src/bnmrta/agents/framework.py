@@ -269,6 +269,7 @@ class Agency:
         self.factories: dict[str, AgentFactory] = {}
         self.takeovers: list[tuple[float, str]] = []
         self._pulse: TimerHandle | None = None
+        self._beat: tuple[tuple[str, ...], Message] | None = None
 
     def add(self, cls: type[Agent]) -> Agent:
         if cls.agency is not self.kind:
@@ -306,12 +307,17 @@ class Agency:
             self._pulse = self.ctx.runtime.call_later(0.0, self._heartbeat)
 
     def _heartbeat(self) -> None:
-        alive = [n for n, a in self.agents.items() if a.crucial and a.running]
-        rid = self.ctx.robot_id
+        alive = tuple(n for n, a in self.agents.items()
+                      if a.crucial and a.state is AgentState.RUNNING)
         if alive:
-            self.ctx.runtime.publish(Message(
-                Performative.INFORM, f"{rid}/{self.kind.value}",
-                f"local/heartbeat/{self.kind.value}", {"agents": alive}, rid))
+            # the same message while the same agents run (most beats): nobody changes a
+            # message's content, and the local bus delivers it as sent
+            if self._beat is None or self._beat[0] != alive:
+                rid = self.ctx.robot_id
+                self._beat = (alive, Message(
+                    Performative.INFORM, f"{rid}/{self.kind.value}",
+                    f"local/heartbeat/{self.kind.value}", {"agents": list(alive)}, rid))
+            self.ctx.runtime.publish(self._beat[1])
         self._pulse = self.ctx.runtime.call_later(self.ctx.settings.heartbeat_period,
                                                   self._heartbeat)
 

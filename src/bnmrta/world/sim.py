@@ -119,6 +119,9 @@ class _Motion:
     active: bool = True
     fail_at: float | None = None     # truth world: inches into the drive where it fails
     driven: float = 0.0
+    #: the step's segments found clear when it was planned, and the world's obstacle epoch
+    #: then (while no obstacle appeared since, they are clear still)
+    clear: tuple[int, set[tuple[Point, Point]]] = (-1, set())
 
 
 @dataclass
@@ -200,6 +203,8 @@ class World:
                              battery=r.battery, alive=not r.failed)
             for r in mission.robots}
         self.obstacles: list[Obstacle] = []
+        #: counts the changes of the active obstacles (one appeared or was added)
+        self.obstacle_epoch = 0
         boxes = mission.map.obstacles if mission.map is not None else ()
         for box in boxes:
             self.obstacles.append(Obstacle(
@@ -365,6 +370,7 @@ class World:
         ob = Obstacle(index=len(self.obstacles), box=box, known=False, source=source,
                       active=True)
         self.obstacles.append(ob)
+        self.obstacle_epoch += 1
         self._log_obstacle(ob)
         return ob
 
@@ -372,6 +378,7 @@ class World:
         """A map obstacle with `appears_at` appears."""
         if not ob.active:
             ob.active = True
+            self.obstacle_epoch += 1
             self._log_obstacle(ob)
 
     def _log_obstacle(self, ob: Obstacle) -> None:
@@ -465,9 +472,12 @@ class World:
         mid_step = bool(rest) and pts[-1] != rest[0] and (
             passed == 0 or pts[-1] != m.waypoints[passed - 1])
         ahead = [r.position, *m.waypoints[:passed + (1 if mid_step else 0)]]
+        clear: set[tuple[Point, Point]] = set()
+        m.clear = (self.obstacle_epoch, clear)
         for i, (a, b) in enumerate(itertools.pairwise(ahead)):
             ob = self._blocking(a, b)
             if ob is None:
+                clear.add((a, b))
                 continue
             if i == 0:      # the step under way: something appeared in front of the robot
                 self._log("blocked", robot_id, obstacle=ob.index, x=a[0], y=a[1])
@@ -486,7 +496,12 @@ class World:
             return
         m.timer = None
         r = self.robots[robot_id]
+        epoch, clear = m.clear
+        if epoch != self.obstacle_epoch:
+            clear = set()
         for a, b in itertools.pairwise(m.step):   # it may have appeared during the tick
+            if (a, b) in clear:     # as planned, and nothing appeared since: still clear
+                continue
             ob = self._blocking(a, b)
             if ob is not None:
                 self._log("blocked", robot_id, obstacle=ob.index, x=r.position[0],
@@ -626,6 +641,9 @@ class World:
         if not r.alive or not self._works(robot_id, SENSOR):
             return []
         out: list[Box] = []
+        # parts of obstacles not on the start map: only they can change the robot's own map
+        # (a part of a known box blocks lattice points its whole box blocked from the start)
+        unknown: list[Box] = []
         (x, y), reach = r.position, r.spec.sensor_range
         for ob in self.obstacles:
             if not ob.active:
@@ -638,11 +656,14 @@ class World:
             if part is None:
                 continue
             out.append(part)
-            if not ob.known and (robot_id, ob.index) not in self._sensed:
+            if ob.known:
+                continue
+            unknown.append(part)
+            if (robot_id, ob.index) not in self._sensed:
                 self._sensed.add((robot_id, ob.index))
                 self._log("obstacle_sensed", robot_id, obstacle=ob.index,
                           part=[list(part.min), list(part.max)])
-        self._hw_map_update(robot_id, out)
+        self._hw_map_update(robot_id, unknown)
         return out
 
     def _robot_map(self, robot_id: str) -> Grid:
