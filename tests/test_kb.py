@@ -240,3 +240,44 @@ def test_kept_rows_and_meta_follow_every_write_and_a_rollback(tmp_path: Path) ->
     assert kb.robot_record("R1").battery == 3.3 == on_file("R1")[0]
     other.close()
     kb.close()
+
+
+def test_a_kept_row_written_through_is_the_row_read_back(tmp_path: Path) -> None:
+    """Pose, battery, failure, task, seen time and service flag are written through the kept
+    record (a robot's agents read its row between every two writes): after each write it
+    equals the record another knowledge base reads from the same file."""
+    kb = KnowledgeBase(tmp_path / "R1.sqlite", "R1", durable=False)
+    kb.seed([_robot()], [])
+    writes: list[dict[str, object]] = [
+        {"position": (3, 4.5)}, {"battery": 3}, {"failed": True}, {"seen_at": 7},
+        {"task": "T2", "set_task": True}, {"task": None, "set_task": True},
+        {"out_of_service": True}, {"conditions": {"camera": 0.25, "driving": 0.5}},
+        {"position": (1.0, 2.0), "battery": 2.9, "failed": False, "seen_at": 8.5}]
+    for w in writes:
+        kept = kb.robot_record("R1")
+        kb.update_robot("R1", **w)  # type: ignore[arg-type]
+        assert kb.robot_record("R1") is not kept
+        with KnowledgeBase(tmp_path / "R1.sqlite") as fresh:
+            assert kb.robot_record("R1") == fresh.robot_record("R1"), w
+    kb.close()
+
+
+def test_an_in_memory_kb_keeps_every_observation_in_order() -> None:
+    """An in-memory KB writes its observation rows when it reads them; a transaction that
+    rolls back takes the rows stored inside it, never those stored before."""
+    kb = KnowledgeBase(":memory:", "R1", durable=False)
+    kb.store_observation(1.0, "range", None, {"boxes": [[[0, 0], [1, 1]]]})
+    kb.store_observation(2.0, "photo", "T1", {"target_visible": True})
+    with pytest.raises(RuntimeError), kb.transaction():
+        kb.store_observation(3.0, "photo", "T2", {"target_visible": False})
+        raise RuntimeError("handler failed")
+    with kb.transaction():
+        kb.store_observation(4.0, "photo", "T3", {"target_visible": False})
+    kb.store_observation(5.0, "detection", "T1", {"found": True})
+    assert kb.observations() == [(1.0, "range", None, {"boxes": [[[0, 0], [1, 1]]]}),
+                                 (2.0, "photo", "T1", {"target_visible": True}),
+                                 (4.0, "photo", "T3", {"target_visible": False}),
+                                 (5.0, "detection", "T1", {"found": True})]
+    kb.store_observation(6.0, "photo", "T4", {"target_visible": True})
+    assert [o[2] for o in kb.observations("photo")] == ["T1", "T3", "T4"]
+    kb.close()

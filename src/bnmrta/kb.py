@@ -247,7 +247,7 @@ class KnowledgeBase:
             args.append(int(failed))
         if conditions is not None:
             sets.append("conditions = ?")
-            args.append(json.dumps(conditions, sort_keys=True))
+            args.append(_sorted_json(conditions))
         if set_task:
             sets.append("task = ?")
             args.append(task)
@@ -472,7 +472,7 @@ class KnowledgeBase:
         with this id was kept before (a duplicate or a replay: nothing changes then)."""
         cur = self.db.execute(
             "INSERT OR IGNORE INTO requests VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-            (rid, t, op, json.dumps(doc, sort_keys=True), issued, status, field, message))
+            (rid, t, op, _sorted_json(doc), issued, status, field, message))
         return bool(cur.rowcount)
 
     def request_status(self, rid: str) -> tuple[str, str | None, str] | None:
@@ -542,7 +542,7 @@ class KnowledgeBase:
     def store_allocation(self, process: str, t: float, trigger: str,
                          assignments: dict[str, list[str]]) -> None:
         self.db.execute("INSERT OR REPLACE INTO allocations VALUES (?, ?, ?, ?)",
-                        (process, t, trigger, json.dumps(assignments, sort_keys=True)))
+                        (process, t, trigger, _sorted_json(assignments)))
 
     def allocations(self) -> list[tuple[str, float, str, dict[str, list[str]]]]:
         return [(p, t, trig, json.loads(a)) for p, t, trig, a in self.db.execute(
@@ -550,7 +550,7 @@ class KnowledgeBase:
 
     def store_observation(self, t: float, kind: str, task: str | None,
                           data: dict[str, Any]) -> None:
-        row = (t, kind, task, json.dumps(data, sort_keys=True))
+        row = (t, kind, task, _sorted_json(data))
         if self._observed is not None:
             self._observed.append(row)
             return
@@ -576,7 +576,7 @@ class KnowledgeBase:
         """A mission record: what was known when the robot set off, and whether it succeeded."""
         self.db.execute("INSERT INTO attempts VALUES (?, ?, ?, ?, ?, ?)",
                         (robot, task, started, ended, int(success),
-                         json.dumps(evidence, sort_keys=True)))
+                         _sorted_json(evidence)))
 
     def attempts(self) -> list[dict[str, Any]]:
         out = []
@@ -587,6 +587,10 @@ class KnowledgeBase:
                         "success": bool(outcome), "evidence": json.loads(ev)})
         return out
 
+
+#: `json.dumps(value, sort_keys=True)` without making an encoder per call (what `json.dumps`
+#: does for any non-default option; observations are written every few ticks)
+_sorted_json = json.JSONEncoder(sort_keys=True).encode
 
 _ROBOT_COLS = "spec, x, y, battery, failed, conditions, task, seen_at, out_of_service"
 _TASK_COLS = "spec, status, released_at, completed_at, found, holders, added, rev"

@@ -132,3 +132,33 @@ def test_crash_stops_every_agent_without_cleanup(ctx: RobotContext) -> None:
     node.crash()
     assert all(a.state is AgentState.DEAD for a in node.agents())
     assert all(b.state is AgentState.DEAD for b in node.backups.values())
+
+
+def test_periodic_timers_keep_the_order_of_one_shot_chains(ctx: RobotContext) -> None:
+    """A periodic timer sets its next firing before its callback runs: at equal times the
+    timers run in the order a chain of one-shot timers re-armed the same way would give."""
+    rt = ctx.runtime
+    assert isinstance(rt, SimRuntime)
+    out: list[tuple[float, str]] = []
+    a = Echo(ctx)
+    a.start()
+
+    def chain(name: str, period: float) -> None:
+        def fire() -> None:
+            rt.call_later(period, fire)
+            out.append((rt.now(), name))
+        rt.call_later(period, fire)
+    a.every(0.5, lambda: out.append((rt.now(), "p")))
+    chain("c", 0.5)
+    slow = a.every(1.0, lambda: out.append((rt.now(), "q")), first=0.0)
+    rt.run(until=1.0)
+    # q re-armed for 1.0 at 0.0, before p and c re-armed at 0.5: it runs first at 1.0
+    assert out == [(0.0, "q"), (0.5, "p"), (0.5, "c"), (1.0, "q"), (1.0, "p"), (1.0, "c")]
+    a.cancel(slow)
+    out.clear()
+    rt.run(until=2.0)
+    assert out == [(1.5, "p"), (1.5, "c"), (2.0, "p"), (2.0, "c")]
+    a.kill()
+    out.clear()
+    rt.run(until=3.0)
+    assert out == [(2.5, "c"), (3.0, "c")]

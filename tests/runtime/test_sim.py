@@ -195,3 +195,39 @@ def test_a_paced_mission_is_the_unpaced_mission() -> None:
     # the viewer saw the monitor grow, and everything by the last frame
     assert len(frames) >= 2 and frames == sorted(frames)
     assert frames[-1] == len(monitors[0].events) > 0
+
+
+def test_local_bus_messages_arrive_as_sent_network_ones_stamped() -> None:
+    """A local topic's message reaches its node's agents as the very object sent (nothing
+    reads its id or time); a network topic's message, a node's message to itself included,
+    carries the runtime's id and time (the exchange agent drops copies by id)."""
+    rt = SimRuntime(NetworkSpec(delay=0.1))
+    got: list[Message] = []
+    rt.subscribe("A/x", "local/hello", got.append)
+    rt.subscribe("A/x", "t", got.append)
+    rt.subscribe("B/x", "t", got.append)
+    local = _msg("A/y", "local/hello", receiver="A")
+    rt.call_later(1.0, lambda: rt.publish(local))
+    rt.call_later(2.0, lambda: rt.publish(_msg("A/y", "t", receiver="A")))
+    rt.call_later(2.0, lambda: rt.publish(_msg("A/y", "t", receiver="A")))
+    rt.call_later(3.0, lambda: rt.publish(_msg("A/y", "t")))
+    rt.run()
+    assert got[0] is local and got[0].msg_id == "" and got[0].sent_at == 0.0
+    ids = [m.msg_id for m in got[1:]]
+    assert [m.sent_at for m in got[1:]] == [2.0, 2.0, 3.0, 3.0]
+    assert ids[2] == ids[3] and len(set(ids)) == 3 and "" not in ids
+    assert rt.stats.local == 4 and rt.stats.sent == 1 and rt.stats.delivered == 5
+
+
+def test_run_drops_cancelled_entries_and_ends_at_until_or_at_max_events() -> None:
+    rt = SimRuntime()
+    hits: list[float] = []
+    for t in (1.0, 2.0, 3.0):
+        rt.call_later(t, lambda: hits.append(rt.now()))
+    late = rt.call_later(4.0, lambda: hits.append(rt.now()))
+    late.cancel()
+    assert rt.run(max_events=2) == 2.0 and hits == [1.0, 2.0]
+    assert rt.run(until=10.0) == 10.0 and hits == [1.0, 2.0, 3.0]
+    assert rt.queued == 0 and rt.events_run == 3
+    rt.call_later(1.0, lambda: hits.append(rt.now())).cancel()
+    assert rt.run(until=12.0) == 12.0 and hits == [1.0, 2.0, 3.0]

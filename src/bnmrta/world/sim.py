@@ -205,6 +205,8 @@ class World:
         self.obstacles: list[Obstacle] = []
         #: counts the changes of the active obstacles (one appeared or was added)
         self.obstacle_epoch = 0
+        self._active_epoch = -1
+        self._active_bounds: list[tuple[float, float, float, float, Obstacle]] = []
         boxes = mission.map.obstacles if mission.map is not None else ()
         for box in boxes:
             self.obstacles.append(Obstacle(
@@ -435,16 +437,22 @@ class World:
         lo_x, hi_x = min(a[0], b[0]), max(a[0], b[0])
         lo_y, hi_y = min(a[1], b[1]), max(a[1], b[1])
         slack = 1e-6 * (1.0 + abs(b[0] - a[0]) + abs(b[1] - a[1]))
-        for ob in self.obstacles:
-            if not ob.active:
+        for x0, y0, x1, y1, ob in self._active():
+            if hi_x < x0 - slack or lo_x > x1 + slack or hi_y < y0 - slack or lo_y > y1 + slack:
                 continue
             box = ob.box
-            if (hi_x < box.min[0] - slack or lo_x > box.max[0] + slack
-                    or hi_y < box.min[1] - slack or lo_y > box.max[1] + slack):
-                continue
             if not contains(box, a) and segment_hits_box(a, b, box):
                 return ob
         return None
+
+    def _active(self) -> list[tuple[float, float, float, float, Obstacle]]:
+        """The active obstacles in order, with their bounds as plain numbers, made again only
+        when one appeared (every tick's step and every scan loops over them)."""
+        if self._active_epoch != self.obstacle_epoch:
+            self._active_bounds = [(ob.box.min[0], ob.box.min[1], ob.box.max[0],
+                                    ob.box.max[1], ob) for ob in self.obstacles if ob.active]
+            self._active_epoch = self.obstacle_epoch
+        return self._active_bounds
 
     def _plan_step(self, robot_id: str, m: _Motion) -> None:
         """Schedule the next tick. Every step (waypoint to waypoint, at most one grid cell) the
@@ -645,14 +653,11 @@ class World:
         # (a part of a known box blocks lattice points its whole box blocked from the start)
         unknown: list[Box] = []
         (x, y), reach = r.position, r.spec.sensor_range
-        for ob in self.obstacles:
-            if not ob.active:
+        for x0, y0, x1, y1, ob in self._active():
+            # farther than reach along one axis: out of range (`sensed_part`)
+            if x0 - x > reach or x - x1 > reach or y0 - y > reach or y - y1 > reach:
                 continue
-            box = ob.box    # farther than reach along one axis: out of range (`sensed_part`)
-            if (box.min[0] - x > reach or x - box.max[0] > reach or box.min[1] - y > reach
-                    or y - box.max[1] > reach):
-                continue
-            part = sensed_part(r.position, box, reach)
+            part = sensed_part(r.position, ob.box, reach)
             if part is None:
                 continue
             out.append(part)
