@@ -171,17 +171,17 @@ class Agent:
              receiver: str | None = None, conversation_id: str = "",
              in_reply_to: str = "") -> None:
         """Publish a message from this agent (to the network, or to own node's agents)."""
-        if not self.running:
+        if self.state is not AgentState.RUNNING:
             return
-        self.ctx.runtime.publish(Message(performative, self.endpoint, topic, content or {},
-                                         receiver, conversation_id, in_reply_to))
+        self.ctx.runtime.publish(_message(performative, self.endpoint, topic, content or {},
+                                          receiver, conversation_id, in_reply_to))
 
     def local(self, topic: str, content: dict[str, Any] | None = None,
               to: str | None = None, performative: Performative = Performative.INFORM) -> None:
         """A message on the robot's local bus: to one agent (`to`) or every agent of the node
         subscribed to `topic`. Local topics are prefixed ``local/`` by convention."""
-        receiver = f"{self.robot_id}/{to}" if to else self.robot_id
-        self.send(performative, f"local/{topic}", content, receiver)
+        rid = self.ctx.robot_id
+        self.send(performative, f"local/{topic}", content, f"{rid}/{to}" if to else rid)
 
     def on_local(self, topic: str, handler: Handler) -> None:
         self.on(f"local/{topic}", handler)
@@ -207,6 +207,21 @@ class Agent:
         if handle is not None:
             handle.cancel()
             self._timers.discard(handle)
+
+
+_MESSAGE_DEFAULTS = Message(Performative.INFORM, "", "").__dict__
+
+
+def _message(performative: Performative, sender: str, topic: str, content: dict[str, Any],
+             receiver: str | None, conversation_id: str, in_reply_to: str) -> Message:
+    """`Message(...)` for the agents' sends: the frozen dataclass's `__init__` sets each field
+    through `object.__setattr__` (a simulated mission sends thousands of messages); this fills
+    the new instance's fields at once, starting from the defaults of every other field."""
+    msg: Message = object.__new__(Message)
+    msg.__dict__.update(_MESSAGE_DEFAULTS, performative=performative, sender=sender,
+                        topic=topic, content=content, receiver=receiver,
+                        conversation_id=conversation_id, in_reply_to=in_reply_to)
+    return msg
 
 
 class _Once:
