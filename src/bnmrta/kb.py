@@ -139,6 +139,7 @@ class KnowledgeBase:
         self._add_columns()
         self._map_version = 0
         self._obstacles: list[Box] | None = None
+        self._map_keys: set[tuple[float, ...]] | None = None     # the map's primary keys
         # specs never change once stored: parse each JSON text once
         self._task_specs: dict[str, Task] = {}
         self._robot_specs: dict[str, Robot] = {}
@@ -195,6 +196,7 @@ class KnowledgeBase:
             self._states = None        # the mirrors may hold what was rolled back
             self._specs = None
             self._obstacles = None
+            self._map_keys = None
             self._robot_rows.clear()
             self._meta.clear()
             raise
@@ -500,10 +502,17 @@ class KnowledgeBase:
     def add_obstacles(self, boxes: Iterable[Box], source: str, t: float) -> list[Box]:
         """Add obstacles to the map; returns the ones that were not known before."""
         new: list[Box] = []
+        if self._map_keys is None:
+            self._map_keys = {tuple(r) for r in self.db.execute(
+                "SELECT xmin, ymin, xmax, ymax FROM map_obstacles")}
         for b in boxes:
+            key = (b.min[0], b.min[1], b.max[0], b.max[1])
+            if key in self._map_keys:    # the row's key: the insert would be ignored
+                continue
             cur = self.db.execute(
                 "INSERT OR IGNORE INTO map_obstacles VALUES (?, ?, ?, ?, ?, ?)",
-                (b.min[0], b.min[1], b.max[0], b.max[1], source, t))
+                (*key, source, t))
+            self._map_keys.add(key)
             if cur.rowcount:
                 new.append(Box(min=b.min, max=b.max, known=True))
         if new:
