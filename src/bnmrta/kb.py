@@ -197,6 +197,7 @@ class KnowledgeBase:
             self._specs = None
             self._obstacles = None
             self._map_keys = None
+            self._map_version += 1
             self._robot_rows.clear()
             self._meta.clear()
             raise
@@ -519,6 +520,11 @@ class KnowledgeBase:
             self._map_version += 1
             self._obstacles = None
         return new
+
+    @property
+    def map_version(self) -> int:
+        """Changes whenever the known map does (an obstacle added, a transaction undone)."""
+        return self._map_version
 
     def obstacles(self) -> list[Box]:
         if self._obstacles is None:

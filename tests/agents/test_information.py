@@ -242,3 +242,42 @@ def test_a_retried_award_after_the_task_is_done_is_only_acknowledged(solo: Any) 
     assert r3.kb.robot_record("R3").task is None
     assert r3.kb.robot_record("R6").task == "T3"
     assert sum(1 for m in r3.sent if m.topic == ACK and not m.content.get("execute")) == acks + 1
+
+
+def test_map_update_files_what_the_map_lacks_and_nothing_it_holds(tmp_path: Path) -> None:
+    """Scanned parts inside a box of the map (within 1e-6) add nothing, scan after scan; a
+    part outside one is filed once, announced on the local bus and sent to the team; a box
+    without an area is refused (a `Box` is validated) even where the map holds it."""
+    from bnmrta.agents.framework import RobotContext
+    from bnmrta.agents.information import MapUpdateAgent
+    from bnmrta.core.domain import Box
+
+    m = mission("ch8_distributed")
+    rt = SimRuntime()
+    kb = KnowledgeBase(tmp_path / "R1.sqlite", "R1")
+    kb.add_obstacles([Box(min=(0.0, 0.0), max=(10.0, 4.0))], "map", 0.0)
+    ctx = RobotContext("R1", rt, kb, Settings.from_mission(m, mission_tables(m)))
+    agent = MapUpdateAgent(ctx)
+    agent.start()
+    heard: list[Message] = []
+    rt.subscribe("R1/planning", "local/map/changed", heard.append)
+    rt.subscribe("R1/exchange", "local/send", heard.append)
+
+    def scan(*boxes: tuple[tuple[float, float], tuple[float, float]]) -> None:
+        rt.publish(Message(Performative.INFORM, "R1/sensor", "local/sensor/scan",
+                           {"boxes": [[list(lo), list(hi)] for lo, hi in boxes]}, "R1"))
+        rt.run()
+
+    for _ in range(2):
+        scan(((2.0, 1.0), (5.0, 4.0000005)), ((-1e-7, 0.0), (3.0, 3.0)))
+    assert heard == [] and len(kb.obstacles()) == 1
+    scan(((2.0, 1.0), (5.0, 4.0000005)), ((9.0, 3.0), (12.0, 5.0)))
+    assert [b.min + b.max for b in kb.obstacles()] == [(0.0, 0.0, 10.0, 4.0),
+                                                      (9.0, 3.0, 12.0, 5.0)]
+    assert [h.topic for h in heard] == ["local/map/changed", "local/send"]
+    assert heard[0].content["boxes"] == [[[9.0, 3.0], [12.0, 5.0]]]
+    scan(((9.0, 3.0), (12.0, 5.0)))
+    assert len(heard) == 2
+    with pytest.raises(ValueError, match="must be below"):
+        scan(((2.0, 1.0), (2.0, 3.0)))
+    kb.close()

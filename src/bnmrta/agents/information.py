@@ -26,7 +26,6 @@ from bnmrta.agents.leadership import current_leader
 from bnmrta.agents.settings import release_conditions_of
 from bnmrta.core.domain import (
     AddTask,
-    Box,
     CancelTask,
     Priority,
     Request,
@@ -245,20 +244,34 @@ class MapUpdateAgent(Agent):
         # boxes (as scanned) found inside an obstacle of the map: the map only grows, so such
         # a box stays known, and a robot scans the same parts tick after tick
         self._inside_known: set[tuple[float, float, float, float]] = set()
+        self._known: tuple[int, list[tuple[float, float, float, float]]] = (-1, [])
+
+    def _known_bounds(self) -> list[tuple[float, float, float, float]]:
+        """The map's boxes grown by `_INSIDE_EPS`, made again when the map changed."""
+        version, bounds = self._known
+        if version != self.kb.map_version:
+            eps = _INSIDE_EPS
+            bounds = [(k.min[0] - eps, k.min[1] - eps, k.max[0] + eps, k.max[1] + eps)
+                      for k in self.kb.obstacles()]
+            self._known = (self.kb.map_version, bounds)
+        return bounds
 
     def _scan(self, msg: Message) -> None:
-        raw = [b for b in msg.content["boxes"]
-               if (b[0][0], b[0][1], b[1][0], b[1][1]) not in self._inside_known]
-        if not raw:
-            return
-        known = self.kb.obstacles()
-        seen = []
-        for b in boxes_from(raw):
-            if any(_inside(b, k) for k in known):       # part of what the map has
-                self._inside_known.add((b.min[0], b.min[1], b.max[0], b.max[1]))
+        known = self._known_bounds()
+        rest = []
+        for b in msg.content["boxes"]:
+            key = (float(b[0][0]), float(b[0][1]), float(b[1][0]), float(b[1][1]))
+            if key in self._inside_known:
+                continue
+            x0, y0, x1, y1 = key
+            if x0 < x1 and y0 < y1 and any(     # a box, inside one the map has
+                    k0 <= x0 and k1 <= y0 and x1 <= k2 and y1 <= k3 for k0, k1, k2, k3 in known):
+                self._inside_known.add(key)
             else:
-                seen.append(b)
-        new = self.kb.add_obstacles(seen, self.robot_id, self.now())
+                rest.append(b)
+        if not rest:
+            return
+        new = self.kb.add_obstacles(boxes_from(rest), self.robot_id, self.now())
         if not new:
             return
         data = [[list(b.min), list(b.max)] for b in new]
@@ -268,9 +281,8 @@ class MapUpdateAgent(Agent):
                                                            "boxes": data})
 
 
-def _inside(b: Box, k: Box, eps: float = 1e-6) -> bool:
-    return (k.min[0] - eps <= b.min[0] and k.min[1] - eps <= b.min[1]
-            and b.max[0] <= k.max[0] + eps and b.max[1] <= k.max[1] + eps)
+#: a scanned box counts as part of a map box that holds it grown by this much on every side
+_INSIDE_EPS = 1e-6
 
 
 class MapFusionAgent(Agent):
