@@ -281,3 +281,21 @@ def test_an_in_memory_kb_keeps_every_observation_in_order() -> None:
     kb.store_observation(6.0, "photo", "T4", {"target_visible": True})
     assert [o[2] for o in kb.observations("photo")] == ["T1", "T3", "T4"]
     kb.close()
+
+
+def test_meta_values_are_fresh_copies_and_plain_ones_follow_every_write(tmp_path: Path) -> None:
+    kb = KnowledgeBase(tmp_path / "R1.sqlite", "R1")
+    kb.set_meta("leaders", {"A": "R1"})
+    kb.get_meta("leaders")["A"] = "R9"              # a caller changing what it was given
+    assert kb.get_meta("leaders") == {"A": "R1"}
+    for value in ("R2", 3, 2.5, True, None, "R3"):
+        kb.set_meta("coordinator", value)
+        assert kb.get_meta("coordinator", "none") == value
+    with pytest.raises(RuntimeError), kb.transaction():
+        kb.set_meta("coordinator", "R4")
+        assert kb.get_meta("coordinator") == "R4"
+        raise RuntimeError("handler failed")
+    assert kb.get_meta("coordinator") == "R3" and kb.get_meta("absent", 7) == 7
+    kb.close()
+    with KnowledgeBase(tmp_path / "R1.sqlite") as again:
+        assert again.get_meta("coordinator") == "R3"

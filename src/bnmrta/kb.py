@@ -151,6 +151,7 @@ class KnowledgeBase:
         # row when it writes it (an agent reads its own robot's row every few ticks)
         self._robot_rows: dict[str, RobotRecord] = {}
         self._meta: dict[str, str | None] = {}
+        self._meta_plain: dict[str, str | int | float | None] = {}
         # an in-memory KB (a campaign's runs) has no reader but itself: its observation rows,
         # the most frequent writes, wait in a list until it reads them (one executemany)
         self._observed: list[tuple[float, str, str | None, str]] | None = (
@@ -200,6 +201,7 @@ class KnowledgeBase:
             self._map_version += 1
             self._robot_rows.clear()
             self._meta.clear()
+            self._meta_plain.clear()
             raise
         self.db.execute("COMMIT")
 
@@ -211,14 +213,24 @@ class KnowledgeBase:
         text = json.dumps(value)
         self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, text))
         self._meta[key] = text
+        self._meta_plain.pop(key, None)
 
     def get_meta(self, key: str, default: Any = None) -> Any:
+        """A meta value (`default` when none is kept): a fresh copy, except a plain value
+        (text, number, true/false, null), kept decoded (nothing can change one)."""
+        if key in self._meta_plain:
+            return self._meta_plain[key]
         if key in self._meta:
             text = self._meta[key]
         else:
             row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
             text = self._meta[key] = None if row is None else str(row[0])
-        return default if text is None else json.loads(text)
+        if text is None:
+            return default
+        value = json.loads(text)
+        if value is None or isinstance(value, str | int | float):   # bool is an int
+            self._meta_plain[key] = value
+        return value
 
     # ------------------------------------------------------------------ robot list
     def put_robot(self, robot: Robot) -> None:

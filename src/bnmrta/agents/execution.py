@@ -178,6 +178,7 @@ class ConditionAgent(Agent):
     def setup(self) -> None:
         self.estimate: ConditionEstimate | None = None
         self._seen: dict[str, Any] = {}
+        self._report_step = self.settings.mission.world.estimator.report_step
         if self.settings.mission.world.estimating:
             self.estimate = self._estimator()
             self.on_local("condition/look", self._look)
@@ -249,7 +250,7 @@ class ConditionAgent(Agent):
         """The estimates that moved `report_step` away from what the KB holds."""
         est = self.estimate
         assert est is not None
-        step = self.settings.mission.world.estimator.report_step
+        step = self._report_step
         out = {}
         for s in est.skills:
             p = est.p_good(s)
