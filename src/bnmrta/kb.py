@@ -119,7 +119,11 @@ class RobotRecord:
 
 class KnowledgeBase:
     """One robot's SQLite knowledge base. `path` None puts the file in a fresh temp dir;
-    `durable=False` (simulation) skips syncing the WAL to disk."""
+    `durable=False` (simulation) skips syncing the WAL to disk; ``":memory:"`` keeps it in
+    memory (a campaign's runs), where observation rows are written in batches when read.
+
+    It is its file's only writer, so it mirrors what its agents read most (task states, the
+    robot rows written through, meta values, the map's keys) and reads the file only once."""
 
     def __init__(self, path: str | Path | None = None, robot_id: str = "", *,
                  durable: bool = True) -> None:

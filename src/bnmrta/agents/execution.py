@@ -147,8 +147,10 @@ class SensorAgent(Agent):
             self._scan()
 
     def _scan(self) -> None:
+        if not self.moving:     # (most firings: the timer runs while the robot stands)
+            return
         hw = _hw(self)
-        if not self.moving or not hw.alive():
+        if not hw.alive():
             return
         boxes = hw.range_scan()
         if boxes:

@@ -285,6 +285,7 @@ class Agency:
         self.takeovers: list[tuple[float, str]] = []
         self._pulse: TimerHandle | None = None
         self._beat: tuple[tuple[str, ...], Message] | None = None
+        self._crucial: list[str] | None = None
 
     def add(self, cls: type[Agent]) -> Agent:
         if cls.agency is not self.kind:
@@ -292,10 +293,15 @@ class Agency:
         agent = cls(self.ctx)
         self.agents[cls.name] = agent
         self.factories[cls.name] = cls
+        self._crucial = None
         return agent
 
     def crucial(self) -> list[str]:
-        return [n for n, a in self.agents.items() if a.crucial]
+        """The crucial agents' names (kept: a takeover makes the same class again; asked
+        every heartbeat and every backup check). Do not change the list."""
+        if self._crucial is None:
+            self._crucial = [n for n, a in self.agents.items() if a.crucial]
+        return self._crucial
 
     def take_over(self, name: str) -> Agent:
         """Replace a (dead or silent) agent with a fresh instance, and start it."""
@@ -322,8 +328,8 @@ class Agency:
             self._pulse = self.ctx.runtime.call_later(0.0, self._heartbeat)
 
     def _heartbeat(self) -> None:
-        alive = tuple(n for n, a in self.agents.items()
-                      if a.crucial and a.state is AgentState.RUNNING)
+        agents = self.agents
+        alive = tuple(n for n in self.crucial() if agents[n].state is AgentState.RUNNING)
         if alive:
             # the same message while the same agents run (most beats): nobody changes a
             # message's content, and the local bus delivers it as sent
@@ -381,8 +387,9 @@ class BackupAgent(Agent):
 
     def _check(self) -> None:
         now = self.now()
+        timeout = self.settings.heartbeat_timeout
         for n in self.watched.crucial():
-            if now - self.last_beat.get(n, now) > self.settings.heartbeat_timeout:
+            if now - self.last_beat.get(n, now) > timeout:
                 agent = self.watched.agents[n]
                 self.emit("takeover", agency=self.watched.kind.value, of=n,
                           state=agent.state.value, incarnation=agent.incarnation + 1)

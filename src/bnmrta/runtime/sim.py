@@ -11,8 +11,13 @@ pure function of its seed.
 
 The network applies only between nodes: agents of the same robot talk over its local bus, which
 neither loses nor delays (it still goes through the heap, so a handler never runs inside
-`publish`). Between nodes a copy is lost with probability `drop`; delivered copies take
-`delay + U(0, jitter)` seconds; with probability `duplicate` a second copy follows.
+`publish`), and delivers a local topic's message as sent, without the runtime's id and time
+(nothing reads them). Between nodes a copy is lost with probability `drop`; delivered copies
+take `delay + U(0, jitter)` seconds; with probability `duplicate` a second copy follows.
+
+A mission runs thousands of events a simulated minute, most of them periodic timers and local
+messages, so the loop is kept lean: a delivery is a partial of `_deliver` on a timer shared by
+all deliveries (none is cancelled), a cancelled entry is dropped as it is popped.
 """
 
 from __future__ import annotations
