@@ -119,7 +119,11 @@ class RobotRecord:
 
 class KnowledgeBase:
     """One robot's SQLite knowledge base. `path` None puts the file in a fresh temp dir;
-    `durable=False` (simulation) skips syncing the WAL to disk."""
+    `durable=False` (simulation) skips syncing the WAL to disk; ``":memory:"`` keeps it in
+    memory (a campaign's runs), where observation rows are written in batches when read.
+
+    It is its file's only writer, so it mirrors what its agents read most (task states, the
+    robot rows written through, meta values, the map's keys) and reads the file only once."""
 
     def __init__(self, path: str | Path | None = None, robot_id: str = "", *,
                  durable: bool = True) -> None:
@@ -139,6 +143,7 @@ class KnowledgeBase:
         self._add_columns()
         self._map_version = 0
         self._obstacles: list[Box] | None = None
+        self._map_keys: set[tuple[float, ...]] | None = None     # the map's primary keys
         # specs never change once stored: parse each JSON text once
         self._task_specs: dict[str, Task] = {}
         self._robot_specs: dict[str, Robot] = {}
@@ -150,6 +155,11 @@ class KnowledgeBase:
         # row when it writes it (an agent reads its own robot's row every few ticks)
         self._robot_rows: dict[str, RobotRecord] = {}
         self._meta: dict[str, str | None] = {}
+        self._meta_plain: dict[str, str | int | float | None] = {}
+        # an in-memory KB (a campaign's runs) has no reader but itself: its observation rows,
+        # the most frequent writes, wait in a list until it reads them (one executemany)
+        self._observed: list[tuple[float, str, str | None, str]] | None = (
+            [] if str(path) == ":memory:" else None)
         if robot_id:
             self.set_meta("robot_id", robot_id)
 
@@ -180,16 +190,22 @@ class KnowledgeBase:
         if self.db.in_transaction:
             yield
             return
+        self._write_observed()      # what came before is not the transaction's to undo
         self.db.execute("BEGIN")
         try:
             yield
         except BaseException:
             self.db.execute("ROLLBACK")
+            if self._observed is not None:
+                self._observed.clear()
             self._states = None        # the mirrors may hold what was rolled back
             self._specs = None
             self._obstacles = None
+            self._map_keys = None
+            self._map_version += 1
             self._robot_rows.clear()
             self._meta.clear()
+            self._meta_plain.clear()
             raise
         self.db.execute("COMMIT")
 
@@ -201,14 +217,24 @@ class KnowledgeBase:
         text = json.dumps(value)
         self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, text))
         self._meta[key] = text
+        self._meta_plain.pop(key, None)
 
     def get_meta(self, key: str, default: Any = None) -> Any:
+        """A meta value (`default` when none is kept): a fresh copy, except a plain value
+        (text, number, true/false, null), kept decoded (nothing can change one)."""
+        if key in self._meta_plain:
+            return self._meta_plain[key]
         if key in self._meta:
             text = self._meta[key]
         else:
             row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
             text = self._meta[key] = None if row is None else str(row[0])
-        return default if text is None else json.loads(text)
+        if text is None:
+            return default
+        value = json.loads(text)
+        if value is None or isinstance(value, str | int | float):   # bool is an int
+            self._meta_plain[key] = value
+        return value
 
     # ------------------------------------------------------------------ robot list
     def put_robot(self, robot: Robot) -> None:
@@ -240,7 +266,7 @@ class KnowledgeBase:
             args.append(int(failed))
         if conditions is not None:
             sets.append("conditions = ?")
-            args.append(json.dumps(conditions, sort_keys=True))
+            args.append(_sorted_json(conditions))
         if set_task:
             sets.append("task = ?")
             args.append(task)
@@ -251,8 +277,25 @@ class KnowledgeBase:
             sets.append("out_of_service = ?")
             args.append(int(out_of_service))
         if sets:
-            self._robot_rows.pop(rid, None)
             self.db.execute(f"UPDATE robots SET {', '.join(sets)} WHERE id = ?", (*args, rid))
+            rec = self._robot_rows.get(rid)
+            if rec is None:
+                return
+            if conditions is not None:      # re-read: the conditions as their JSON gives them
+                del self._robot_rows[rid]
+                return
+            # the row kept, written through with what reading it back would give (a robot's
+            # pose and battery change every few ticks, and its agents read its row as often)
+            self._robot_rows[rid] = RobotRecord(
+                spec=rec.spec,
+                position=rec.position if position is None else (float(position[0]),
+                                                                float(position[1])),
+                battery=rec.battery if battery is None else float(battery),
+                failed=rec.failed if failed is None else bool(failed),
+                conditions=rec.conditions, task=task if set_task else rec.task,
+                seen_at=rec.seen_at if seen_at is None else float(seen_at),
+                out_of_service=rec.out_of_service if out_of_service is None
+                else bool(out_of_service))
 
     def set_robot_tasks(self, tasks: dict[str, str | None]) -> None:
         """Write the held task of many robots in one statement (an award's whole robot
@@ -448,7 +491,7 @@ class KnowledgeBase:
         with this id was kept before (a duplicate or a replay: nothing changes then)."""
         cur = self.db.execute(
             "INSERT OR IGNORE INTO requests VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-            (rid, t, op, json.dumps(doc, sort_keys=True), issued, status, field, message))
+            (rid, t, op, _sorted_json(doc), issued, status, field, message))
         return bool(cur.rowcount)
 
     def request_status(self, rid: str) -> tuple[str, str | None, str] | None:
@@ -476,16 +519,28 @@ class KnowledgeBase:
     def add_obstacles(self, boxes: Iterable[Box], source: str, t: float) -> list[Box]:
         """Add obstacles to the map; returns the ones that were not known before."""
         new: list[Box] = []
+        if self._map_keys is None:
+            self._map_keys = {tuple(r) for r in self.db.execute(
+                "SELECT xmin, ymin, xmax, ymax FROM map_obstacles")}
         for b in boxes:
+            key = (b.min[0], b.min[1], b.max[0], b.max[1])
+            if key in self._map_keys:    # the row's key: the insert would be ignored
+                continue
             cur = self.db.execute(
                 "INSERT OR IGNORE INTO map_obstacles VALUES (?, ?, ?, ?, ?, ?)",
-                (b.min[0], b.min[1], b.max[0], b.max[1], source, t))
+                (*key, source, t))
+            self._map_keys.add(key)
             if cur.rowcount:
                 new.append(Box(min=b.min, max=b.max, known=True))
         if new:
             self._map_version += 1
             self._obstacles = None
         return new
+
+    @property
+    def map_version(self) -> int:
+        """Changes whenever the known map does (an obstacle added, a transaction undone)."""
+        return self._map_version
 
     def obstacles(self) -> list[Box]:
         if self._obstacles is None:
@@ -518,7 +573,7 @@ class KnowledgeBase:
     def store_allocation(self, process: str, t: float, trigger: str,
                          assignments: dict[str, list[str]]) -> None:
         self.db.execute("INSERT OR REPLACE INTO allocations VALUES (?, ?, ?, ?)",
-                        (process, t, trigger, json.dumps(assignments, sort_keys=True)))
+                        (process, t, trigger, _sorted_json(assignments)))
 
     def allocations(self) -> list[tuple[str, float, str, dict[str, list[str]]]]:
         return [(p, t, trig, json.loads(a)) for p, t, trig, a in self.db.execute(
@@ -526,11 +581,20 @@ class KnowledgeBase:
 
     def store_observation(self, t: float, kind: str, task: str | None,
                           data: dict[str, Any]) -> None:
-        self.db.execute("INSERT INTO observations VALUES (?, ?, ?, ?)",
-                        (t, kind, task, json.dumps(data, sort_keys=True)))
+        row = (t, kind, task, _sorted_json(data))
+        if self._observed is not None:
+            self._observed.append(row)
+            return
+        self.db.execute("INSERT INTO observations VALUES (?, ?, ?, ?)", row)
+
+    def _write_observed(self) -> None:
+        if self._observed:
+            self.db.executemany("INSERT INTO observations VALUES (?, ?, ?, ?)", self._observed)
+            self._observed.clear()
 
     def observations(self, kind: str | None = None) -> list[tuple[float, str, str | None,
                                                                   dict[str, Any]]]:
+        self._write_observed()
         q = "SELECT t, kind, task, data FROM observations"
         args: tuple[str, ...] = ()
         if kind is not None:
@@ -543,7 +607,7 @@ class KnowledgeBase:
         """A mission record: what was known when the robot set off, and whether it succeeded."""
         self.db.execute("INSERT INTO attempts VALUES (?, ?, ?, ?, ?, ?)",
                         (robot, task, started, ended, int(success),
-                         json.dumps(evidence, sort_keys=True)))
+                         _sorted_json(evidence)))
 
     def attempts(self) -> list[dict[str, Any]]:
         out = []
@@ -554,6 +618,10 @@ class KnowledgeBase:
                         "success": bool(outcome), "evidence": json.loads(ev)})
         return out
 
+
+#: `json.dumps(value, sort_keys=True)` without making an encoder per call (what `json.dumps`
+#: does for any non-default option; observations are written every few ticks)
+_sorted_json = json.JSONEncoder(sort_keys=True).encode
 
 _ROBOT_COLS = "spec, x, y, battery, failed, conditions, task, seen_at, out_of_service"
 _TASK_COLS = "spec, status, released_at, completed_at, found, holders, added, rev"

@@ -147,8 +147,10 @@ class SensorAgent(Agent):
             self._scan()
 
     def _scan(self) -> None:
+        if not self.moving:     # (most firings: the timer runs while the robot stands)
+            return
         hw = _hw(self)
-        if not self.moving or not hw.alive():
+        if not hw.alive():
             return
         boxes = hw.range_scan()
         if boxes:
@@ -178,6 +180,7 @@ class ConditionAgent(Agent):
     def setup(self) -> None:
         self.estimate: ConditionEstimate | None = None
         self._seen: dict[str, Any] = {}
+        self._report_step = self.settings.mission.world.estimator.report_step
         if self.settings.mission.world.estimating:
             self.estimate = self._estimator()
             self.on_local("condition/look", self._look)
@@ -227,6 +230,10 @@ class ConditionAgent(Agent):
         diag: dict[str, Any] = probe() if callable(probe) else {}
         uses, faults = diag.get("uses", {}), diag.get("faults", {})
         seen_uses, seen_faults = self._seen.get("uses", {}), self._seen.get("faults", {})
+        odometer = float(diag.get("odometer", 0.0))
+        if uses == seen_uses and faults == seen_faults and \
+                odometer == float(self._seen.get("odometer", 0.0)):
+            return      # no counter moved (most checks): nothing to feed the estimate
         moved = False
         for s in est.skills:
             du = int(uses.get(s, 0)) - int(seen_uses.get(s, 0))
@@ -234,7 +241,6 @@ class ConditionAgent(Agent):
             if du > 0 or df > 0:
                 est.uses(s, worked=max(du - df, 0), failed=max(df, 0))
                 moved = True
-        odometer = float(diag.get("odometer", 0.0))
         driven = odometer - float(self._seen.get("odometer", 0.0))
         if driven > 0.0:
             est.driven(driven)
@@ -246,7 +252,7 @@ class ConditionAgent(Agent):
         """The estimates that moved `report_step` away from what the KB holds."""
         est = self.estimate
         assert est is not None
-        step = self.settings.mission.world.estimator.report_step
+        step = self._report_step
         out = {}
         for s in est.skills:
             p = est.p_good(s)

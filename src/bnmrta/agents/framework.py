@@ -171,17 +171,17 @@ class Agent:
              receiver: str | None = None, conversation_id: str = "",
              in_reply_to: str = "") -> None:
         """Publish a message from this agent (to the network, or to own node's agents)."""
-        if not self.running:
+        if self.state is not AgentState.RUNNING:
             return
-        self.ctx.runtime.publish(Message(performative, self.endpoint, topic, content or {},
-                                         receiver, conversation_id, in_reply_to))
+        self.ctx.runtime.publish(_message(performative, self.endpoint, topic, content or {},
+                                          receiver, conversation_id, in_reply_to))
 
     def local(self, topic: str, content: dict[str, Any] | None = None,
               to: str | None = None, performative: Performative = Performative.INFORM) -> None:
         """A message on the robot's local bus: to one agent (`to`) or every agent of the node
         subscribed to `topic`. Local topics are prefixed ``local/`` by convention."""
-        receiver = f"{self.robot_id}/{to}" if to else self.robot_id
-        self.send(performative, f"local/{topic}", content, receiver)
+        rid = self.ctx.robot_id
+        self.send(performative, f"local/{topic}", content, f"{rid}/{to}" if to else rid)
 
     def on_local(self, topic: str, handler: Handler) -> None:
         self.on(f"local/{topic}", handler)
@@ -199,13 +199,29 @@ class Agent:
         """Run `callback` every `period` seconds (the first time after `first`, default one
         period); cancel the returned handle to stop."""
         p = _Periodic(self, period, callback)
-        p.arm(period if first is None else first)
+        p.handle = self.ctx.runtime.call_later(period if first is None else first, p)
+        self._timers.add(p)
         return p
 
     def cancel(self, handle: TimerHandle | None) -> None:
         if handle is not None:
             handle.cancel()
             self._timers.discard(handle)
+
+
+_MESSAGE_DEFAULTS = Message(Performative.INFORM, "", "").__dict__
+
+
+def _message(performative: Performative, sender: str, topic: str, content: dict[str, Any],
+             receiver: str | None, conversation_id: str, in_reply_to: str) -> Message:
+    """`Message(...)` for the agents' sends: the frozen dataclass's `__init__` sets each field
+    through `object.__setattr__` (a simulated mission sends thousands of messages); this fills
+    the new instance's fields at once, starting from the defaults of every other field."""
+    msg: Message = object.__new__(Message)
+    msg.__dict__.update(_MESSAGE_DEFAULTS, performative=performative, sender=sender,
+                        topic=topic, content=content, receiver=receiver,
+                        conversation_id=conversation_id, in_reply_to=in_reply_to)
+    return msg
 
 
 class _Once:
@@ -226,7 +242,13 @@ class _Once:
 
 
 class _Periodic:
-    """A repeating timer owned by an agent."""
+    """A repeating timer owned by an agent: the runtime calls it, and it sets its next firing
+    before running the callback (as a chain of one-shot timers would, so the order of events
+    at equal times is the same), without a one-shot wrapper per firing (the periodic timers
+    are most of a simulated mission's events). The agent keeps this object, not each firing's
+    handle, among its timers: stopping the agent cancels the firing due."""
+
+    __slots__ = ("agent", "callback", "cancelled", "handle", "period")
 
     def __init__(self, agent: Agent, period: float, callback: Callable[[], None]) -> None:
         self.agent = agent
@@ -235,18 +257,18 @@ class _Periodic:
         self.handle: TimerHandle | None = None
         self.cancelled = False
 
-    def arm(self, delay: float) -> None:
-        self.handle = self.agent.after(delay, self._fire)
-
-    def _fire(self) -> None:
-        if self.cancelled:
+    def __call__(self) -> None:
+        agent = self.agent
+        if self.cancelled or agent.state is not AgentState.RUNNING:
             return
-        self.arm(self.period)
+        self.handle = agent.ctx.runtime.call_later(self.period, self)
         self.callback()
 
     def cancel(self) -> None:
         self.cancelled = True
-        self.agent.cancel(self.handle)
+        if self.handle is not None:
+            self.handle.cancel()
+        self.agent._timers.discard(self)
 
 
 AgentFactory = Callable[[RobotContext], Agent]
@@ -262,6 +284,8 @@ class Agency:
         self.factories: dict[str, AgentFactory] = {}
         self.takeovers: list[tuple[float, str]] = []
         self._pulse: TimerHandle | None = None
+        self._beat: tuple[tuple[str, ...], Message] | None = None
+        self._crucial: list[str] | None = None
 
     def add(self, cls: type[Agent]) -> Agent:
         if cls.agency is not self.kind:
@@ -269,10 +293,15 @@ class Agency:
         agent = cls(self.ctx)
         self.agents[cls.name] = agent
         self.factories[cls.name] = cls
+        self._crucial = None
         return agent
 
     def crucial(self) -> list[str]:
-        return [n for n, a in self.agents.items() if a.crucial]
+        """The crucial agents' names (kept: a takeover makes the same class again; asked
+        every heartbeat and every backup check). Do not change the list."""
+        if self._crucial is None:
+            self._crucial = [n for n, a in self.agents.items() if a.crucial]
+        return self._crucial
 
     def take_over(self, name: str) -> Agent:
         """Replace a (dead or silent) agent with a fresh instance, and start it."""
@@ -299,12 +328,17 @@ class Agency:
             self._pulse = self.ctx.runtime.call_later(0.0, self._heartbeat)
 
     def _heartbeat(self) -> None:
-        alive = [n for n, a in self.agents.items() if a.crucial and a.running]
-        rid = self.ctx.robot_id
+        agents = self.agents
+        alive = tuple(n for n in self.crucial() if agents[n].state is AgentState.RUNNING)
         if alive:
-            self.ctx.runtime.publish(Message(
-                Performative.INFORM, f"{rid}/{self.kind.value}",
-                f"local/heartbeat/{self.kind.value}", {"agents": alive}, rid))
+            # the same message while the same agents run (most beats): nobody changes a
+            # message's content, and the local bus delivers it as sent
+            if self._beat is None or self._beat[0] != alive:
+                rid = self.ctx.robot_id
+                self._beat = (alive, Message(
+                    Performative.INFORM, f"{rid}/{self.kind.value}",
+                    f"local/heartbeat/{self.kind.value}", {"agents": list(alive)}, rid))
+            self.ctx.runtime.publish(self._beat[1])
         self._pulse = self.ctx.runtime.call_later(self.ctx.settings.heartbeat_period,
                                                   self._heartbeat)
 
@@ -353,8 +387,9 @@ class BackupAgent(Agent):
 
     def _check(self) -> None:
         now = self.now()
+        timeout = self.settings.heartbeat_timeout
         for n in self.watched.crucial():
-            if now - self.last_beat.get(n, now) > self.settings.heartbeat_timeout:
+            if now - self.last_beat.get(n, now) > timeout:
                 agent = self.watched.agents[n]
                 self.emit("takeover", agency=self.watched.kind.value, of=n,
                           state=agent.state.value, incarnation=agent.incarnation + 1)

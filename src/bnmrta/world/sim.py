@@ -119,6 +119,9 @@ class _Motion:
     active: bool = True
     fail_at: float | None = None     # truth world: inches into the drive where it fails
     driven: float = 0.0
+    #: the step's segments found clear when it was planned, and the world's obstacle epoch
+    #: then (while no obstacle appeared since, they are clear still)
+    clear: tuple[int, set[tuple[Point, Point]]] = (-1, set())
 
 
 @dataclass
@@ -200,6 +203,10 @@ class World:
                              battery=r.battery, alive=not r.failed)
             for r in mission.robots}
         self.obstacles: list[Obstacle] = []
+        #: counts the changes of the active obstacles (one appeared or was added)
+        self.obstacle_epoch = 0
+        self._active_epoch = -1
+        self._active_bounds: list[tuple[float, float, float, float, Obstacle]] = []
         boxes = mission.map.obstacles if mission.map is not None else ()
         for box in boxes:
             self.obstacles.append(Obstacle(
@@ -365,6 +372,7 @@ class World:
         ob = Obstacle(index=len(self.obstacles), box=box, known=False, source=source,
                       active=True)
         self.obstacles.append(ob)
+        self.obstacle_epoch += 1
         self._log_obstacle(ob)
         return ob
 
@@ -372,6 +380,7 @@ class World:
         """A map obstacle with `appears_at` appears."""
         if not ob.active:
             ob.active = True
+            self.obstacle_epoch += 1
             self._log_obstacle(ob)
 
     def _log_obstacle(self, ob: Obstacle) -> None:
@@ -428,16 +437,22 @@ class World:
         lo_x, hi_x = min(a[0], b[0]), max(a[0], b[0])
         lo_y, hi_y = min(a[1], b[1]), max(a[1], b[1])
         slack = 1e-6 * (1.0 + abs(b[0] - a[0]) + abs(b[1] - a[1]))
-        for ob in self.obstacles:
-            if not ob.active:
+        for x0, y0, x1, y1, ob in self._active():
+            if hi_x < x0 - slack or lo_x > x1 + slack or hi_y < y0 - slack or lo_y > y1 + slack:
                 continue
             box = ob.box
-            if (hi_x < box.min[0] - slack or lo_x > box.max[0] + slack
-                    or hi_y < box.min[1] - slack or lo_y > box.max[1] + slack):
-                continue
             if not contains(box, a) and segment_hits_box(a, b, box):
                 return ob
         return None
+
+    def _active(self) -> list[tuple[float, float, float, float, Obstacle]]:
+        """The active obstacles in order, with their bounds as plain numbers, made again only
+        when one appeared (every tick's step and every scan loops over them)."""
+        if self._active_epoch != self.obstacle_epoch:
+            self._active_bounds = [(ob.box.min[0], ob.box.min[1], ob.box.max[0],
+                                    ob.box.max[1], ob) for ob in self.obstacles if ob.active]
+            self._active_epoch = self.obstacle_epoch
+        return self._active_bounds
 
     def _plan_step(self, robot_id: str, m: _Motion) -> None:
         """Schedule the next tick. Every step (waypoint to waypoint, at most one grid cell) the
@@ -465,9 +480,12 @@ class World:
         mid_step = bool(rest) and pts[-1] != rest[0] and (
             passed == 0 or pts[-1] != m.waypoints[passed - 1])
         ahead = [r.position, *m.waypoints[:passed + (1 if mid_step else 0)]]
+        clear: set[tuple[Point, Point]] = set()
+        m.clear = (self.obstacle_epoch, clear)
         for i, (a, b) in enumerate(itertools.pairwise(ahead)):
             ob = self._blocking(a, b)
             if ob is None:
+                clear.add((a, b))
                 continue
             if i == 0:      # the step under way: something appeared in front of the robot
                 self._log("blocked", robot_id, obstacle=ob.index, x=a[0], y=a[1])
@@ -486,7 +504,12 @@ class World:
             return
         m.timer = None
         r = self.robots[robot_id]
+        epoch, clear = m.clear
+        if epoch != self.obstacle_epoch:
+            clear = set()
         for a, b in itertools.pairwise(m.step):   # it may have appeared during the tick
+            if (a, b) in clear:     # as planned, and nothing appeared since: still clear
+                continue
             ob = self._blocking(a, b)
             if ob is not None:
                 self._log("blocked", robot_id, obstacle=ob.index, x=r.position[0],
@@ -626,23 +649,26 @@ class World:
         if not r.alive or not self._works(robot_id, SENSOR):
             return []
         out: list[Box] = []
+        # parts of obstacles not on the start map: only they can change the robot's own map
+        # (a part of a known box blocks lattice points its whole box blocked from the start)
+        unknown: list[Box] = []
         (x, y), reach = r.position, r.spec.sensor_range
-        for ob in self.obstacles:
-            if not ob.active:
+        for x0, y0, x1, y1, ob in self._active():
+            # farther than reach along one axis: out of range (`sensed_part`)
+            if x0 - x > reach or x - x1 > reach or y0 - y > reach or y - y1 > reach:
                 continue
-            box = ob.box    # farther than reach along one axis: out of range (`sensed_part`)
-            if (box.min[0] - x > reach or x - box.max[0] > reach or box.min[1] - y > reach
-                    or y - box.max[1] > reach):
-                continue
-            part = sensed_part(r.position, box, reach)
+            part = sensed_part(r.position, ob.box, reach)
             if part is None:
                 continue
             out.append(part)
-            if not ob.known and (robot_id, ob.index) not in self._sensed:
+            if ob.known:
+                continue
+            unknown.append(part)
+            if (robot_id, ob.index) not in self._sensed:
                 self._sensed.add((robot_id, ob.index))
                 self._log("obstacle_sensed", robot_id, obstacle=ob.index,
                           part=[list(part.min), list(part.max)])
-        self._hw_map_update(robot_id, out)
+        self._hw_map_update(robot_id, unknown)
         return out
 
     def _robot_map(self, robot_id: str) -> Grid:
