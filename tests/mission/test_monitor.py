@@ -14,6 +14,7 @@ from bnmrta.core.domain import CancelTask, Mission, Robot, Task
 from bnmrta.mission.monitor import Monitor
 from bnmrta.mission.simulate import run_mission
 from bnmrta.runtime.sim import SimRuntime
+from tests.mission.conftest import mission
 from tests.mission.test_requests import team
 
 T1 = {"id": "T1", "skills": ["driving"], "target": [5, 5]}
@@ -138,3 +139,18 @@ def test_a_run_ends_once_only_never_staffable_tasks_are_left() -> None:
     later = m.model_copy(update={"requests": (CancelTask(at=50.0, task="T2"),)})
     r = run_mission(later)
     assert set(r.cancelled) == {"T2"} and r.success and r.end_time >= 50.0
+
+
+def test_execution_is_checked_in_the_order_of_the_events_times_not_their_arrival() -> None:
+    """R1 gives T1 up at 4.00 s and R2 starts it at 4.01 s; over a live team's links R2's
+    event may arrive first. Two robots on a one-robot task only when it really happened."""
+    from bnmrta.mission.monitor import check_invariants
+
+    m = mission("ch8_distributed")
+    start = {"kind": "task_started", "robot": "R1", "task": "T1", "t": 1.0}
+    gave_up = {"kind": "task_abandoned", "robot": "R1", "task": "T1", "t": 4.0}
+    taken = {"kind": "task_started", "robot": "R2", "task": "T1", "t": 4.01}
+    assert check_invariants(m, [], {}, [start, taken, gave_up]) == []
+    late = {**gave_up, "t": 4.02}
+    assert check_invariants(m, [], {}, [start, taken, late]) == [
+        "t=4.01: 2 robots execute T1, its team is 1"]

@@ -247,9 +247,13 @@ def _allocation_violations(sizes: dict[str, int | None],
 
 def _execution_violations(sizes: dict[str, int | None],
                           events: Sequence[dict[str, Any]]) -> list[str]:
+    """What the robots executed, in the order of the events' own times (stable: equal times
+    keep the order they arrived in). A live team's events reach the monitor over several
+    robots' links, so one robot's `task_abandoned` may arrive after the `task_started` of the
+    robot that took the task over a moment later; arrival order would see two robots on it."""
     out = []
     doing: dict[str, str] = {}
-    for e in events:
+    for e in sorted(events, key=lambda e: float(e.get("t", 0.0))):
         rid, kind = e.get("robot"), e["kind"]
         if not isinstance(rid, str):
             continue
