@@ -193,7 +193,8 @@ def is_parquet(path: str | Path) -> bool:
         return False
 
 
-def _attempt_table(path: Path) -> list[dict[str, Any]]:
+def _attempts(path: Path) -> Any:
+    """An attempts.parquet read whole (a `pyarrow.Table`), with the record columns checked."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -205,7 +206,12 @@ def _attempt_table(path: Path) -> list[dict[str, Any]]:
     if missing:
         raise InputError(str(path), missing[0], "not a campaign's attempts.parquet (no "
                                                 "such column)")
-    rows: list[dict[str, Any]] = table.select(list(ATTEMPT_RECORD_COLUMNS)).to_pylist()
+    return table
+
+
+def _attempt_table(path: Path) -> list[dict[str, Any]]:
+    rows: list[dict[str, Any]] = _attempts(path).select(
+        list(ATTEMPT_RECORD_COLUMNS)).to_pylist()
     return rows
 
 
@@ -213,8 +219,12 @@ def read_attempts_parquet(path: str | Path) -> list[Record]:
     """A campaign's attempts (`bnmrta evaluate`'s attempts.parquet) as training records: the
     evidence when the robot set off (A, B, D, E, J = has the skill) and the outcome, C = Yes."""
     p = Path(path)
+    return _attempt_records(p, _attempt_table(p))
+
+
+def _attempt_records(p: Path, rows: list[dict[str, Any]]) -> list[Record]:
     out: list[Record] = []
-    for i, row in enumerate(_attempt_table(p)):
+    for i, row in enumerate(rows):
         try:
             skills = json.loads(row["skills"] or "{}")
             out.append(Record(task=str(row["task"]), a=row["a"], b=row["b"], c=True,
@@ -230,16 +240,14 @@ def attempts_by_mission(path: str | Path) -> list[list[Record]]:
     """A campaign's attempts as training records (`read_attempts_parquet`), one list per
     mission (campaign, cell and seed: every policy's run of a mission together, since they
     share its world), in the order the missions first appear."""
-    import pyarrow.parquet as pq
-
     p = Path(path)
-    records = read_attempts_parquet(p)
-    names = pq.read_schema(p).names
-    missing = [c for c in MISSION_KEY if c not in names]
+    table = _attempts(p)
+    records = _attempt_records(p, table.select(list(ATTEMPT_RECORD_COLUMNS)).to_pylist())
+    missing = [c for c in MISSION_KEY if c not in table.column_names]
     if missing:
         raise InputError(str(p), missing[0], "not a campaign's attempts.parquet (no such "
                                              "column: the mission of each attempt is unknown)")
-    keys = pq.read_table(p, columns=list(MISSION_KEY)).to_pylist()
+    keys = table.select(list(MISSION_KEY)).to_pylist()
     out: dict[tuple[Any, ...], list[Record]] = {}
     for key, rec in zip(keys, records, strict=True):
         out.setdefault(tuple(key[k] for k in MISSION_KEY), []).append(rec)
