@@ -102,6 +102,13 @@ def _octile(grid: Grid, ii: IntArray, jj: IntArray, goal: tuple[int, int]) -> Fl
         * grid.spec.resolution
 
 
+def _near_limit(grid: Grid, ii: IntArray, jj: IntArray, goal: tuple[int, int]) -> float:
+    """How far (inches) a bounded search from `goal` must reach for these lattice points: the
+    farthest one's octile distance times `NEAR_FACTOR`, plus `NEAR_MARGIN` steps."""
+    return float(np.max(_octile(grid, ii, jj, goal))) * NEAR_FACTOR \
+        + NEAR_MARGIN * grid.spec.resolution
+
+
 def _near_lengths(grid: Grid, ii: IntArray, jj: IntArray, step: FloatArray,
                   goal: Point) -> FloatArray | None:
     """`path_lengths`' column of one goal from a search bounded just past the positions: the
@@ -117,8 +124,7 @@ def _near_lengths(grid: Grid, ii: IntArray, jj: IntArray, step: FloatArray,
     finite = np.isfinite(step)
     if not finite.any():
         return np.full(len(ii), math.inf)
-    limit = float(np.max(_octile(grid, ii[finite], jj[finite], c))) * NEAR_FACTOR \
-        + NEAR_MARGIN * grid.spec.resolution
+    limit = _near_limit(grid, ii[finite], jj[finite], c)
     try:
         col = np.min(grid.field_within(goal, limit)[ii, jj] + step, axis=1)
     except PlanningError:
@@ -159,8 +165,7 @@ def delivery_leg(grid: Grid, task: Task, *, near: bool = False) -> float:
         if near:
             i, j = grid.cell(task.target)
             goal = grid.cell(task.deliver_to)
-            limit = float(_octile(grid, np.array([i]), np.array([j]), goal)[0]) * NEAR_FACTOR \
-                + NEAR_MARGIN * grid.spec.resolution
+            limit = _near_limit(grid, np.array([i]), np.array([j]), goal)
             value = float(grid.field_within(task.deliver_to, limit)[i, j])
             if value < limit:
                 return value
