@@ -121,7 +121,7 @@ class _Motion:
     driven: float = 0.0
     #: the step's segments found clear when it was planned, and the world's obstacle epoch
     #: then (while no obstacle appeared since, they are clear still)
-    clear: tuple[int, set[tuple[Point, Point]]] = (-1, set())
+    clear: tuple[int, set[tuple[Point, Point]]] = field(default_factory=lambda: (-1, set()))
 
 
 @dataclass
