@@ -349,6 +349,10 @@ def test_two_evaluations_of_one_folder_do_not_mix(small_campaign: Path, tmp_path
         first.unlock()
 
 
+#: the table sets the study learned (campaigns/, beside the campaigns that use them)
+TABLE_FILES = ("thesis-learned", "thesis-held-out")
+
+
 def test_the_shipped_campaigns_load_with_their_table_sets() -> None:
     shipped = Path(__file__).resolve().parents[2] / "campaigns"
     ids = {p.stem: [pol.id for pol in load_campaign(p).policies]
@@ -363,6 +367,3 @@ def test_the_shipped_campaigns_load_with_their_table_sets() -> None:
     held = load_tables(str(shipped / "thesis-held-out.yaml")).meta
     assert (held["iterations"], held["held_out"]["best_updates"]) == (8, 8)
 
-
-#: the table sets the study learned (campaigns/, beside the campaigns that use them)
-TABLE_FILES = ("thesis-learned", "thesis-held-out")
