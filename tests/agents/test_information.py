@@ -154,6 +154,29 @@ def test_a_robot_that_missed_the_operator_learns_the_task_from_a_peer() -> None:
     assert not any(e["kind"] == "request_done" for e in r.events)
 
 
+def test_a_request_whose_task_a_peer_announced_first_is_applied_another_with_it_duplicate(
+        sim_team: Any) -> None:
+    """add-9 reaches R1 alone; the MRTA process it starts announces T9 (with the request that
+    added it) to everyone. Its copy reaching R2 afterwards finds its own task there: applied
+    (what the operator asked for is in R2's knowledge base); another request adding the same
+    task (add-10, to R3) is a duplicate."""
+    m = team("distributed", [FAR], [])
+    t = sim_team(m)
+    got = acks_of(t.rt)
+    t.rt.call_later(3.0, lambda: operator_says(t.rt, AddTask(task=T9, id="add-9"), 3.0, "R1"))
+    t.rt.run(until=3.5)
+    assert {rid: kb.task_record("T9").added for rid, kb in t.kbs.items()} == {
+        f"R{i}": "add-9" for i in range(1, 5)}
+    operator_says(t.rt, AddTask(task=T9, id="add-9"), 3.0, "R2")
+    operator_says(t.rt, AddTask(task=T9, id="add-10"), 3.6, "R3")
+    t.rt.run(until=4.0)
+    assert sorted((a["request"], a["robot"], a["status"], a["message"]) for a in got) == [
+        ("add-10", "R3", "duplicate", "task known already"),
+        ("add-9", "R1", "applied", ""),
+        ("add-9", "R2", "applied", "task learned from a peer first")]
+    assert [e["via"] for e in t.of("task_added", robot="R2")] == ["fusion"]
+
+
 def test_fusion_never_undoes_a_cancel(sim_team: Any) -> None:
     """After T1 is cancelled, a robot's stale task list saying "released" reaches everyone."""
     m = team("distributed", [FAR], [])

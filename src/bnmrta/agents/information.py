@@ -620,6 +620,11 @@ class RequestAgent(Agent):
         if task.id in known:
             mine = self.kb.task(task.id)
             if mine.model_copy(update={"priority": task.priority}) == task:
+                if self.kb.task_record(task.id).added == req.id:
+                    # this very request's task, learned from a peer's task list before the
+                    # request itself arrived (the MRTA process it started announced it): its
+                    # effect is here, as if taken in now
+                    return "applied", None, "task learned from a peer first"
                 return "duplicate", None, "task known already"
             return "refused", "task.id", f"task {task.id!r} exists already"
         problem = request_problem(req, self.settings.mission, known)

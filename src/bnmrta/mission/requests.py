@@ -59,7 +59,8 @@ __all__ = ["ACK_STATUSES", "REQUEST_OPS", "SCHEDULED", "Ack", "AddTask", "Cancel
 #: the sender name of a mission file's scheduled requests (endpoint ``operator/scheduled``)
 SCHEDULED = "scheduled"
 
-#: what a robot answers to a request: taken in (`applied`), already taken in (`duplicate`),
+#: what a robot answers to a request: taken in (`applied`; also when the task it adds reached
+#: the robot first in a peer's task list), already taken in (`duplicate`),
 #: kept until the task it names is known to the robot (`deferred`), or `refused` (a field and
 #: the reason)
 ACK_STATUSES = ("applied", "duplicate", "deferred", "refused")
