@@ -32,6 +32,7 @@ from bnmrta.world.travel import (
     GridCache,
     corners,
     delivery_leg,
+    one_corners,
     path_lengths,
     same_cost,
     start_costs,
@@ -268,3 +269,85 @@ def test_a_bounded_delivery_leg_is_the_whole_fields() -> None:
     assert grid.cell((-10.0, 5.0)) in grid._cache
     assert grid.cell((14.0, 7.5)) in grid._near and grid.cell((14.0, 7.5)) not in grid._cache
     assert legs[2] == math.inf                      # the delivery point is inside the wall
+
+
+def _random_grid(rng: np.random.Generator) -> Grid:
+    res = float(rng.choice([0.5, 1.0, 2.0, 0.3]))
+    x0, y0 = float(rng.integers(-10, 10)) * res, float(rng.integers(-10, 10)) * res
+    w, h = float(rng.uniform(4, 30)), float(rng.uniform(4, 30))
+    boxes = []
+    for _ in range(int(rng.integers(0, 5))):
+        ax, ay = float(rng.uniform(x0, x0 + w)), float(rng.uniform(y0, y0 + h))
+        boxes.append(Box(min=(ax, ay), max=(ax + float(rng.uniform(0.3, w / 3)),
+                                            ay + float(rng.uniform(0.3, h / 3)))))
+    return Grid(MapSpec(bounds=((x0, y0), (x0 + w, y0 + h)), resolution=res,
+                        obstacles=tuple(boxes)))
+
+
+def _random_position(rng: np.random.Generator, grid: Grid) -> tuple[float, float]:
+    """Anywhere on the map, on a lattice point or line, at or past the bounds."""
+    (x0, y0), (x1, y1) = grid.spec.bounds
+    res = grid.spec.resolution
+    kind = rng.integers(0, 4)
+    x, y = float(rng.uniform(x0 - 1, x1 + 1)), float(rng.uniform(y0 - 1, y1 + 1))
+    if kind == 1:
+        x = x0 + float(rng.integers(0, grid.nx)) * res
+    elif kind == 2:
+        x = x0 + float(rng.integers(0, grid.nx)) * res
+        y = y0 + float(rng.integers(0, grid.ny)) * res
+    elif kind == 3:
+        off = float(rng.choice([1e-10, -1e-10, 1e-7]))
+        x = x0 + float(rng.integers(0, grid.nx)) * res + off
+    return (x, y)
+
+
+def test_one_corners_are_the_open_corners_of_corners_to_the_last_bit() -> None:
+    """20,000 random positions on 200 random maps (lattice points and lines, just off them,
+    outside the bounds, in obstacles): `one_corners` gives exactly `corners`' open corners."""
+    rng = np.random.default_rng(21)
+    for _ in range(200):
+        grid = _random_grid(rng)
+        for _ in range(100):
+            p = _random_position(rng, grid)
+            ii, jj, step = corners(grid, [p])
+            want = {(int(i), int(j), float(s).hex()) for i, j, s in
+                    zip(ii[0].tolist(), jj[0].tolist(), step[0].tolist(), strict=True)
+                    if math.isfinite(s)}
+            got = [(i, j, s.hex()) for i, j, s in one_corners(grid, p)]
+            assert len(got) == len(set(got)) and set(got) == want
+
+
+def test_one_robots_costs_are_its_row_of_the_teams_to_the_last_bit() -> None:
+    """300 random missions (maps, 2-5 robots anywhere, some at their start with `costs:`,
+    tasks delivering or not, targets in obstacles): `travel_seconds` of each robot alone (the
+    plain-float path) equals its row of the team's (the array path), without and with a
+    shared cache (whose second call stacks the fields)."""
+    rng = np.random.default_rng(22)
+    for _ in range(300):
+        grid = _random_grid(rng)
+
+        (x0, y0), (x1, y1) = grid.spec.bounds
+
+        def point(x0: float = x0, y0: float = y0, x1: float = x1,
+                  y1: float = y1) -> tuple[float, float]:
+            return (float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1)))
+        robots = [Robot(id=f"R{i}", skills=("driving",), battery=3.3, position=point(),
+                        speed=float(rng.uniform(0.5, 4.0)))
+                  for i in range(int(rng.integers(2, 6)))]
+        tasks = [Task(id=f"T{j}", skills=("driving",), target=point(),
+                      work_time=float(rng.uniform(0, 10)),
+                      deliver_to=point() if rng.random() < 0.4 else None)
+                 for j in range(int(rng.integers(1, 7)))]
+        costs = {robots[0].id: {tasks[0].id: float(rng.uniform(0, 50))}}
+        mission = Mission(robots=robots, tasks=tasks, map=grid.spec, costs=costs)
+        state = [r if rng.random() < 0.5 else r.model_copy(update={"position": point()})
+                 for r in robots]
+        team = travel_seconds(mission, grid, state, tasks)
+        cache = GridCache(mission)
+        g = cache.grid_of([])
+        for i, r in enumerate(state):
+            assert (travel_seconds(mission, grid, [r], tasks)[0].tolist()
+                    == team[i].tolist())
+            for _ in range(2):
+                assert (travel_seconds(mission, g, [r], tasks, cache=cache)[0].tolist()
+                        == team[i].tolist())

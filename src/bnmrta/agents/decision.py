@@ -19,6 +19,7 @@ from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.agents.information import send_via_exchange
 from bnmrta.agents.knowledge import known_grid, own_rates, task_cost
 from bnmrta.core.domain import Point, Task
+from bnmrta.core.inference import RateMemo
 from bnmrta.core.tables import cost_bin
 from bnmrta.kb import FINAL_STATUSES
 from bnmrta.runtime.base import Message, Performative
@@ -33,6 +34,14 @@ def grids(agent: Agent) -> GridCache:
         g = GridCache(agent.settings.mission)
         agent.ctx.shared["grids"] = g
     return g
+
+
+def rate_memo(agent: Agent) -> RateMemo:
+    """The robot's remembered rates (`core.inference.RateMemo`) of the mission's table set."""
+    m = agent.ctx.shared.get("rate_memo")
+    if not isinstance(m, RateMemo) or m.tables is not agent.settings.tables:
+        m = agent.ctx.shared["rate_memo"] = RateMemo(agent.settings.tables)
+    return m
 
 
 def trigger(agent: Agent, reason: str, **data: Any) -> None:
@@ -586,7 +595,7 @@ class SuccessRateAgent(Agent):
         tids = [str(t) for t in cfp["tasks"]]
         tasks = [self.kb.task(t) for t in tids]
         robot, rates, travel = own_rates(self.kb, self.robot_id, tasks, mission,
-                                         self.settings.tables, grids(self))
+                                         self.settings.tables, grids(self), rate_memo(self))
         gave_up = withheld(self, tids)
         for j, t in enumerate(tids):
             if t in gave_up:
@@ -687,7 +696,7 @@ class ReallocationAgent(Agent):
         if task is None:
             return
         _, rates, _ = own_rates(self.kb, self.robot_id, [task], self.settings.mission,
-                                self.settings.tables, grids(self))
+                                self.settings.tables, grids(self), rate_memo(self))
         if float(rates[0]) <= self.settings.threshold:
             trigger(self, reason if reason != "skill condition change"
                     else "success rate below threshold", task=task.id,

@@ -14,7 +14,9 @@ of numpy operations, grouped by the number of skills a task requires.
 
 from __future__ import annotations
 
+import bisect
 import itertools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -50,27 +52,36 @@ def robot_evidence(robots: Sequence[Robot], tables: TableSet,
     n, m = len(robots), len(skills)
     p_good = np.empty((n, m))
     has = np.zeros((n, m), dtype=bool)
-    fail_row = tables.k_failed
     for j, s in enumerate(skills):
-        k = tables.k_for(s)
         for i, r in enumerate(robots):
-            if s in r.skills:
-                has[i, j] = True
-                if r.skill_failed(s):
-                    p_good[i, j] = fail_row[0, 0]
-                else:
-                    p_good[i, j] = r.skill_condition.get(s, k[0, 0])
-            else:
-                p_good[i, j] = fail_row[1, 0] if r.skill_failed(s) else k[1, 0]
+            has[i, j] = s in r.skills
+            p_good[i, j] = skill_good(r, tables, s)
     return Evidence(
         a=np.array([r.a_state for r in robots], dtype=np.int64),
-        b=np.array([0 if r.type is RobotType.ST else 1 for r in robots], dtype=np.int64),
+        b=np.array([_b_state(r) for r in robots], dtype=np.int64),
         e=battery_bin(np.array([r.battery for r in robots], dtype=np.float64),
                       tables.battery_edges),
         skills=skills,
         p_good=p_good,
         has=has,
     )
+
+
+def skill_good(robot: Robot, tables: TableSet, skill: str) -> float:
+    """P(K = Good | J) of one skill node: the robot's own condition when it has the skill, the
+    K table's "lacks" row when not, Table 6.9's rows when the skill failed."""
+    if skill in robot.skills:
+        if robot.skill_failed(skill):
+            return float(tables.k_failed[0, 0])
+        cond = robot.skill_condition.get(skill)
+        return float(tables.k_for(skill)[0, 0]) if cond is None else float(cond)
+    if robot.skill_failed(skill):
+        return float(tables.k_failed[1, 0])
+    return float(tables.k_for(skill)[1, 0])
+
+
+def _b_state(robot: Robot) -> int:
+    return 0 if robot.type is RobotType.ST else 1
 
 
 def condition_states(k: int) -> NDArray[np.int64]:
@@ -256,3 +267,102 @@ def _ratio(w_yes: FloatArray | float, w_no: FloatArray | float, f_yes: FloatArra
     block = np.zeros_like(num)
     np.divide(num, den, out=block, where=den > 0)
     return block
+
+
+class RateMemo:
+    """One robot's success rates remembered by what each depends on, for bids made again and
+    again (every MRTA process, every re-allocation check) from states that differ little.
+
+    A pair's rate is a function of the robot's A, B and battery bin, P(K=Good) of the task's
+    skills (`skill_good`), the task's skills and its G, H and F tables, and the bin of its cost
+    D (infinite: 0), nothing else; and `_rates` computes each pair from its own column alone,
+    so a task's rate does not depend on the tasks computed with it. A new (robot evidence,
+    task) is computed by `_rates`, the query `success_rate_matrix` makes, for every cost bin at
+    once, so the memo returns its very floats (tests/core/test_inference.py compares the two
+    bit for bit over many random states) and a robot driving into the next bin still hits.
+
+    >>> from bnmrta.core.tables import expert_tables
+    >>> memo = RateMemo(expert_tables())
+    >>> r = Robot(id="R1", skills=("driving", "camera"), battery=3.3, position=(0, 0))
+    >>> t = Task(id="T1", skills=("driving", "camera"), target=(10, 10))
+    >>> a = memo.row(r, [t], np.array([4.0]))
+    >>> b = memo.row(r, [t], np.array([9.5]))      # another cost bin: remembered too
+    >>> b.tolist() == success_rate_matrix([r], [t], expert_tables(), np.array([[9.5]]))[0].tolist()
+    True
+    >>> memo.hits, memo.misses
+    (1, 1)
+    """
+
+    def __init__(self, tables: TableSet, max_entries: int = 20_000) -> None:
+        self.tables = tables
+        self.max_entries = max_entries
+        self.hits = 0
+        self.misses = 0
+        #: the rates of each cost bin by (robot's A, B, battery bin; task; P(K=Good) of its skills)
+        self._rows: dict[tuple[object, ...], list[float]] = {}
+        self._tasks: dict[tuple[str, tuple[str, ...]], tuple[object, ...]] = {}
+        # the tables a key names by identity stay alive as long as the key (no id reused)
+        self._kept: list[FloatArray] = []
+
+    def row(self, robot: Robot, tasks: Sequence[Task], travel: FloatArray) -> FloatArray:
+        """`success_rate_matrix([robot], tasks, tables, travel[None, :])[0]`, remembered."""
+        travel = np.asarray(travel, dtype=np.float64)
+        if travel.shape != (len(tasks),):
+            raise ValueError(f"travel has shape {travel.shape}, expected {(len(tasks),)}")
+        costs = travel.tolist()
+        good: dict[str, float] = {}
+        for task in tasks:
+            for s in task.skills:
+                if s not in good:
+                    good[s] = skill_good(robot, self.tables, s)
+        if any(math.isnan(c) for c in costs) or any(
+                p == 0.0 and math.copysign(1.0, p) < 0.0 for p in good.values()):
+            # NaN is refused, and a -0.0 condition keeps its own zero's sign: computed afresh
+            fresh: FloatArray = success_rate_matrix([robot], tasks, self.tables,
+                                                    travel[None, :])[0]
+            return fresh
+        ts = self.tables
+        e = min(max(bisect.bisect_right(ts.battery_edges[1:-1], robot.battery), 0),
+                len(ts.battery_edges) - 2)
+        who = (robot.a_state, _b_state(robot), e)
+        keys: list[tuple[object, ...]] = [
+            (who, self._task_key(task), tuple(good[s] for s in task.skills)) for task in tasks]
+        missing = {k: task for k, task in zip(keys, tasks, strict=True) if k not in self._rows}
+        self.misses += len(missing)
+        self.hits += len(tasks) - len(missing)
+        if missing:
+            self._fill(robot, missing)
+        width, n_bins = ts.cost_bin_width, ts.n_cost_bins
+        out = [0.0 if math.isinf(c) else self._rows[k][_cost_bin_of(c, width, n_bins)]
+               for k, c in zip(keys, costs, strict=True)]
+        return np.array(out, dtype=np.float64)
+
+    def _fill(self, robot: Robot, missing: dict[tuple[object, ...], Task]) -> None:
+        """The rates of every cost bin of the missing (evidence, task) pairs, in one query."""
+        n_bins = self.tables.n_cost_bins
+        tasks = [t for t in missing.values() for _ in range(n_bins)]
+        ev = robot_evidence([robot], self.tables, [s for t in missing.values() for s in t.skills])
+        d_idx = np.tile(np.arange(n_bins, dtype=np.int64), len(missing))[None, :]
+        rates = _rates(ev, tasks, self.tables, d_idx)[0].tolist()
+        if len(self._rows) + len(missing) > self.max_entries:
+            self._rows.clear()
+        for i, k in enumerate(missing):
+            self._rows[k] = rates[i * n_bins:(i + 1) * n_bins]
+
+    def _task_key(self, task: Task) -> tuple[object, ...]:
+        """What a task's rates depend on of the task: its skills, G, H and F (by identity)."""
+        tk = (task.id, task.skills)
+        key = self._tasks.get(tk)
+        if key is None:
+            g = self.tables.g_for(task.id, len(task.skills))
+            h = self.tables.h_for(task.id)
+            f = self.tables.f_for(task.id)
+            self._kept += [g, h, f]
+            key = self._tasks[tk] = (task.skills, id(g), id(h), id(f))
+        return key
+
+
+def _cost_bin_of(seconds: float, width: float, n_bins: int) -> int:
+    """`cost_bin` of one finite cost, as a plain int."""
+    q = max(seconds, 0.0) / width
+    return n_bins - 1 if q >= n_bins else min(math.floor(q), n_bins - 1)

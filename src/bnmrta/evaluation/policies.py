@@ -30,7 +30,7 @@ import numpy as np
 
 from bnmrta.allocation import SOLVERS, Solver
 from bnmrta.core.domain import ALLOCATORS, RATE_MODELS, Mission, Robot, Task
-from bnmrta.core.inference import success_rate_matrix
+from bnmrta.core.inference import RateMemo, success_rate_matrix
 from bnmrta.core.tables import FloatArray, TableSet
 from bnmrta.errors import InputError
 
@@ -164,10 +164,13 @@ def check_policies(mission: Mission, source: str, prefix: str = "") -> None:
 
 
 def robot_rates(mission: Mission, robot: Robot, tasks: Sequence[Task], travel: FloatArray,
-                tables: TableSet) -> FloatArray:
+                tables: TableSet, memo: RateMemo | None = None) -> FloatArray:
     """One robot's bids under the mission's rate model, checked: one number in [0, 1] per task
-    (a plug-in returning anything else is an error naming it)."""
+    (a plug-in returning anything else is an error naming it). `memo` (of `tables`) answers
+    for the `networks` model with the very floats it computes, remembered."""
     model = rate_model(mission.rates)
+    if model is networks_rates and memo is not None and memo.tables is tables:
+        return memo.row(robot, tasks, travel)
     raw = model(RateQuery(mission, robot, tuple(tasks), travel, tables))
     rates = np.asarray(raw, dtype=np.float64)
     if rates.shape != (len(tasks),) or not np.all(np.isfinite(rates)) or np.any(

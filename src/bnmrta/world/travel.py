@@ -88,6 +88,31 @@ def corners(grid: Grid, positions: Sequence[Point]) -> tuple[IntArray, IntArray,
     return ii, jj, step
 
 
+def one_corners(grid: Grid, position: Point) -> list[tuple[int, int, float]]:
+    """`corners` of one position as plain numbers, the open ones only: (i, j, step) for each
+    distinct corner that is on the map and free. The same floats as `corners` (the same
+    operations on the same doubles, `np.hypot` on the same four values; tests/world/
+    test_travel.py compares them over many random positions), without a dozen array calls
+    on a 1 x 4 array for every bid of a robot."""
+    (x0, y0), (x1, y1) = grid.spec.bounds
+    res = grid.spec.resolution
+    fx = (min(max(float(position[0]), x0), x1) - x0) / res
+    fy = (min(max(float(position[1]), y0), y1) - y0) / res
+    i_lo, i_hi = float(math.floor(fx + 1e-9)), float(math.ceil(fx - 1e-9))
+    j_lo, j_hi = float(math.floor(fy + 1e-9)), float(math.ceil(fy - 1e-9))
+    ci, cj = (i_lo, i_lo, i_hi, i_hi), (j_lo, j_hi, j_lo, j_hi)
+    step = (np.hypot(np.array([fx - c for c in ci]), np.array([fy - c for c in cj]))
+            * res).tolist()
+    out: list[tuple[int, int, float]] = []
+    blocked = grid.blocked
+    for k in range(4):
+        i, j = int(ci[k]), int(cj[k])
+        if 0 <= i < grid.nx and 0 <= j < grid.ny and not blocked[i, j] \
+                and (i, j, step[k]) not in out:
+            out.append((i, j, step[k]))
+    return out
+
+
 def _field(grid: Grid, goal: Point) -> FloatArray | None:
     try:
         return grid.distance_field(goal)
@@ -185,6 +210,8 @@ def travel_seconds(mission: Mission, grid: Grid, robots: Sequence[Robot],
     goals = tuple(_goal(t) for t in tasks)
     near = cache is not None and cache.one_robot
     fields = cache.fields(grid, goals) if cache is not None and not near else None
+    if len(robots) == 1 and not near:
+        return _one_robot_seconds(mission, grid, robots[0], tasks, goals, fields, cache)
     length = path_lengths(grid, [r.position for r in robots], goals, fields=fields, near=near)
     legs = np.array([cache.leg(grid, t) if cache is not None else delivery_leg(grid, t)
                      for t in tasks])
@@ -197,6 +224,27 @@ def travel_seconds(mission: Mission, grid: Grid, robots: Sequence[Robot],
             if t.id in fixed:
                 out[i, k] = fixed[t.id]
     return out
+
+
+def _one_robot_seconds(mission: Mission, grid: Grid, robot: Robot, tasks: Sequence[Task],
+                       goals: tuple[Point, ...], fields: NDArray[Any] | None,
+                       cache: GridCache | None) -> FloatArray:
+    """`travel_seconds` of one robot in plain floats: the same operations in the same order
+    on the same doubles (a bid's row is the row `bnmrta rates` shows for the team, tests/world/
+    test_travel.py), without the array calls that cost more than the numbers for one robot."""
+    open_corners = one_corners(grid, robot.position)
+    fixed = start_costs(mission, robot)
+    out: list[float] = []
+    for k, (task, goal) in enumerate(zip(tasks, goals, strict=True)):
+        if task.id in fixed:
+            out.append(float(fixed[task.id]))
+            continue
+        f = fields[k] if fields is not None else _field(grid, goal)
+        length = math.inf if f is None else min(
+            (float(f[i, j]) + step for i, j, step in open_corners), default=math.inf)
+        leg = cache.leg(grid, task) if cache is not None else delivery_leg(grid, task)
+        out.append((length + leg) / robot.speed + task.work_time)
+    return np.array([out], dtype=np.float64)
 
 
 def same_cost(old: Grid, new: Grid, position: Point, task: Task) -> bool:
