@@ -5,11 +5,21 @@ from __future__ import annotations
 
 from typing import Any
 
-from bnmrta.agents.decision import point_ahead
-from bnmrta.core.domain import Box, MapSpec, Mission
+import numpy as np
+
+from bnmrta.agents.decision import ReallocationAgent, point_ahead, rate_memo
+from bnmrta.agents.framework import RobotContext
+from bnmrta.agents.knowledge import own_rates
+from bnmrta.agents.settings import Settings
+from bnmrta.agents.setups import seed_kb
+from bnmrta.core.domain import Box, MapSpec, Mission, Robot, Task
+from bnmrta.core.tables import battery_bin_of, expert_tables
+from bnmrta.kb import KnowledgeBase
 from bnmrta.mission import run_mission
 from bnmrta.runtime.base import Performative
+from bnmrta.runtime.sim import SimRuntime
 from bnmrta.topics import AWARD, COOP, EXECUTE
+from bnmrta.world.travel import GridCache
 from tests.mission.conftest import mission
 
 from .conftest import award
@@ -117,3 +127,59 @@ def test_a_bump_on_a_diagonal_step_leaves_the_cell_ahead_free() -> None:
     blocked = [e for e in r.events if e["kind"] == "blocked"]
     assert blocked and (blocked[0]["x"], blocked[0]["y"]) == (5.0, -11.0)
     assert r.success and list(r.completed) == ["T1"], r.verdict
+
+
+def test_a_recheck_computes_again_only_when_what_the_rate_depends_on_changed() -> None:
+    """The re-allocation check's rate for the held task through 300 random changes of the
+    robot's state (pose, battery inside and across bins, conditions, failure, map, service):
+    always the rate `own_rates` computes from scratch, bit for bit; computed again exactly
+    when one of those changed (a battery drain inside its bin is no change)."""
+    m = Mission(robots=[Robot(id="R1", skills=("driving", "camera"), battery=3.6,
+                              position=(1.0, 1.0))],
+                tasks=[Task(id="T1", skills=("driving", "camera"), target=(8.0, 8.0))],
+                map=MapSpec(bounds=((0.0, 0.0), (10.0, 10.0))))
+    tables = expert_tables()
+    rng = np.random.default_rng(51)
+    with KnowledgeBase(robot_id="R1", durable=False) as kb:
+        seed_kb(kb, m, "R1")
+        kb.update_robot("R1", task="T1", set_task=True)
+        ctx = RobotContext("R1", SimRuntime(), kb, Settings.from_mission(m, tables), None,
+                           shared={"grids": GridCache(m)})
+        agent = ReallocationAgent(ctx)
+        agent.start()
+        memo = rate_memo(agent)
+        computed = 0
+        for k in range(300):
+            change = rng.integers(0, 8)
+            rec = kb.robot_record("R1")
+            same = False
+            if change == 0:
+                kb.update_robot("R1", position=(float(rng.uniform(0, 10)),
+                                                float(rng.uniform(0, 10))))
+            elif change == 1:
+                new = float(np.clip(rec.battery - rng.uniform(0, 0.2), 2.05, 4.95))
+                same = battery_bin_of(new) == battery_bin_of(rec.battery)
+                kb.update_robot("R1", battery=new)
+            elif change == 2:
+                kb.update_robot("R1", conditions={"camera": float(rng.choice([0.3, 0.9]))})
+                same = rec.conditions == kb.robot_record("R1").conditions
+            elif change == 3:
+                kb.update_robot("R1", failed=bool(rng.random() < 0.3))
+                same = rec.failed == kb.robot_record("R1").failed
+            elif change == 4:
+                x = float(rng.uniform(0, 9))
+                same = not kb.add_obstacles([Box(min=(x, 3.0), max=(x + 1.0, 5.0))], "R1", k)
+            elif change == 5:
+                kb.update_robot("R1", out_of_service=bool(rng.random() < 0.3))
+                same = rec.out_of_service == kb.robot_record("R1").out_of_service
+            else:
+                kb.update_robot("R1", seen_at=float(k))      # no change the rate sees
+                same = True
+            before = memo.hits + memo.misses
+            rate = agent._held_rate(kb.task("T1"))
+            did = memo.hits + memo.misses > before
+            computed += did
+            assert did == (not same or k == 0)
+            fresh = own_rates(kb, "R1", [kb.task("T1")], m, tables, GridCache(m))[1]
+            assert rate.hex() == float(fresh[0]).hex()
+        assert 50 < computed < 300

@@ -14,7 +14,9 @@ from bnmrta.core.tables import (
     TableError,
     TableSet,
     battery_bin,
+    battery_bin_of,
     cost_bin,
+    cost_bin_of,
     expert_g,
     expert_tables,
     thesis_as_run_tables,
@@ -211,3 +213,20 @@ def test_unused_k_tables_are_reported_with_a_mission(tmp_path: Path) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_tables_for_mission(expert_tables(), m, "expert")   # built-in skills: no warning
+
+
+def test_the_plain_bins_are_the_array_bins() -> None:
+    """100,000 costs and voltages (bin edges, just beside them, negative, huge, infinite
+    voltages, other widths and edges): `cost_bin_of`/`battery_bin_of` equal the array forms."""
+    rng = np.random.default_rng(41)
+    for width, n_bins in ((3.0, 15), (0.1, 7), (2.5, 40)):
+        t = np.concatenate([rng.uniform(-5, width * n_bins * 1.5, 50_000),
+                            np.arange(n_bins + 2) * width,
+                            np.nextafter(np.arange(n_bins + 2) * width, -1.0), [1e300]])
+        want = cost_bin(t, width, n_bins).tolist()
+        assert [cost_bin_of(x, width, n_bins) for x in t.tolist()] == want
+    for edges in ((2.0, 3.0, 4.0, 5.0), (0.0, 1.5, 100.0)):
+        v = np.concatenate([rng.uniform(-1, 7, 50_000), np.array(edges),
+                            np.nextafter(np.array(edges), -10.0), [np.inf, -np.inf]])
+        want = battery_bin(v, edges).tolist()
+        assert [battery_bin_of(x, edges) for x in v.tolist()] == want

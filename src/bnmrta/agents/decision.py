@@ -17,10 +17,10 @@ from typing import Any
 from bnmrta.agents.evidence import attempt_evidence
 from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.agents.information import send_via_exchange
-from bnmrta.agents.knowledge import known_grid, own_rates, task_cost
-from bnmrta.core.domain import Point, Task
+from bnmrta.agents.knowledge import current_robot, known_grid, own_rates, task_cost
+from bnmrta.core.domain import RATE_MODELS, Point, Task
 from bnmrta.core.inference import RateMemo
-from bnmrta.core.tables import cost_bin
+from bnmrta.core.tables import battery_bin_of, cost_bin
 from bnmrta.kb import FINAL_STATUSES
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.topics import BID, COOP
@@ -208,7 +208,7 @@ class PlanningAgent(Agent):
         self.kb.set_meta("executing", tid)
         if not resumed or self.attempt is None:
             task = self.kb.task(tid)
-            robot = rec.as_robot()
+            robot = current_robot(self.kb, self.robot_id)[1]
             d = task_cost(self.settings.mission, known_grid(self.kb, grids(self)), robot, task)
             self.attempt = {"task": tid, "started": self.now(), "evidence": attempt_evidence(
                 self.kb, robot, task, d, self.settings.tables)}
@@ -652,6 +652,8 @@ class ReallocationAgent(Agent):
     thesis_names = ("re_task_allocation",)
 
     def setup(self) -> None:
+        #: what the last check's rate depended on, and that rate (`_held_rate`)
+        self._last_check: tuple[tuple[object, ...], float] | None = None
         self.on_local("cpt/updated", self._cpt)
         self.on_local("map/changed", self._map)
         self.every(self.settings.recheck_period, self._recheck)
@@ -676,9 +678,9 @@ class ReallocationAgent(Agent):
         new = {tuple(map(tuple, b)) for b in msg.content.get("boxes", [])}
         known = self.kb.obstacles()
         old = [b for b in known if (tuple(b.min), tuple(b.max)) not in new]
-        robot = self.kb.robot(self.robot_id)
+        robot = current_robot(self.kb, self.robot_id)[1]
         mission = self.settings.mission
-        was, is_ = grids(self).grid_of(old), grids(self).grid_of(known)
+        was, is_ = grids(self).grid_of(old), known_grid(self.kb, grids(self))
         before = task_cost(mission, was, robot, task)
         if not math.isfinite(before) or same_cost(was, is_, robot.position, task):
             return      # no cost to push up, or its route is open: the same cost
@@ -695,12 +697,27 @@ class ReallocationAgent(Agent):
         task = self._held()
         if task is None:
             return
-        _, rates, _ = own_rates(self.kb, self.robot_id, [task], self.settings.mission,
-                                self.settings.tables, grids(self), rate_memo(self))
-        if float(rates[0]) <= self.settings.threshold:
+        rate = self._held_rate(task)
+        if rate <= self.settings.threshold:
             trigger(self, reason if reason != "skill condition change"
-                    else "success rate below threshold", task=task.id,
-                    rate=float(rates[0]))
+                    else "success rate below threshold", task=task.id, rate=rate)
+
+    def _held_rate(self, task: Task) -> float:
+        """The robot's rate for the task it holds, computed again only when something it
+        depends on changed since the last check: the task, the robot's spec, pose, battery
+        bin, failure, conditions and service, the KB's map version (a shipped rate model is a
+        function of these alone; a plug-in's is computed every time)."""
+        rec = self.kb.robot_record(self.robot_id)
+        mission, tables = self.settings.mission, self.settings.tables
+        key = (task, rec.spec, rec.position, battery_bin_of(rec.battery, tables.battery_edges),
+               rec.failed, rec.conditions, rec.out_of_service, self.kb.map_version)
+        last = self._last_check
+        if last is not None and last[0] == key and mission.rates in RATE_MODELS:
+            return last[1]
+        _, rates, _ = own_rates(self.kb, self.robot_id, [task], mission, tables, grids(self),
+                                rate_memo(self))
+        self._last_check = (key, float(rates[0]))
+        return float(rates[0])
 
 
 __all__ = ["CoordinationAgent", "DrivingCPTAgent", "PlanningAgent",

@@ -14,7 +14,7 @@ of numpy operations, grouped by the number of skills a task requires.
 
 from __future__ import annotations
 
-import bisect
+import dataclasses
 import itertools
 import math
 from collections.abc import Sequence
@@ -24,7 +24,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bnmrta.core.domain import Robot, RobotType, Task
-from bnmrta.core.tables import FloatArray, TableSet, battery_bin, cost_bin
+from bnmrta.core.tables import (
+    FloatArray,
+    TableSet,
+    battery_bin,
+    battery_bin_of,
+    cost_bin,
+    cost_bin_of,
+)
 
 IntArray = NDArray[np.int64]
 
@@ -149,10 +156,16 @@ def _rates(ev: Evidence, tasks: Sequence[Task], tables: TableSet, d_idx: IntArra
     look-ups and a few multiply-adds on broadcast columns.
     """
     n_r, n_t = d_idx.shape
-    out = np.zeros((n_r, n_t))
     if n_t == 0 or n_r == 0:
-        return out
-    groups = _group_tasks(tasks, tables)
+        return np.zeros((n_r, n_t))
+    return _grouped_rates(ev, _group_tasks(tasks, tables), tables, d_idx)
+
+
+def _grouped_rates(ev: Evidence, groups: _TaskGroups, tables: TableSet,
+                   d_idx: IntArray) -> FloatArray:
+    """`_rates` of tasks already grouped (`groups.group` has a row per column of `d_idx`)."""
+    n_r, n_t = d_idx.shape
+    out = np.zeros((n_r, n_t))
     terms = _robot_terms(ev, groups, n_r)
     order, keys, bounds = _blocks(groups.group)
     out[:, order] = _sorted_rates(ev, tables, terms, groups.fs, d_idx[:, order], keys, bounds)
@@ -322,28 +335,34 @@ class RateMemo:
                                                     travel[None, :])[0]
             return fresh
         ts = self.tables
-        e = min(max(bisect.bisect_right(ts.battery_edges[1:-1], robot.battery), 0),
-                len(ts.battery_edges) - 2)
-        who = (robot.a_state, _b_state(robot), e)
+        who = (robot.a_state, _b_state(robot), battery_bin_of(robot.battery, ts.battery_edges))
         keys: list[tuple[object, ...]] = [
             (who, self._task_key(task), tuple(good[s] for s in task.skills)) for task in tasks]
         missing = {k: task for k, task in zip(keys, tasks, strict=True) if k not in self._rows}
         self.misses += len(missing)
         self.hits += len(tasks) - len(missing)
         if missing:
-            self._fill(robot, missing)
+            self._fill(who, good, missing)
         width, n_bins = ts.cost_bin_width, ts.n_cost_bins
-        out = [0.0 if math.isinf(c) else self._rows[k][_cost_bin_of(c, width, n_bins)]
+        out = [0.0 if math.isinf(c) else self._rows[k][cost_bin_of(c, width, n_bins)]
                for k, c in zip(keys, costs, strict=True)]
         return np.array(out, dtype=np.float64)
 
-    def _fill(self, robot: Robot, missing: dict[tuple[object, ...], Task]) -> None:
-        """The rates of every cost bin of the missing (evidence, task) pairs, in one query."""
+    def _fill(self, who: tuple[int, int, int], good: dict[str, float],
+              missing: dict[tuple[object, ...], Task]) -> None:
+        """The rates of every cost bin of the missing (evidence, task) pairs, in one `_rates`
+        evaluation: the robot's evidence as `robot_evidence` gives it, each missing task
+        grouped as `_group_tasks` groups it and repeated once per cost bin."""
         n_bins = self.tables.n_cost_bins
-        tasks = [t for t in missing.values() for _ in range(n_bins)]
-        ev = robot_evidence([robot], self.tables, [s for t in missing.values() for s in t.skills])
+        skills = tuple(good)
+        ev = Evidence(a=np.array([who[0]], dtype=np.int64), b=np.array([who[1]], dtype=np.int64),
+                      e=np.array([who[2]], dtype=np.int64), skills=skills,
+                      p_good=np.array([[good[s] for s in skills]], dtype=np.float64),
+                      has=np.zeros((1, len(skills)), dtype=bool))
+        groups = _group_tasks(list(missing.values()), self.tables)
+        groups = dataclasses.replace(groups, group=np.repeat(groups.group, n_bins, axis=0))
         d_idx = np.tile(np.arange(n_bins, dtype=np.int64), len(missing))[None, :]
-        rates = _rates(ev, tasks, self.tables, d_idx)[0].tolist()
+        rates = _grouped_rates(ev, groups, self.tables, d_idx)[0].tolist()
         if len(self._rows) + len(missing) > self.max_entries:
             self._rows.clear()
         for i, k in enumerate(missing):
@@ -361,8 +380,3 @@ class RateMemo:
             key = self._tasks[tk] = (task.skills, id(g), id(h), id(f))
         return key
 
-
-def _cost_bin_of(seconds: float, width: float, n_bins: int) -> int:
-    """`cost_bin` of one finite cost, as a plain int."""
-    q = max(seconds, 0.0) / width
-    return n_bins - 1 if q >= n_bins else min(math.floor(q), n_bins - 1)

@@ -21,6 +21,7 @@ table); loading one only by explicit name keeps it from being used by accident.
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import math
 from collections.abc import Iterable, Mapping
@@ -68,6 +69,26 @@ def battery_bin(volts: float | FloatArray,
     v = np.asarray(volts, dtype=np.float64)
     idx = np.searchsorted(np.asarray(edges[1:-1]), v, side="right")
     return np.clip(idx, 0, len(edges) - 2).astype(np.int64)
+
+
+def cost_bin_of(seconds: float, width: float = COST_BIN_WIDTH,
+                n_bins: int = N_COST_BINS) -> int:
+    """`cost_bin` of one finite cost as a plain int, without an array (a robot's bids).
+
+    >>> [cost_bin_of(t) for t in (0.0, 2.99, 3.0, 19.14, 60.0, -1.0)]
+    [0, 0, 1, 6, 14, 0]
+    """
+    q = max(seconds, 0.0) / width
+    return n_bins - 1 if q >= n_bins else min(math.floor(q), n_bins - 1)
+
+
+def battery_bin_of(volts: float, edges: tuple[float, ...] = BATTERY_EDGES) -> int:
+    """`battery_bin` of one voltage as a plain int (the same comparisons, in `bisect`).
+
+    >>> [battery_bin_of(v) for v in (2.4, 3.0, 3.3, 4.1, 6.0, 1.0)]
+    [0, 1, 1, 2, 2, 0]
+    """
+    return min(max(bisect.bisect_right(edges[1:-1], volts), 0), len(edges) - 2)
 
 
 def cost_bin_labels(n_bins: int = N_COST_BINS, width: float = COST_BIN_WIDTH) -> tuple[str, ...]:

@@ -34,7 +34,8 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Sequence
+import weakref
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -298,6 +299,8 @@ class GridCache:
         self._stacks: dict[tuple[int, tuple[Point, ...]], NDArray[Any]] = {}
         self._asked: set[tuple[int, tuple[Point, ...]]] = set()
         self._legs: dict[tuple[int, str], float] = {}
+        self._versions: weakref.WeakKeyDictionary[object, tuple[int, Grid]] = (
+            weakref.WeakKeyDictionary())
 
     def grid_of(self, obstacles: Sequence[Box]) -> Grid:
         """The grid of the base map plus these obstacles."""
@@ -308,6 +311,19 @@ class GridCache:
             g.add_obstacles(obstacles)
             g = self._grids[key] = self._by_cells.setdefault(g.blocked.tobytes(), g)
         return g
+
+    def grid_at(self, source: object, version: int,
+                obstacles: Callable[[], Sequence[Box]]) -> Grid:
+        """`grid_of(obstacles())`, looked up by the source's map version: a knowledge base's
+        `map_version` changes whenever its known map does, so while it stands still the
+        grid is the one found last, without listing and sorting the obstacles again (every
+        bid and re-allocation check asks)."""
+        got = self._versions.get(source)
+        if got is not None and got[0] == version:
+            return got[1]
+        grid = self.grid_of(obstacles())
+        self._versions[source] = (version, grid)
+        return grid
 
     def warm(self, obstacles: Sequence[Box], tasks: Sequence[Task]) -> None:
         """Compute the distance fields to every task's target on this known map ahead of the
