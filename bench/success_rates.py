@@ -6,6 +6,12 @@ For N robots x N tasks (N = 10, 100, 1000), every task needing three skills, the
 sample of the same pairs, and the sampled values are checked against the engine's.
 
     OPENBLAS_NUM_THREADS=1 python bench/success_rates.py [--quick]
+    OPENBLAS_NUM_THREADS=1 python bench/success_rates.py --quick --against main [--rounds 5]
+
+`--against REF` times the engine alone (the whole matrix of each size) with this tree's code
+and with git REF's (`git archive`), in alternating child processes (CPU medians of the rounds;
+the ratio is REF's time over this tree's), so a change to the engine shows what it cost the
+big matrix on a shared machine.
 
 Fairness: each reference engine is built once per distinct task network (a task's network
 depends only on its ordered skill triple here, since the robots carry no skill-condition
@@ -223,14 +229,78 @@ def report(rows: Sequence[dict[str, Any]]) -> bool:
     return ok
 
 
+def engine_cpu(sizes: Sequence[int], repeats: int, seed: int) -> None:
+    """One JSON line: the CPU median (ms) of the engine's whole matrix per size (the child of
+    `against`)."""
+    import json
+
+    ts = bench_tables()
+    out: dict[str, float] = {}
+    for n in sizes:
+        robots, tasks, travel = team(n, np.random.default_rng(seed + n))
+        success_rate_matrix(robots, tasks, ts, travel)
+        times = []
+        for _ in range(repeats):
+            t0 = time.process_time()
+            success_rate_matrix(robots, tasks, ts, travel)
+            times.append(time.process_time() - t0)
+        out[f"{n} x {n}"] = 1000 * statistics.median(times)
+    print(json.dumps(out))
+
+
+def against(ref: str, sizes: Sequence[int], rounds: int, repeats: int, seed: int) -> None:
+    """`engine_cpu` with this tree's source and REF's, alternating (the order flipped every
+    round), medians of the rounds."""
+    import json
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from revision import unpack_src
+
+    root = Path(__file__).resolve().parent.parent
+    with tempfile.TemporaryDirectory(prefix="bnmrta-rates-") as tmp:
+        sources = {ref: str(unpack_src(ref, Path(tmp))), "this tree": str(root / "src")}
+        got: dict[str, list[dict[str, float]]] = {k: [] for k in sources}
+        for i in range(rounds):
+            for name, src in (list(sources.items()) if i % 2 == 0
+                              else list(sources.items())[::-1]):
+                env = {**os.environ, "PYTHONPATH": src}
+                done = subprocess.run(
+                    [sys.executable, __file__, "--engine-cpu", "--sizes",
+                     ",".join(map(str, sizes)), "--repeats", str(repeats), "--seed", str(seed)],
+                    env=env, check=True, capture_output=True, text=True, cwd=tmp)
+                got[name].append(json.loads(done.stdout.strip().splitlines()[-1]))
+    print(f"| engine, whole matrix (CPU median of {rounds} rounds of {repeats}) | {ref} | "
+          "this tree | ratio |")
+    print("|---|---:|---:|---:|")
+    for case in got[ref][0]:
+        a = statistics.median(r[case] for r in got[ref])
+        b = statistics.median(r[case] for r in got["this tree"])
+        print(f"| {case} | {a:.2f} ms | {b:.2f} ms | {a / b:.2f} |")
+    print(f"\nload average {os.getloadavg()[0]:.1f} at the end")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer sampled pairs and repeats")
     ap.add_argument("--sizes", default="10,100,1000")
     ap.add_argument("--seed", type=int, default=2023)
+    ap.add_argument("--against", metavar="REF", help="the engine alone, this tree against REF")
+    ap.add_argument("--rounds", type=int, default=5, help="alternations for --against")
+    ap.add_argument("--repeats", type=int, default=0, help="timed calls per size (child)")
+    ap.add_argument("--engine-cpu", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
     n_agrum, n_pgmpy, repeats = (200, 20, 3) if args.quick else (2000, 200, 7)
+    repeats = args.repeats or repeats
+    if args.engine_cpu:
+        engine_cpu(sizes, repeats, args.seed)
+        return 0
+    if args.against:
+        against(args.against, sizes, args.rounds, repeats, args.seed)
+        return 0
     print(f"python {platform.python_version()}, numpy {np.__version__}, "
           f"{os.cpu_count()} CPUs, OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}")
     agrum: AgrumRef | None

@@ -111,10 +111,10 @@ def test_rates_equal_what_each_robot_bids(scene: tuple[Mission, list[Robot]]) ->
     """60 random scenes; equality is exact, so any second definition of D would show."""
     mission, state = scene
     table = mission_rates(mission, mission.tasks, tables=expert_tables(), robots=state)
-    grids = GridCache(mission)          # shared like a simulated team's, so stacks are used
+    grids = GridCache(mission)          # shared like a simulated team's
     for i, robot in enumerate(state):
         assert agent_bid(mission, robot, grids) == table.rates[i].tolist()
-        assert agent_bid(mission, robot, grids) == table.rates[i].tolist()   # stacked fields
+        assert agent_bid(mission, robot, grids) == table.rates[i].tolist()   # fields kept
 
 
 def test_off_lattice_costs_take_the_best_corner_plus_the_straight_step() -> None:
@@ -321,7 +321,7 @@ def test_one_robots_costs_are_its_row_of_the_teams_to_the_last_bit() -> None:
     """300 random missions (maps, 2-5 robots anywhere, some at their start with `costs:`,
     tasks delivering or not, targets in obstacles): `travel_seconds` of each robot alone (the
     plain-float path) equals its row of the team's (the array path), without and with a
-    shared cache (whose second call stacks the fields)."""
+    shared cache (twice: the second reads the fields and legs the first kept)."""
     rng = np.random.default_rng(22)
     for _ in range(300):
         grid = _random_grid(rng)

@@ -60,9 +60,10 @@ def robot_evidence(robots: Sequence[Robot], tables: TableSet,
     p_good = np.empty((n, m))
     has = np.zeros((n, m), dtype=bool)
     for j, s in enumerate(skills):
-        for i, r in enumerate(robots):
-            has[i, j] = s in r.skills
-            p_good[i, j] = skill_good(r, tables, s)
+        rows = _k_rows(tables, s)
+        col = [_skill_good(r, s, rows) for r in robots]
+        p_good[:, j] = col
+        has[:, j] = [s in r.skills for r in robots]
     return Evidence(
         a=np.array([r.a_state for r in robots], dtype=np.int64),
         b=np.array([_b_state(r) for r in robots], dtype=np.int64),
@@ -77,14 +78,22 @@ def robot_evidence(robots: Sequence[Robot], tables: TableSet,
 def skill_good(robot: Robot, tables: TableSet, skill: str) -> float:
     """P(K = Good | J) of one skill node: the robot's own condition when it has the skill, the
     K table's "lacks" row when not, Table 6.9's rows when the skill failed."""
+    return _skill_good(robot, skill, _k_rows(tables, skill))
+
+
+def _k_rows(tables: TableSet, skill: str) -> tuple[float, float, float, float]:
+    """P(K=Good) of a skill: had, lacked, had but failed, lacked and failed (`skill_good`)."""
+    k, fail = tables.k_for(skill), tables.k_failed
+    return float(k[0, 0]), float(k[1, 0]), float(fail[0, 0]), float(fail[1, 0])
+
+
+def _skill_good(robot: Robot, skill: str, rows: tuple[float, float, float, float]) -> float:
     if skill in robot.skills:
         if robot.skill_failed(skill):
-            return float(tables.k_failed[0, 0])
+            return rows[2]
         cond = robot.skill_condition.get(skill)
-        return float(tables.k_for(skill)[0, 0]) if cond is None else float(cond)
-    if robot.skill_failed(skill):
-        return float(tables.k_failed[1, 0])
-    return float(tables.k_for(skill)[1, 0])
+        return rows[0] if cond is None else float(cond)
+    return rows[3] if robot.skill_failed(skill) else rows[1]
 
 
 def _b_state(robot: Robot) -> int:

@@ -210,9 +210,9 @@ def travel_seconds(mission: Mission, grid: Grid, robots: Sequence[Robot],
         return np.zeros((len(robots), len(tasks)))
     goals = tuple(_goal(t) for t in tasks)
     near = cache is not None and cache.one_robot
-    fields = cache.fields(grid, goals) if cache is not None and not near else None
     if len(robots) == 1 and not near:
-        return _one_robot_seconds(mission, grid, robots[0], tasks, goals, fields, cache)
+        return _one_robot_seconds(mission, grid, robots[0], tasks, goals, cache)
+    fields = cache.fields(grid, goals) if cache is not None and not near else None
     length = path_lengths(grid, [r.position for r in robots], goals, fields=fields, near=near)
     legs = np.array([cache.leg(grid, t) if cache is not None else delivery_leg(grid, t)
                      for t in tasks])
@@ -228,19 +228,19 @@ def travel_seconds(mission: Mission, grid: Grid, robots: Sequence[Robot],
 
 
 def _one_robot_seconds(mission: Mission, grid: Grid, robot: Robot, tasks: Sequence[Task],
-                       goals: tuple[Point, ...], fields: NDArray[Any] | None,
-                       cache: GridCache | None) -> FloatArray:
+                       goals: tuple[Point, ...], cache: GridCache | None) -> FloatArray:
     """`travel_seconds` of one robot in plain floats: the same operations in the same order
     on the same doubles (a bid's row is the row `bnmrta rates` shows for the team, tests/world/
-    test_travel.py), without the array calls that cost more than the numbers for one robot."""
+    test_travel.py), without the array calls that cost more than the numbers for one robot.
+    It reads four cells of each goal's field where the grid keeps it: no stack to copy."""
     open_corners = one_corners(grid, robot.position)
     fixed = start_costs(mission, robot)
     out: list[float] = []
-    for k, (task, goal) in enumerate(zip(tasks, goals, strict=True)):
+    for task, goal in zip(tasks, goals, strict=True):
         if task.id in fixed:
             out.append(float(fixed[task.id]))
             continue
-        f = fields[k] if fields is not None else _field(grid, goal)
+        f = _field(grid, goal)
         length = math.inf if f is None else min(
             (float(f[i, j]) + step for i, j, step in open_corners), default=math.inf)
         leg = cache.leg(grid, task) if cache is not None else delivery_leg(grid, task)
@@ -339,9 +339,9 @@ class GridCache:
         """The distance fields of several goals stacked (goals x nx x ny; inf where a goal is
         inside an obstacle) once a second caller asks for the same goals, else None.
 
-        Why: in simulation every robot's bid reads the same goals from one shared cache, so one
-        stack serves them all; a live robot process asks once per announcement, and copying
-        every field into a stack would cost more than reading the few cells it needs."""
+        Why: a team's costs on one shared cache read the same goals again and again, so one
+        stack serves them all; one robot's costs (every bid) read four cells per goal from the
+        grid's own fields, and copying every field into a stack would cost more."""
         key = (id(grid), goals)
         st = self._stacks.get(key)
         if st is None:
