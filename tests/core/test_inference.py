@@ -90,12 +90,14 @@ def test_a_rate_depends_on_the_cost_only_through_its_bin() -> None:
 
 @pytest.mark.parametrize("which", [0, 1, 2], ids=["expert", "thesis-as-run", "random"])
 def test_the_memo_returns_the_very_floats_a_fresh_computation_gives(which: int) -> None:
-    """3000 bids of random repeating states per table set (each 1-7 tasks, some sharing
-    tables): the memo's row equals `success_rate_matrix`'s bit for bit, and both hits and
-    misses occur (the test would not show a wrong hit otherwise)."""
+    """3000 bids of random repeating states per table set (each 1-7 tasks of 1-5 skills, 1-3
+    with the random tables, some sharing tables): the memo's row equals
+    `success_rate_matrix`'s bit for bit, and both hits and misses occur (the test would not
+    show a wrong hit otherwise)."""
     rng = np.random.default_rng(13 + which)
     tables = _table_sets(rng)[which]
-    pool = [random_task(rng, f"T{j}", int(rng.integers(1, 4))) for j in range(8)]
+    pool = [random_task(rng, f"T{j}", int(rng.integers(1, 6 if which != 2 else 4)))
+            for j in range(8)]
     memo = RateMemo(tables)
     for _ in range(3000):
         robot = _repeating_robot(rng)
@@ -105,7 +107,7 @@ def test_the_memo_returns_the_very_floats_a_fresh_computation_gives(which: int) 
         got = memo.row(robot, tasks, travel)
         fresh = success_rate_matrix([robot], tasks, tables, travel[None, :])[0]
         assert _bits(got) == _bits(fresh)
-    assert memo.hits > 5000 and memo.misses > 200
+    assert memo.hits > 1000 and memo.misses > 200
 
 
 def test_the_memo_refuses_what_the_query_refuses_and_keeps_a_negative_zeros_sign() -> None:
@@ -124,16 +126,19 @@ def test_the_memo_refuses_what_the_query_refuses_and_keeps_a_negative_zeros_sign
 
 
 def test_the_memo_stays_bounded() -> None:
-    """A memo of 50 entries asked about 400 distinct states keeps at most 50, and answers
-    right after clearing."""
+    """A memo of 50 entries asked 400 times about three tasks, one with a new condition each
+    time and two remembered: it keeps at most 50 entries and answers right when it clears."""
     rng = np.random.default_rng(14)
     tables = expert_tables()
     memo = RateMemo(tables, max_entries=50)
-    task = Task(id="T1", skills=("driving",), target=(0, 0))
+    tasks = [Task(id="T1", skills=("driving",), target=(0, 0)),
+             Task(id="T2", skills=("camera",), target=(0, 0)),
+             Task(id="T3", skills=("driving", "camera"), target=(0, 0))]
+    travel = np.array([5.0, 7.0, 40.0])
     for _ in range(400):
-        robot = Robot(id="R1", skills=("driving",), battery=3.3, position=(0, 0),
+        robot = Robot(id="R1", skills=("driving", "camera"), battery=3.3, position=(0, 0),
                       skill_condition={"driving": float(rng.random())})
-        got = memo.row(robot, [task], np.array([5.0]))
-        assert _bits(got) == _bits(success_rate_matrix([robot], [task], tables,
-                                                       np.array([[5.0]]))[0])
+        got = memo.row(robot, tasks, travel)
+        assert _bits(got) == _bits(success_rate_matrix([robot], tasks, tables,
+                                                       travel[None, :])[0])
         assert len(memo._rows) <= 50

@@ -14,7 +14,6 @@ of numpy operations, grouped by the number of skills a task requires.
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import math
 from collections.abc import Sequence
@@ -75,19 +74,15 @@ def robot_evidence(robots: Sequence[Robot], tables: TableSet,
     )
 
 
-def skill_good(robot: Robot, tables: TableSet, skill: str) -> float:
-    """P(K = Good | J) of one skill node: the robot's own condition when it has the skill, the
-    K table's "lacks" row when not, Table 6.9's rows when the skill failed."""
-    return _skill_good(robot, skill, _k_rows(tables, skill))
-
-
 def _k_rows(tables: TableSet, skill: str) -> tuple[float, float, float, float]:
-    """P(K=Good) of a skill: had, lacked, had but failed, lacked and failed (`skill_good`)."""
+    """P(K=Good) of a skill: had, lacked, had but failed, lacked and failed (`_skill_good`)."""
     k, fail = tables.k_for(skill), tables.k_failed
     return float(k[0, 0]), float(k[1, 0]), float(fail[0, 0]), float(fail[1, 0])
 
 
 def _skill_good(robot: Robot, skill: str, rows: tuple[float, float, float, float]) -> float:
+    """P(K = Good | J) of one skill node: the robot's own condition when it has the skill, the
+    K table's "lacks" row when not, Table 6.9's rows when the skill failed."""
     if skill in robot.skills:
         if robot.skill_failed(skill):
             return rows[2]
@@ -296,7 +291,7 @@ class RateMemo:
     again (every MRTA process, every re-allocation check) from states that differ little.
 
     A pair's rate is a function of the robot's A, B and battery bin, P(K=Good) of the task's
-    skills (`skill_good`), the task's skills and its G, H and F tables, and the bin of its cost
+    skills (`_skill_good`), the task's skills and its G, H and F tables, and the bin of its cost
     D (infinite: 0), nothing else; and `_rates` computes each pair from its own column alone,
     so a task's rate does not depend on the tasks computed with it. A new (robot evidence,
     task) is computed by `_rates`, the query `success_rate_matrix` makes, for every cost bin at
@@ -315,7 +310,7 @@ class RateMemo:
     (1, 1)
     """
 
-    def __init__(self, tables: TableSet, max_entries: int = 20_000) -> None:
+    def __init__(self, tables: TableSet, max_entries: int = 4096) -> None:
         self.tables = tables
         self.max_entries = max_entries
         self.hits = 0
@@ -323,6 +318,8 @@ class RateMemo:
         #: the rates of each cost bin by (robot's A, B, battery bin; task; P(K=Good) of its skills)
         self._rows: dict[tuple[object, ...], list[float]] = {}
         self._tasks: dict[tuple[str, tuple[str, ...]], tuple[object, ...]] = {}
+        self._k: dict[str, tuple[float, float, float, float]] = {}     # `_k_rows` by skill
+        self._plain: dict[tuple[str, tuple[str, ...]], _PlainTables] = {}
         # the tables a key names by identity stay alive as long as the key (no id reused)
         self._kept: list[FloatArray] = []
 
@@ -336,7 +333,10 @@ class RateMemo:
         for task in tasks:
             for s in task.skills:
                 if s not in good:
-                    good[s] = skill_good(robot, self.tables, s)
+                    rows = self._k.get(s)
+                    if rows is None:
+                        rows = self._k[s] = _k_rows(self.tables, s)
+                    good[s] = _skill_good(robot, s, rows)
         if any(math.isnan(c) for c in costs) or any(
                 p == 0.0 and math.copysign(1.0, p) < 0.0 for p in good.values()):
             # NaN is refused, and a -0.0 condition keeps its own zero's sign: computed afresh
@@ -348,6 +348,9 @@ class RateMemo:
         keys: list[tuple[object, ...]] = [
             (who, self._task_key(task), tuple(good[s] for s in task.skills)) for task in tasks]
         missing = {k: task for k, task in zip(keys, tasks, strict=True) if k not in self._rows}
+        if missing and len(self._rows) + len(missing) > self.max_entries:
+            self._rows.clear()          # full: start again, with every key of this row
+            missing = dict(zip(keys, tasks, strict=True))
         self.misses += len(missing)
         self.hits += len(tasks) - len(missing)
         if missing:
@@ -359,23 +362,21 @@ class RateMemo:
 
     def _fill(self, who: tuple[int, int, int], good: dict[str, float],
               missing: dict[tuple[object, ...], Task]) -> None:
-        """The rates of every cost bin of the missing (evidence, task) pairs, in one `_rates`
-        evaluation: the robot's evidence as `robot_evidence` gives it, each missing task
-        grouped as `_group_tasks` groups it and repeated once per cost bin."""
-        n_bins = self.tables.n_cost_bins
-        skills = tuple(good)
-        ev = Evidence(a=np.array([who[0]], dtype=np.int64), b=np.array([who[1]], dtype=np.int64),
-                      e=np.array([who[2]], dtype=np.int64), skills=skills,
-                      p_good=np.array([[good[s] for s in skills]], dtype=np.float64),
-                      has=np.zeros((1, len(skills)), dtype=bool))
-        groups = _group_tasks(list(missing.values()), self.tables)
-        groups = dataclasses.replace(groups, group=np.repeat(groups.group, n_bins, axis=0))
-        d_idx = np.tile(np.arange(n_bins, dtype=np.int64), len(missing))[None, :]
-        rates = _grouped_rates(ev, groups, self.tables, d_idx)[0].tolist()
-        if len(self._rows) + len(missing) > self.max_entries:
-            self._rows.clear()
-        for i, k in enumerate(missing):
-            self._rows[k] = rates[i * n_bins:(i + 1) * n_bins]
+        """The rates of every cost bin of the missing (evidence, task) pairs (`_bin_rates`)."""
+        for k, t in missing.items():
+            self._rows[k] = _bin_rates(self.tables, who, tuple(good[s] for s in t.skills),
+                                       self._plain_tables(t))
+
+    def _plain_tables(self, task: Task) -> _PlainTables:
+        """The task's G, H and F tables as nested lists of floats (`_bin_rates`' input)."""
+        tk = (task.id, task.skills)
+        got = self._plain.get(tk)
+        if got is None:
+            ts, k = self.tables, len(task.skills)
+            g = ts.g_for(task.id, k).reshape(2, 2**k, 2).tolist()
+            got = self._plain[tk] = (g, ts.h_for(task.id).tolist(),
+                                     ts.f_for(task.id).reshape(-1, 2).tolist())
+        return got
 
     def _task_key(self, task: Task) -> tuple[object, ...]:
         """What a task's rates depend on of the task: its skills, G, H and F (by identity)."""
@@ -389,3 +390,52 @@ class RateMemo:
             key = self._tasks[tk] = (task.skills, id(g), id(h), id(f))
         return key
 
+
+#: a task's G (as [C][K][G]), H ([C][F][G][H]) and F ([D * E][F]) tables as nested lists
+_PlainTables = tuple[list[list[list[float]]], list[list[list[list[float]]]], list[list[float]]]
+
+
+def _bin_rates(ts: TableSet, who: tuple[int, int, int], pg: tuple[float, ...],
+               tables: _PlainTables) -> list[float]:
+    """One robot's rate for one task in every cost bin, in plain floats: `_gbar`,
+    `_robot_terms`, `_c_weights` and `_ratio` operation for operation on the same doubles in
+    the same order (numpy's elementwise operations round like Python's; its products over
+    the skills and its sums in `_gbar`, over a strided product, run left to right from 1 and
+    from 0), so the very floats `_rates` gives (tests/core/test_inference.py, bit for bit)."""
+    g, h, f = tables
+    a, b, e = who
+    conf = []
+    for state in itertools.product((0, 1), repeat=len(pg)):
+        acc = 1.0
+        for s, p in zip(state, pg, strict=True):
+            acc *= p if s == 0 else 1.0 - p
+        conf.append(acc)
+    gbar = [[0.0, 0.0], [0.0, 0.0]]
+    for cc in (0, 1):
+        for gg in (0, 1):
+            acc = 0.0
+            for kk, c in enumerate(conf):
+                acc += c * g[cc][kk][gg]
+            gbar[cc][gg] = acc
+    ay = [gbar[0][0] * h[0][fi][0][0] + gbar[0][1] * h[0][fi][1][0] for fi in (0, 1)]
+    aa = [[gbar[cc][0] * (h[cc][fi][0][0] + h[cc][fi][0][1])
+           + gbar[cc][1] * (h[cc][fi][1][0] + h[cc][fi][1][1]) for fi in (0, 1)]
+          for cc in (0, 1)]
+    pc = ts.c[a, b].tolist()
+    d_tab = ts.d.tolist()
+    d_const = bool(np.all(ts.d == ts.d[0, 0]))
+    n_e = ts.n_battery_bins
+    out = []
+    for d in range(ts.n_cost_bins):
+        f_yes, f_no = f[d * n_e + e]
+        if d_const:
+            w_yes, w_no = pc[0] * d_tab[0][0], pc[1] * d_tab[0][0]
+        else:
+            w_yes, w_no = pc[0] * d_tab[0][d], pc[1] * d_tab[1][d]
+        inner_yes = f_yes * ay[0] + f_no * ay[1]
+        all_yes = f_yes * aa[0][0] + f_no * aa[0][1]
+        all_no = f_yes * aa[1][0] + f_no * aa[1][1]
+        num = w_yes * inner_yes
+        den = w_yes * all_yes + w_no * all_no
+        out.append(num / den if den > 0 else 0.0)
+    return out
