@@ -160,16 +160,10 @@ def _rates(ev: Evidence, tasks: Sequence[Task], tables: TableSet, d_idx: IntArra
     look-ups and a few multiply-adds on broadcast columns.
     """
     n_r, n_t = d_idx.shape
-    if n_t == 0 or n_r == 0:
-        return np.zeros((n_r, n_t))
-    return _grouped_rates(ev, _group_tasks(tasks, tables), tables, d_idx)
-
-
-def _grouped_rates(ev: Evidence, groups: _TaskGroups, tables: TableSet,
-                   d_idx: IntArray) -> FloatArray:
-    """`_rates` of tasks already grouped (`groups.group` has a row per column of `d_idx`)."""
-    n_r, n_t = d_idx.shape
     out = np.zeros((n_r, n_t))
+    if n_t == 0 or n_r == 0:
+        return out
+    groups = _group_tasks(tasks, tables)
     terms = _robot_terms(ev, groups, n_r)
     order, keys, bounds = _blocks(groups.group)
     out[:, order] = _sorted_rates(ev, tables, terms, groups.fs, d_idx[:, order], keys, bounds)
@@ -294,9 +288,10 @@ class RateMemo:
     skills (`_skill_good`), the task's skills and its G, H and F tables, and the bin of its cost
     D (infinite: 0), nothing else; and `_rates` computes each pair from its own column alone,
     so a task's rate does not depend on the tasks computed with it. A new (robot evidence,
-    task) is computed by `_rates`, the query `success_rate_matrix` makes, for every cost bin at
-    once, so the memo returns its very floats (tests/core/test_inference.py compares the two
-    bit for bit over many random states) and a robot driving into the next bin still hits.
+    task) is computed for every cost bin at once (a robot driving into the next bin still
+    hits) by `_bin_rates`, the query's operations on plain floats, so the memo returns the very
+    floats `success_rate_matrix` gives (tests/core/test_inference.py compares the two bit for
+    bit over many random states).
 
     >>> from bnmrta.core.tables import expert_tables
     >>> memo = RateMemo(expert_tables())
