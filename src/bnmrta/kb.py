@@ -20,9 +20,14 @@ file is readable with any SQLite client.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import functools
+import itertools
 import json
+import operator
 import sqlite3
 import tempfile
+import threading
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -120,10 +125,16 @@ class RobotRecord:
 class KnowledgeBase:
     """One robot's SQLite knowledge base. `path` None puts the file in a fresh temp dir;
     `durable=False` (simulation) skips syncing the WAL to disk; ``":memory:"`` keeps it in
-    memory (a campaign's runs), where observation rows are written in batches when read.
+    memory (a campaign's runs).
 
     It is its file's only writer, so it mirrors what its agents read most (task states, the
-    robot rows written through, meta values, the map's keys) and reads the file only once."""
+    robot rows written through, meta values, the map's keys) and reads the file only once.
+
+    A file takes every write at once (data once accepted is never lost). An in-memory KB has
+    no reader but this object, so its writes wait in Python and reach SQLite together when a
+    method needs SQL to answer (write-behind): a robot's row and a meta value keep only their
+    last write, the other statements their order; a transaction begins in SQLite only if it
+    has to write there, and a rollback puts back what was waiting when it began."""
 
     def __init__(self, path: str | Path | None = None, robot_id: str = "", *,
                  durable: bool = True) -> None:
@@ -132,47 +143,119 @@ class KnowledgeBase:
             self._tmp = tempfile.TemporaryDirectory(prefix="bnmrta-kb-")
             path = Path(self._tmp.name) / f"{robot_id or 'kb'}.sqlite"
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self.robot_id = robot_id
-        self.db = sqlite3.connect(str(self.path), isolation_level=None,
-                                  check_same_thread=False)
-        self.db.execute("PRAGMA journal_mode=WAL")
-        # a simulated robot's KB need not survive a power cut; a real robot's should
-        self.db.execute(f"PRAGMA synchronous={'NORMAL' if durable else 'OFF'}")
-        self.db.executescript(SCHEMA)
-        self._add_columns()
+        self._memory = str(path) == ":memory:"
+        if self._memory:
+            self._sql = _memory_db()
+        else:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._sql = sqlite3.connect(str(self.path), isolation_level=None,
+                                        check_same_thread=False)
+            self._sql.execute("PRAGMA journal_mode=WAL")
+            # a simulated robot's KB need not survive a power cut; a real robot's should
+            self._sql.execute(f"PRAGMA synchronous={'NORMAL' if durable else 'OFF'}")
+            self._sql.executescript(SCHEMA)
+            self._add_columns()
         self._map_version = 0
-        self._obstacles: list[Box] | None = None
-        self._map_keys: set[tuple[float, ...]] | None = None     # the map's primary keys
+        # a new in-memory database is empty: its mirrors start complete
+        self._obstacles: list[Box] | None = [] if self._memory else None
+        self._map_keys: set[tuple[float, ...]] | None = set() if self._memory else None
         # specs never change once stored: parse each JSON text once
         self._task_specs: dict[str, Task] = {}
         self._robot_specs: dict[str, Robot] = {}
         # this object is the KB's only writer: it mirrors (status, found) of every task, and
         # every task's spec
-        self._states: dict[str, tuple[str, bool | None]] | None = None
-        self._specs: dict[str, Task] | None = None
-        # ... and it keeps the rows of the robot list and the meta values it read, dropping a
-        # row when it writes it (an agent reads its own robot's row every few ticks)
+        self._states: dict[str, tuple[str, bool | None]] | None = {} if self._memory else None
+        self._specs: dict[str, Task] | None = {} if self._memory else None
+        # ... and it keeps the rows of the robot list and the meta values it read, writing a
+        # kept row through (an agent reads its own robot's row every few ticks)
         self._robot_rows: dict[str, RobotRecord] = {}
         self._meta: dict[str, str | None] = {}
         self._meta_plain: dict[str, str | int | float | None] = {}
-        # an in-memory KB (a campaign's runs) has no reader but itself: its observation rows,
-        # the most frequent writes, wait in a list until it reads them (one executemany)
-        self._observed: list[tuple[float, str, str | None, str]] | None = (
-            [] if str(path) == ":memory:" else None)
+        self._meta_complete = self._memory     # every meta key is in the two dicts above
+        # write-behind (in memory only): the columns written to each robot's row, the meta
+        # values written (JSON text, or a plain value encoded when written to SQLite), and
+        # every other statement, in order
+        self._robot_dirty: dict[str, dict[str, Any]] = {}
+        self._meta_dirty: dict[str, tuple[str | None, Any]] = {}
+        self._queued: list[tuple[str, tuple[Any, ...]]] = []
+        self._in_transaction = False    # inside `transaction()`
+        self._begun = False             # ... and its SQLite transaction begun
         if robot_id:
             self.set_meta("robot_id", robot_id)
 
     def _add_columns(self) -> None:
         for table, cols in _ADDED_COLUMNS.items():
-            have = {r[1] for r in self.db.execute(f"PRAGMA table_info({table})")}
+            have = {r[1] for r in self._sql.execute(f"PRAGMA table_info({table})")}
             for col, decl in cols.items():
                 if col not in have:
-                    self.db.execute(f"ALTER TABLE {table} ADD COLUMN {col} {decl}")
+                    self._sql.execute(f"ALTER TABLE {table} ADD COLUMN {col} {decl}")
+
+    # ------------------------------------------------------------------ write-behind
+    @property
+    def db(self) -> sqlite3.Connection:
+        """The SQLite connection with every waiting write applied (for a query of one's own)."""
+        return self._writing()
+
+    def _reading(self) -> sqlite3.Connection:
+        """The connection, up to date for a query."""
+        if self._robot_dirty or self._meta_dirty or self._queued:
+            self._flush()
+        return self._sql
+
+    def _writing(self) -> sqlite3.Connection:
+        """The connection, up to date for a statement that writes (inside a transaction, in
+        SQLite's transaction)."""
+        if self._in_transaction and not self._begun:
+            self._sql.execute("BEGIN")
+            self._begun = True
+        return self._reading()
+
+    def _flush(self) -> None:
+        """Write what waits: the robots' rows, the meta values, then the statements in order
+        (the three touch different tables)."""
+        db = self._sql
+        if self._in_transaction and not self._begun:
+            db.execute("BEGIN")
+            self._begun = True
+        for rid, cols in self._robot_dirty.items():
+            db.execute(f"UPDATE robots SET {', '.join(c + ' = ?' for c in cols)} WHERE id = ?",
+                       (*cols.values(), rid))
+        self._robot_dirty.clear()
+        if self._meta_dirty:
+            db.executemany("INSERT OR REPLACE INTO meta VALUES (?, ?)",
+                           [(k, json.dumps(v) if text is None else text)
+                            for k, (text, v) in self._meta_dirty.items()])
+            self._meta_dirty.clear()
+        for sql, rows in itertools.groupby(self._queued, key=operator.itemgetter(0)):
+            db.executemany(sql, [args for _, args in rows])
+        self._queued.clear()
+
+    def _write(self, sql: str, args: tuple[Any, ...]) -> None:
+        """A statement whose answer nobody needs: at once to a file, later in memory."""
+        if self._memory:
+            self._queued.append((sql, args))
+        else:
+            self._sql.execute(sql, args)
+
+    def _write_many(self, sql: str, rows: Iterable[tuple[Any, ...]]) -> None:
+        if self._memory:
+            self._queued.extend((sql, args) for args in rows)
+        else:
+            self._sql.executemany(sql, rows)
+
+    def _write_robot(self, rid: str, cols: dict[str, Any]) -> None:
+        """Set columns of a robot's row (in memory: merged into what waits for that row)."""
+        if self._memory:
+            self._robot_dirty.setdefault(rid, {}).update(cols)
+        else:
+            self._sql.execute(
+                f"UPDATE robots SET {', '.join(c + ' = ?' for c in cols)} WHERE id = ?",
+                (*cols.values(), rid))
 
     # ------------------------------------------------------------------ lifecycle
     def close(self) -> None:
-        self.db.close()
+        self._sql.close()
         if self._tmp is not None:
             self._tmp.cleanup()
             self._tmp = None
@@ -187,17 +270,26 @@ class KnowledgeBase:
     def transaction(self) -> Iterator[None]:
         """Group the writes inside into one commit (an award updates the whole robot list);
         inside another transaction it joins that one. On an exception nothing is written."""
-        if self.db.in_transaction:
+        if self._in_transaction:
             yield
             return
-        self._write_observed()      # what came before is not the transaction's to undo
-        self.db.execute("BEGIN")
+        # what waits now came before: a rollback puts it back (SQLite's transaction, begun at
+        # its first write, takes it in with the transaction's own writes)
+        waiting = ({rid: dict(cols) for rid, cols in self._robot_dirty.items()},
+                   dict(self._meta_dirty), list(self._queued))
+        self._in_transaction = True
+        if not self._memory:
+            self._sql.execute("BEGIN")
+            self._begun = True
         try:
             yield
         except BaseException:
-            self.db.execute("ROLLBACK")
-            if self._observed is not None:
-                self._observed.clear()
+            self._in_transaction = False
+            if self._begun:
+                self._begun = False
+                self._sql.execute("ROLLBACK")
+            robots, meta, queued = waiting
+            self._robot_dirty, self._meta_dirty, self._queued = robots, meta, queued
             self._states = None        # the mirrors may hold what was rolled back
             self._specs = None
             self._obstacles = None
@@ -206,16 +298,28 @@ class KnowledgeBase:
             self._robot_rows.clear()
             self._meta.clear()
             self._meta_plain.clear()
+            self._meta_complete = False
             raise
-        self.db.execute("COMMIT")
+        self._in_transaction = False
+        if self._begun:
+            self._begun = False
+            self._sql.execute("COMMIT")
 
     def journal_mode(self) -> str:
-        return str(self.db.execute("PRAGMA journal_mode").fetchone()[0])
+        return str(self._reading().execute("PRAGMA journal_mode").fetchone()[0])
 
     # ------------------------------------------------------------------ meta
     def set_meta(self, key: str, value: Any) -> None:
-        text = json.dumps(value)
-        self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, text))
+        if self._memory and type(value) in _PLAIN:     # encoded when it reaches SQLite
+            self._meta_dirty[key] = (None, value)
+            self._meta_plain[key] = value
+            self._meta.pop(key, None)
+            return
+        text = json.dumps(value)      # also the copy a caller's later change cannot reach
+        if self._memory:
+            self._meta_dirty[key] = (text, None)
+        else:
+            self._sql.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, text))
         self._meta[key] = text
         self._meta_plain.pop(key, None)
 
@@ -226,8 +330,11 @@ class KnowledgeBase:
             return self._meta_plain[key]
         if key in self._meta:
             text = self._meta[key]
+        elif self._meta_complete:
+            text = self._meta[key] = None
         else:
-            row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+            row = self._reading().execute(
+                "SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
             text = self._meta[key] = None if row is None else str(row[0])
         if text is None:
             return default
@@ -239,8 +346,9 @@ class KnowledgeBase:
     # ------------------------------------------------------------------ robot list
     def put_robot(self, robot: Robot) -> None:
         self._robot_rows.pop(robot.id, None)
-        n = self.db.execute("SELECT COUNT(*) FROM robots").fetchone()[0]
-        self.db.execute(
+        db = self._writing()
+        n = db.execute("SELECT COUNT(*) FROM robots").fetchone()[0]
+        db.execute(
             "INSERT OR REPLACE INTO robots (id, spec, x, y, battery, failed, conditions, task, "
             "seen_at, ord) VALUES (?, ?, ?, ?, ?, ?, '{}', NULL, NULL, "
             "COALESCE((SELECT ord FROM robots WHERE id = ?), ?))",
@@ -253,64 +361,59 @@ class KnowledgeBase:
                      task: str | None = None, seen_at: float | None = None,
                      set_task: bool = False, out_of_service: bool | None = None) -> None:
         """Change what is known of a robot; `task` is written only with `set_task=True`."""
-        sets: list[str] = []
-        args: list[Any] = []
+        cols: dict[str, Any] = {}
         if position is not None:
-            sets += ["x = ?", "y = ?"]
-            args += [float(position[0]), float(position[1])]
+            cols["x"], cols["y"] = float(position[0]), float(position[1])
         if battery is not None:
-            sets.append("battery = ?")
-            args.append(float(battery))
+            cols["battery"] = float(battery)
         if failed is not None:
-            sets.append("failed = ?")
-            args.append(int(failed))
+            cols["failed"] = int(failed)
         if conditions is not None:
-            sets.append("conditions = ?")
-            args.append(_sorted_json(conditions))
+            cols["conditions"] = _sorted_json(conditions)
         if set_task:
-            sets.append("task = ?")
-            args.append(task)
+            cols["task"] = task
         if seen_at is not None:
-            sets.append("seen_at = ?")
-            args.append(float(seen_at))
+            cols["seen_at"] = float(seen_at)
         if out_of_service is not None:
-            sets.append("out_of_service = ?")
-            args.append(int(out_of_service))
-        if sets:
-            self.db.execute(f"UPDATE robots SET {', '.join(sets)} WHERE id = ?", (*args, rid))
-            rec = self._robot_rows.get(rid)
-            if rec is None:
-                return
-            if conditions is not None:      # re-read: the conditions as their JSON gives them
-                del self._robot_rows[rid]
-                return
-            # the row kept, written through with what reading it back would give (a robot's
-            # pose and battery change every few ticks, and its agents read its row as often)
-            self._robot_rows[rid] = RobotRecord(
-                spec=rec.spec,
-                position=rec.position if position is None else (float(position[0]),
-                                                                float(position[1])),
-                battery=rec.battery if battery is None else float(battery),
-                failed=rec.failed if failed is None else bool(failed),
-                conditions=rec.conditions, task=task if set_task else rec.task,
-                seen_at=rec.seen_at if seen_at is None else float(seen_at),
-                out_of_service=rec.out_of_service if out_of_service is None
-                else bool(out_of_service))
+            cols["out_of_service"] = int(out_of_service)
+        if not cols:
+            return
+        self._write_robot(rid, cols)
+        rec = self._robot_rows.get(rid)
+        if rec is None:
+            return
+        # the row kept, written through with what reading it back would give (a robot's
+        # pose and battery change every few ticks, and its agents read its row as often)
+        self._robot_rows[rid] = RobotRecord(
+            spec=rec.spec, position=rec.position if position is None else (cols["x"], cols["y"]),
+            battery=rec.battery if battery is None else cols["battery"],
+            failed=rec.failed if failed is None else bool(failed),
+            conditions=rec.conditions if conditions is None else json.loads(cols["conditions"]),
+            task=task if set_task else rec.task,
+            seen_at=rec.seen_at if seen_at is None else cols["seen_at"],
+            out_of_service=rec.out_of_service if out_of_service is None
+            else bool(out_of_service))
 
     def set_robot_tasks(self, tasks: dict[str, str | None]) -> None:
         """Write the held task of many robots in one statement (an award's whole robot
         list: one `executemany` instead of a statement per robot). Unknown robots are skipped."""
-        for rid in tasks:
-            self._robot_rows.pop(rid, None)
-        self.db.executemany("UPDATE robots SET task = ? WHERE id = ?",
-                            [(t, rid) for rid, t in tasks.items()])
+        for rid, tid in tasks.items():
+            rec = self._robot_rows.get(rid)
+            if rec is not None:
+                self._robot_rows[rid] = dataclasses.replace(rec, task=tid)
+        if self._memory:
+            for rid, tid in tasks.items():
+                self._write_robot(rid, {"task": tid})
+        else:
+            self._sql.executemany("UPDATE robots SET task = ? WHERE id = ?",
+                                  [(t, rid) for rid, t in tasks.items()])
 
     def robot_record(self, rid: str) -> RobotRecord:
         """A robot's row (the same object until the row is written: read it, do not change
         its `conditions`)."""
         rec = self._robot_rows.get(rid)
         if rec is None:
-            row = self.db.execute(
+            row = self._reading().execute(
                 f"SELECT {_ROBOT_COLS} FROM robots WHERE id = ?", (rid,)).fetchone()
             if row is None:
                 raise KeyError(rid)
@@ -321,51 +424,54 @@ class KnowledgeBase:
         return self.robot_record(rid).as_robot()
 
     def robot_records(self) -> list[RobotRecord]:
-        rows = self.db.execute(
+        rows = self._reading().execute(
             f"SELECT {_ROBOT_COLS} FROM robots ORDER BY ord").fetchall()
         return [self._robot_record(r) for r in rows]
 
     def robot_tasks(self) -> dict[str, str]:
         """Every robot that holds a task, with the task, in the robot order (one query, no
         record built: what each bid carries of who holds what)."""
-        return {str(r): str(t) for r, t in self.db.execute(
+        return {str(r): str(t) for r, t in self._reading().execute(
             "SELECT id, task FROM robots WHERE task IS NOT NULL ORDER BY ord")}
 
     def robot_ids(self) -> list[str]:
-        return [r[0] for r in self.db.execute("SELECT id FROM robots ORDER BY ord")]
+        return [r[0] for r in self._reading().execute("SELECT id FROM robots ORDER BY ord")]
 
     def out_of_service(self) -> set[str]:
         """The robots an operator took out of service (and has not returned)."""
-        return {r[0] for r in self.db.execute("SELECT id FROM robots WHERE out_of_service")}
+        return {r[0] for r in self._reading().execute(
+            "SELECT id FROM robots WHERE out_of_service")}
 
     # ------------------------------------------------------------------ task list
     def seed(self, robots: Sequence[Robot], tasks: Sequence[Task]) -> None:
         """Fill the robot and task lists in one transaction (a robot's KB at mission start)."""
         self._robot_rows.clear()
-        self.db.execute("BEGIN")
-        self.db.executemany(
-            "INSERT OR REPLACE INTO robots (id, spec, x, y, battery, failed, conditions, task, "
-            "seen_at, ord) VALUES (?, ?, ?, ?, ?, ?, '{}', NULL, NULL, ?)",
-            [(r.id, _json(r), r.position[0], r.position[1], r.battery, int(r.failed), i)
-             for i, r in enumerate(robots)])
-        self.db.executemany(
-            "INSERT OR IGNORE INTO tasks (id, spec, status, holders, ord) "
-            "VALUES (?, ?, 'pending', '[]', ?)", [(t.id, _json(t), i) for i, t in enumerate(tasks)])
-        self.db.execute("COMMIT")
+        with self.transaction():
+            db = self._writing()
+            db.executemany(
+                "INSERT OR REPLACE INTO robots (id, spec, x, y, battery, failed, conditions, "
+                "task, seen_at, ord) VALUES (?, ?, ?, ?, ?, ?, '{}', NULL, NULL, ?)",
+                [(r.id, _json(r), r.position[0], r.position[1], r.battery, int(r.failed), i)
+                 for i, r in enumerate(robots)])
+            db.executemany(
+                "INSERT OR IGNORE INTO tasks (id, spec, status, holders, ord) "
+                "VALUES (?, ?, 'pending', '[]', ?)",
+                [(t.id, _json(t), i) for i, t in enumerate(tasks)])
         self._states = None
         self._specs = None
 
     def put_task(self, task: Task, status: str = "pending") -> None:
         """A task of the mission with a status (a known task id is left as it is)."""
         if self.add_task(task, None) and status != "pending":
-            self.db.execute("UPDATE tasks SET status = ? WHERE id = ?", (status, task.id))
+            self._write("UPDATE tasks SET status = ? WHERE id = ?", (status, task.id))
             self._states = None
 
     def add_task(self, task: Task, added_by: str | None) -> bool:
         """A new task row, pending (`added_by`: the request that added it at run time); False
         when the task id is known already (nothing changes then)."""
-        n = self.db.execute("SELECT COUNT(*) FROM tasks").fetchone()[0]
-        cur = self.db.execute(
+        db = self._writing()
+        n = db.execute("SELECT COUNT(*) FROM tasks").fetchone()[0]
+        cur = db.execute(
             "INSERT OR IGNORE INTO tasks (id, spec, status, holders, ord, added) "
             "VALUES (?, ?, 'pending', '[]', ?, ?)",
             (task.id, task.model_dump_json(), n, added_by))
@@ -385,20 +491,20 @@ class KnowledgeBase:
     def _spec_map(self) -> dict[str, Task]:
         if self._specs is None:
             self._specs = {tid: self._parse_task(spec) for tid, spec in
-                           self.db.execute("SELECT id, spec FROM tasks ORDER BY ord")}
+                           self._reading().execute("SELECT id, spec FROM tasks ORDER BY ord")}
         return self._specs
 
     def set_task_priority(self, tid: str, priority: Priority, rev: tuple[float, str]) -> bool:
         """Give a task a new priority, unless a change with a later stamp `rev` (issue time,
         request id) was applied already; True when the spec changed."""
-        row = self.db.execute("SELECT rev FROM tasks WHERE id = ?", (tid,)).fetchone()
+        row = self._reading().execute("SELECT rev FROM tasks WHERE id = ?", (tid,)).fetchone()
         if row is None:
             raise KeyError(tid)
         if row[0] is not None and tuple(json.loads(row[0])) >= tuple(rev):
             return False
         task = self.task(tid).model_copy(update={"priority": priority})
-        self.db.execute("UPDATE tasks SET spec = ?, rev = ? WHERE id = ?",
-                        (task.model_dump_json(), json.dumps(list(rev)), tid))
+        self._write("UPDATE tasks SET spec = ?, rev = ? WHERE id = ?",
+                    (task.model_dump_json(), json.dumps(list(rev)), tid))
         self._spec_map()[tid] = task
         return True
 
@@ -409,10 +515,11 @@ class KnowledgeBase:
             sts = (status,) if isinstance(status, str) else tuple(status)
             q += f" WHERE status IN ({', '.join('?' * len(sts))})"
             args = sts
-        return [self._task_record(r) for r in self.db.execute(q + " ORDER BY ord", args)]
+        return [self._task_record(r) for r in self._reading().execute(q + " ORDER BY ord",
+                                                                       args)]
 
     def task_record(self, tid: str) -> TaskRecord:
-        row = self.db.execute(
+        row = self._reading().execute(
             f"SELECT {_TASK_COLS} FROM tasks WHERE id = ?", (tid,)).fetchone()
         if row is None:
             raise KeyError(tid)
@@ -430,7 +537,8 @@ class KnowledgeBase:
         writer of its file, so the mirror is read once and then kept in step."""
         if self._states is None:
             self._states = {tid: (st, None if f is None else bool(f)) for tid, st, f in
-                            self.db.execute("SELECT id, status, found FROM tasks ORDER BY ord")}
+                            self._reading().execute(
+                                "SELECT id, status, found FROM tasks ORDER BY ord")}
         return self._states
 
     def _parse_task(self, spec: str) -> Task:
@@ -465,7 +573,7 @@ class KnowledgeBase:
                "cancelled": "cancelled_at"}[status]
         extra = ", released_at = COALESCE(released_at, ?)" if status == "completed" else ""
         args: tuple[Any, ...] = (status, t, t, tid) if extra else (status, t, tid)
-        self.db.execute(f"UPDATE tasks SET status = ?, {col} = ?{extra} WHERE id = ?", args)
+        self._write(f"UPDATE tasks SET status = ?, {col} = ?{extra} WHERE id = ?", args)
         self._state_map()[tid] = (status, found)
         return True
 
@@ -474,14 +582,14 @@ class KnowledgeBase:
         status, cur = self._state_map()[tid]
         if cur is not None:
             return False
-        self.db.execute("UPDATE tasks SET found = ? WHERE id = ?", (int(found), tid))
+        self._write("UPDATE tasks SET found = ? WHERE id = ?", (int(found), tid))
         self._state_map()[tid] = (status, bool(found))
         return True
 
     def set_holders(self, holders: Mapping[str, Sequence[str]]) -> None:
         """Record who holds each task (a whole allocation, in one statement)."""
-        self.db.executemany("UPDATE tasks SET holders = ? WHERE id = ?",
-                            [(json.dumps(list(rs)), tid) for tid, rs in holders.items()])
+        self._write_many("UPDATE tasks SET holders = ? WHERE id = ?",
+                         [(json.dumps(list(rs)), tid) for tid, rs in holders.items()])
 
     # ------------------------------------------------------------------ requests
     def record_request(self, rid: str, t: float, op: str, doc: Mapping[str, Any],
@@ -489,19 +597,19 @@ class KnowledgeBase:
                        message: str = "") -> bool:
         """Keep a request the robot received with what it made of it; False when a request
         with this id was kept before (a duplicate or a replay: nothing changes then)."""
-        cur = self.db.execute(
+        cur = self._writing().execute(
             "INSERT OR IGNORE INTO requests VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
             (rid, t, op, _sorted_json(doc), issued, status, field, message))
         return bool(cur.rowcount)
 
     def request_status(self, rid: str) -> tuple[str, str | None, str] | None:
         """(status, field, message) of a request kept before, else None."""
-        row = self.db.execute("SELECT status, field, message FROM requests WHERE id = ?",
-                              (rid,)).fetchone()
+        row = self._reading().execute(
+            "SELECT status, field, message FROM requests WHERE id = ?", (rid,)).fetchone()
         return None if row is None else (str(row[0]), row[1], str(row[2]))
 
     def set_request_status(self, rid: str, status: str) -> None:
-        self.db.execute("UPDATE requests SET status = ? WHERE id = ?", (status, rid))
+        self._write("UPDATE requests SET status = ? WHERE id = ?", (status, rid))
 
     def requests(self, status: str | None = None) -> list[dict[str, Any]]:
         """Requests kept, in the order received (optionally only those with `status`)."""
@@ -512,26 +620,25 @@ class KnowledgeBase:
             args = (status,)
         return [{"id": i, "t": t, "op": op, "doc": json.loads(doc), "issued": issued,
                  "status": st, "field": f, "message": msg}
-                for i, t, op, doc, issued, st, f, msg in self.db.execute(q + " ORDER BY rowid",
-                                                                         args)]
+                for i, t, op, doc, issued, st, f, msg in self._reading().execute(
+                    q + " ORDER BY rowid", args)]
 
     # ------------------------------------------------------------------ map
     def add_obstacles(self, boxes: Iterable[Box], source: str, t: float) -> list[Box]:
         """Add obstacles to the map; returns the ones that were not known before."""
         new: list[Box] = []
         if self._map_keys is None:
-            self._map_keys = {tuple(r) for r in self.db.execute(
+            self._map_keys = {tuple(r) for r in self._reading().execute(
                 "SELECT xmin, ymin, xmax, ymax FROM map_obstacles")}
         for b in boxes:
             key = (b.min[0], b.min[1], b.max[0], b.max[1])
             if key in self._map_keys:    # the row's key: the insert would be ignored
                 continue
-            cur = self.db.execute(
-                "INSERT OR IGNORE INTO map_obstacles VALUES (?, ?, ?, ?, ?, ?)",
-                (*key, source, t))
+            # a key the mirror of every key lacks is not in the table: the insert adds a row
+            self._write("INSERT OR IGNORE INTO map_obstacles VALUES (?, ?, ?, ?, ?, ?)",
+                        (*key, source, t))
             self._map_keys.add(key)
-            if cur.rowcount:
-                new.append(Box(min=b.min, max=b.max, known=True))
+            new.append(Box(min=b.min, max=b.max, known=True))
         if new:
             self._map_version += 1
             self._obstacles = None
@@ -544,7 +651,7 @@ class KnowledgeBase:
 
     def obstacles(self) -> list[Box]:
         if self._obstacles is None:
-            rows = self.db.execute(
+            rows = self._reading().execute(
                 "SELECT xmin, ymin, xmax, ymax FROM map_obstacles ORDER BY found_at, rowid")
             self._obstacles = [Box(min=(r[0], r[1]), max=(r[2], r[3])) for r in rows]
         return list(self._obstacles)
@@ -555,68 +662,86 @@ class KnowledgeBase:
 
     # ------------------------------------------------------------------ logs
     def log_pose(self, t: float, rid: str, p: Point) -> None:
-        self.db.execute("INSERT INTO poses VALUES (?, ?, ?, ?)", (t, rid, p[0], p[1]))
+        self._write("INSERT INTO poses VALUES (?, ?, ?, ?)", (t, rid, p[0], p[1]))
 
     def store_rates(self, process: str, t: float, robot: str, tasks: Sequence[str],
                     rates: Sequence[float]) -> None:
-        self.db.execute("INSERT INTO success_rates VALUES (?, ?, ?, ?, ?)",
-                        (process, t, robot, json.dumps(list(tasks)),
-                         json.dumps([float(x) for x in rates])))
+        self._write("INSERT INTO success_rates VALUES (?, ?, ?, ?, ?)",
+                    (process, t, robot, json.dumps(list(tasks)),
+                     json.dumps([float(x) for x in rates])))
 
     def rates(self, process: str) -> dict[str, dict[str, float]]:
         out: dict[str, dict[str, float]] = {}
-        for robot, tasks, rates in self.db.execute(
+        for robot, tasks, rates in self._reading().execute(
                 "SELECT robot, tasks, rates FROM success_rates WHERE process = ?", (process,)):
             out[robot] = dict(zip(json.loads(tasks), json.loads(rates), strict=True))
         return out
 
     def store_allocation(self, process: str, t: float, trigger: str,
                          assignments: dict[str, list[str]]) -> None:
-        self.db.execute("INSERT OR REPLACE INTO allocations VALUES (?, ?, ?, ?)",
-                        (process, t, trigger, _sorted_json(assignments)))
+        self._write("INSERT OR REPLACE INTO allocations VALUES (?, ?, ?, ?)",
+                    (process, t, trigger, _sorted_json(assignments)))
 
     def allocations(self) -> list[tuple[str, float, str, dict[str, list[str]]]]:
-        return [(p, t, trig, json.loads(a)) for p, t, trig, a in self.db.execute(
+        return [(p, t, trig, json.loads(a)) for p, t, trig, a in self._reading().execute(
             "SELECT process, t, trigger, assignments FROM allocations ORDER BY t, rowid")]
 
     def store_observation(self, t: float, kind: str, task: str | None,
                           data: dict[str, Any]) -> None:
-        row = (t, kind, task, _sorted_json(data))
-        if self._observed is not None:
-            self._observed.append(row)
-            return
-        self.db.execute("INSERT INTO observations VALUES (?, ?, ?, ?)", row)
-
-    def _write_observed(self) -> None:
-        if self._observed:
-            self.db.executemany("INSERT INTO observations VALUES (?, ?, ?, ?)", self._observed)
-            self._observed.clear()
+        self._write("INSERT INTO observations VALUES (?, ?, ?, ?)",
+                    (t, kind, task, _sorted_json(data)))
 
     def observations(self, kind: str | None = None) -> list[tuple[float, str, str | None,
                                                                   dict[str, Any]]]:
-        self._write_observed()
         q = "SELECT t, kind, task, data FROM observations"
         args: tuple[str, ...] = ()
         if kind is not None:
             q += " WHERE kind = ?"
             args = (kind,)
-        return [(t, k, task, json.loads(d)) for t, k, task, d in self.db.execute(q, args)]
+        return [(t, k, task, json.loads(d)) for t, k, task, d in self._reading().execute(
+            q, args)]
 
     def store_attempt(self, robot: str, task: str, started: float, ended: float,
                       success: bool, evidence: dict[str, Any]) -> None:
         """A mission record: what was known when the robot set off, and whether it succeeded."""
-        self.db.execute("INSERT INTO attempts VALUES (?, ?, ?, ?, ?, ?)",
-                        (robot, task, started, ended, int(success),
-                         _sorted_json(evidence)))
+        self._write("INSERT INTO attempts VALUES (?, ?, ?, ?, ?, ?)",
+                    (robot, task, started, ended, int(success), _sorted_json(evidence)))
 
     def attempts(self) -> list[dict[str, Any]]:
         out = []
-        for robot, task, started, ended, outcome, ev in self.db.execute(
+        for robot, task, started, ended, outcome, ev in self._reading().execute(
                 "SELECT robot, task, started, ended, outcome, evidence FROM attempts "
                 "ORDER BY started, rowid"):
             out.append({"robot": robot, "task": task, "started": started, "ended": ended,
                         "success": bool(outcome), "evidence": json.loads(ev)})
         return out
+
+
+#: meta values of these types are kept decoded (`type`, not `isinstance`: the JSON of a str
+#: enum's member or a numpy float reads back as a plain str or float)
+_PLAIN = frozenset({str, int, float, bool, type(None)})
+
+
+@functools.cache
+def _template() -> tuple[sqlite3.Connection, threading.Lock]:
+    """An empty in-memory database with the schema, made once per process, and its lock."""
+    db = sqlite3.connect(":memory:", isolation_level=None, check_same_thread=False)
+    db.executescript(SCHEMA)
+    return db, threading.Lock()
+
+
+def _memory_db() -> sqlite3.Connection:
+    """A new in-memory database with the schema: a copy of the template's pages (a twentieth
+    of the time the schema script takes).
+
+    >>> [r[0] for r in _memory_db().execute("SELECT name FROM sqlite_master")][:2]
+    ['meta', 'sqlite_autoindex_meta_1']
+    """
+    db = sqlite3.connect(":memory:", isolation_level=None, check_same_thread=False)
+    template, lock = _template()
+    with lock:
+        template.backup(db)
+    return db
 
 
 #: `json.dumps(value, sort_keys=True)` without making an encoder per call (what `json.dumps`
