@@ -25,6 +25,7 @@ import functools
 import itertools
 import json
 import operator
+import re
 import sqlite3
 import tempfile
 import threading
@@ -170,15 +171,19 @@ class KnowledgeBase:
         # ... and it keeps the rows of the robot list and the meta values it read, writing a
         # kept row through (an agent reads its own robot's row every few ticks)
         self._robot_rows: dict[str, RobotRecord] = {}
+        # in memory, every robot's row and every task's record are kept (in the robot and the
+        # task order), so no read of the two lists waits for SQLite
+        self._robots_complete = self._memory
+        self._task_rows: dict[str, TaskRecord] | None = {} if self._memory else None
         self._meta: dict[str, str | None] = {}
         self._meta_plain: dict[str, str | int | float | None] = {}
         self._meta_complete = self._memory     # every meta key is in the two dicts above
         # write-behind (in memory only): the columns written to each robot's row, the meta
         # values written (JSON text, or a plain value encoded when written to SQLite), and
-        # every other statement, in order
+        # every other statement, in order for each table
         self._robot_dirty: dict[str, dict[str, Any]] = {}
         self._meta_dirty: dict[str, tuple[str | None, Any]] = {}
-        self._queued: list[tuple[str, tuple[Any, ...]]] = []
+        self._queued: dict[str, list[tuple[str, tuple[Any, ...]]]] = {}   # by table
         self._in_transaction = False    # inside `transaction()`
         self._begun = False             # ... and its SQLite transaction begun
         if robot_id:
@@ -195,52 +200,59 @@ class KnowledgeBase:
     @property
     def db(self) -> sqlite3.Connection:
         """The SQLite connection with every waiting write applied (for a query of one's own)."""
-        return self._writing()
+        return self._writing(*_TABLES)
 
-    def _reading(self) -> sqlite3.Connection:
-        """The connection, up to date for a query."""
-        if self._robot_dirty or self._meta_dirty or self._queued:
-            self._flush()
+    def _reading(self, *tables: str) -> sqlite3.Connection:
+        """The connection, up to date for a query of `tables` (their waiting writes applied;
+        every statement touches one table, so the other tables' may wait on)."""
+        for table in tables:
+            if table == "robots":
+                if self._robot_dirty:
+                    self._flush_robots()
+            elif table == "meta":
+                if self._meta_dirty:
+                    self._begin_if_needed()
+                    self._sql.executemany("INSERT OR REPLACE INTO meta VALUES (?, ?)",
+                                          [(k, json.dumps(v) if text is None else text)
+                                           for k, (text, v) in self._meta_dirty.items()])
+                    self._meta_dirty.clear()
+            elif self._queued.get(table):
+                self._begin_if_needed()
+                for sql, rows in itertools.groupby(self._queued.pop(table),
+                                                   key=operator.itemgetter(0)):
+                    self._sql.executemany(sql, [args for _, args in rows])
         return self._sql
 
-    def _writing(self) -> sqlite3.Connection:
-        """The connection, up to date for a statement that writes (inside a transaction, in
-        SQLite's transaction)."""
+    def _writing(self, *tables: str) -> sqlite3.Connection:
+        """The connection, up to date for a statement that writes `tables` (inside a
+        transaction, in SQLite's transaction)."""
+        self._begin_if_needed()
+        return self._reading(*tables)
+
+    def _begin_if_needed(self) -> None:
         if self._in_transaction and not self._begun:
             self._sql.execute("BEGIN")
             self._begun = True
-        return self._reading()
 
-    def _flush(self) -> None:
-        """Write what waits: the robots' rows, the meta values, then the statements in order
-        (the three touch different tables)."""
-        db = self._sql
-        if self._in_transaction and not self._begun:
-            db.execute("BEGIN")
-            self._begun = True
+    def _flush_robots(self) -> None:
+        self._begin_if_needed()
         for rid, cols in self._robot_dirty.items():
-            db.execute(f"UPDATE robots SET {', '.join(c + ' = ?' for c in cols)} WHERE id = ?",
-                       (*cols.values(), rid))
+            self._sql.execute(
+                f"UPDATE robots SET {', '.join(c + ' = ?' for c in cols)} WHERE id = ?",
+                (*cols.values(), rid))
         self._robot_dirty.clear()
-        if self._meta_dirty:
-            db.executemany("INSERT OR REPLACE INTO meta VALUES (?, ?)",
-                           [(k, json.dumps(v) if text is None else text)
-                            for k, (text, v) in self._meta_dirty.items()])
-            self._meta_dirty.clear()
-        for sql, rows in itertools.groupby(self._queued, key=operator.itemgetter(0)):
-            db.executemany(sql, [args for _, args in rows])
-        self._queued.clear()
 
     def _write(self, sql: str, args: tuple[Any, ...]) -> None:
         """A statement whose answer nobody needs: at once to a file, later in memory."""
         if self._memory:
-            self._queued.append((sql, args))
+            self._queued.setdefault(_table_written(sql), []).append((sql, args))
         else:
             self._sql.execute(sql, args)
 
     def _write_many(self, sql: str, rows: Iterable[tuple[Any, ...]]) -> None:
         if self._memory:
-            self._queued.extend((sql, args) for args in rows)
+            self._queued.setdefault(_table_written(sql), []).extend(
+                (sql, args) for args in rows)
         else:
             self._sql.executemany(sql, rows)
 
@@ -276,7 +288,7 @@ class KnowledgeBase:
         # what waits now came before: a rollback puts it back (SQLite's transaction, begun at
         # its first write, takes it in with the transaction's own writes)
         waiting = ({rid: dict(cols) for rid, cols in self._robot_dirty.items()},
-                   dict(self._meta_dirty), list(self._queued))
+                   dict(self._meta_dirty), {t: list(q) for t, q in self._queued.items()})
         self._in_transaction = True
         if not self._memory:
             self._sql.execute("BEGIN")
@@ -296,6 +308,8 @@ class KnowledgeBase:
             self._map_keys = None
             self._map_version += 1
             self._robot_rows.clear()
+            self._robots_complete = False
+            self._task_rows = None
             self._meta.clear()
             self._meta_plain.clear()
             self._meta_complete = False
@@ -333,7 +347,7 @@ class KnowledgeBase:
         elif self._meta_complete:
             text = self._meta[key] = None
         else:
-            row = self._reading().execute(
+            row = self._reading("meta").execute(
                 "SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
             text = self._meta[key] = None if row is None else str(row[0])
         if text is None:
@@ -346,7 +360,8 @@ class KnowledgeBase:
     # ------------------------------------------------------------------ robot list
     def put_robot(self, robot: Robot) -> None:
         self._robot_rows.pop(robot.id, None)
-        db = self._writing()
+        self._robots_complete = False
+        db = self._writing("robots")
         n = db.execute("SELECT COUNT(*) FROM robots").fetchone()[0]
         db.execute(
             "INSERT OR REPLACE INTO robots (id, spec, x, y, battery, failed, conditions, task, "
@@ -412,8 +427,10 @@ class KnowledgeBase:
         """A robot's row (the same object until the row is written: read it, do not change
         its `conditions`)."""
         rec = self._robot_rows.get(rid)
+        if rec is None and self._memory:
+            rec = self._robot_mirror()[rid]
         if rec is None:
-            row = self._reading().execute(
+            row = self._reading("robots").execute(
                 f"SELECT {_ROBOT_COLS} FROM robots WHERE id = ?", (rid,)).fetchone()
             if row is None:
                 raise KeyError(rid)
@@ -423,31 +440,54 @@ class KnowledgeBase:
     def robot(self, rid: str) -> Robot:
         return self.robot_record(rid).as_robot()
 
+    def _robot_mirror(self) -> dict[str, RobotRecord]:
+        """In memory: every robot's row, in the robot order (read once after the list changed,
+        keeping the rows kept)."""
+        if not self._robots_complete:
+            rows = self._reading("robots").execute(
+                f"SELECT id, {_ROBOT_COLS} FROM robots ORDER BY ord").fetchall()
+            self._robot_rows = {r[0]: self._robot_rows.get(r[0]) or self._robot_record(r[1:])
+                                for r in rows}
+            self._robots_complete = True
+        return self._robot_rows
+
     def robot_records(self) -> list[RobotRecord]:
-        rows = self._reading().execute(
+        if self._memory:    # fresh records, as a query gives
+            return [dataclasses.replace(r, conditions=dict(r.conditions))
+                    for r in self._robot_mirror().values()]
+        rows = self._reading("robots").execute(
             f"SELECT {_ROBOT_COLS} FROM robots ORDER BY ord").fetchall()
         return [self._robot_record(r) for r in rows]
 
     def robot_tasks(self) -> dict[str, str]:
         """Every robot that holds a task, with the task, in the robot order (one query, no
         record built: what each bid carries of who holds what)."""
-        return {str(r): str(t) for r, t in self._reading().execute(
+        if self._memory:
+            return {rid: r.task for rid, r in self._robot_mirror().items() if r.task is not None}
+        return {str(r): str(t) for r, t in self._reading("robots").execute(
             "SELECT id, task FROM robots WHERE task IS NOT NULL ORDER BY ord")}
 
     def robot_ids(self) -> list[str]:
-        return [r[0] for r in self._reading().execute("SELECT id FROM robots ORDER BY ord")]
+        if self._memory:
+            return list(self._robot_mirror())
+        return [r[0] for r in self._reading("robots").execute(
+            "SELECT id FROM robots ORDER BY ord")]
 
     def out_of_service(self) -> set[str]:
         """The robots an operator took out of service (and has not returned)."""
-        return {r[0] for r in self._reading().execute(
+        if self._memory:
+            return {rid for rid, r in self._robot_mirror().items() if r.out_of_service}
+        return {r[0] for r in self._reading("robots").execute(
             "SELECT id FROM robots WHERE out_of_service")}
 
     # ------------------------------------------------------------------ task list
     def seed(self, robots: Sequence[Robot], tasks: Sequence[Task]) -> None:
         """Fill the robot and task lists in one transaction (a robot's KB at mission start)."""
         self._robot_rows.clear()
+        self._robots_complete = False
+        self._task_rows = None
         with self.transaction():
-            db = self._writing()
+            db = self._writing("robots", "tasks")
             db.executemany(
                 "INSERT OR REPLACE INTO robots (id, spec, x, y, battery, failed, conditions, "
                 "task, seen_at, ord) VALUES (?, ?, ?, ?, ?, ?, '{}', NULL, NULL, ?)",
@@ -464,12 +504,13 @@ class KnowledgeBase:
         """A task of the mission with a status (a known task id is left as it is)."""
         if self.add_task(task, None) and status != "pending":
             self._write("UPDATE tasks SET status = ? WHERE id = ?", (status, task.id))
+            self._task_rows = None
             self._states = None
 
     def add_task(self, task: Task, added_by: str | None) -> bool:
         """A new task row, pending (`added_by`: the request that added it at run time); False
         when the task id is known already (nothing changes then)."""
-        db = self._writing()
+        db = self._writing("tasks")
         n = db.execute("SELECT COUNT(*) FROM tasks").fetchone()[0]
         cur = db.execute(
             "INSERT OR IGNORE INTO tasks (id, spec, status, holders, ord, added) "
@@ -477,6 +518,7 @@ class KnowledgeBase:
             (task.id, task.model_dump_json(), n, added_by))
         if not cur.rowcount:
             return False
+        self._task_rows = None      # read again when needed (a task added at run time: rare)
         if self._states is not None:
             self._states[task.id] = ("pending", None)
         if self._specs is not None:
@@ -491,13 +533,15 @@ class KnowledgeBase:
     def _spec_map(self) -> dict[str, Task]:
         if self._specs is None:
             self._specs = {tid: self._parse_task(spec) for tid, spec in
-                           self._reading().execute("SELECT id, spec FROM tasks ORDER BY ord")}
+                           self._reading("tasks").execute(
+                               "SELECT id, spec FROM tasks ORDER BY ord")}
         return self._specs
 
     def set_task_priority(self, tid: str, priority: Priority, rev: tuple[float, str]) -> bool:
         """Give a task a new priority, unless a change with a later stamp `rev` (issue time,
         request id) was applied already; True when the spec changed."""
-        row = self._reading().execute("SELECT rev FROM tasks WHERE id = ?", (tid,)).fetchone()
+        row = self._reading("tasks").execute(
+            "SELECT rev FROM tasks WHERE id = ?", (tid,)).fetchone()
         if row is None:
             raise KeyError(tid)
         if row[0] is not None and tuple(json.loads(row[0])) >= tuple(rev):
@@ -505,6 +549,7 @@ class KnowledgeBase:
         task = self.task(tid).model_copy(update={"priority": priority})
         self._write("UPDATE tasks SET spec = ?, rev = ? WHERE id = ?",
                     (task.model_dump_json(), json.dumps(list(rev)), tid))
+        self._task_rows = None
         self._spec_map()[tid] = task
         return True
 
@@ -515,15 +560,32 @@ class KnowledgeBase:
             sts = (status,) if isinstance(status, str) else tuple(status)
             q += f" WHERE status IN ({', '.join('?' * len(sts))})"
             args = sts
-        return [self._task_record(r) for r in self._reading().execute(q + " ORDER BY ord",
+        if self._memory:
+            rows = self._task_mirror().values()
+            return list(rows) if status is None else [r for r in rows if r.status in args]
+        return [self._task_record(r) for r in self._reading("tasks").execute(q + " ORDER BY ord",
                                                                        args)]
 
     def task_record(self, tid: str) -> TaskRecord:
-        row = self._reading().execute(
+        if self._memory:
+            return self._task_mirror()[tid]
+        row = self._reading("tasks").execute(
             f"SELECT {_TASK_COLS} FROM tasks WHERE id = ?", (tid,)).fetchone()
         if row is None:
             raise KeyError(tid)
         return self._task_record(row)
+
+    def _task_mirror(self) -> dict[str, TaskRecord]:
+        """In memory: every task's record, in the task order (read once after the list
+        changed, then kept in step with every write)."""
+        if self._task_rows is None:
+            self._task_rows = {r[0]: self._task_record(r[1:]) for r in self._reading(
+                "tasks").execute(f"SELECT id, {_TASK_COLS} FROM tasks ORDER BY ord")}
+        return self._task_rows
+
+    def _task_row_changed(self, tid: str, **changes: Any) -> None:
+        if self._task_rows is not None and tid in self._task_rows:
+            self._task_rows[tid] = dataclasses.replace(self._task_rows[tid], **changes)
 
     def task_states(self) -> dict[str, tuple[str, bool | None]]:
         """Every task's (status, found), in task order (a copy; for fusing task lists)."""
@@ -537,7 +599,7 @@ class KnowledgeBase:
         writer of its file, so the mirror is read once and then kept in step."""
         if self._states is None:
             self._states = {tid: (st, None if f is None else bool(f)) for tid, st, f in
-                            self._reading().execute(
+                            self._reading("tasks").execute(
                                 "SELECT id, status, found FROM tasks ORDER BY ord")}
         return self._states
 
@@ -574,6 +636,15 @@ class KnowledgeBase:
         extra = ", released_at = COALESCE(released_at, ?)" if status == "completed" else ""
         args: tuple[Any, ...] = (status, t, t, tid) if extra else (status, t, tid)
         self._write(f"UPDATE tasks SET status = ?, {col} = ?{extra} WHERE id = ?", args)
+        if self._task_rows is not None and tid in self._task_rows:
+            rec = self._task_rows[tid]
+            if status == "released":
+                self._task_row_changed(tid, status=status, released_at=float(t))
+            elif status == "completed":
+                self._task_row_changed(tid, status=status, completed_at=float(t), released_at=(
+                    float(t) if rec.released_at is None else rec.released_at))
+            else:
+                self._task_row_changed(tid, status=status)
         self._state_map()[tid] = (status, found)
         return True
 
@@ -583,13 +654,16 @@ class KnowledgeBase:
         if cur is not None:
             return False
         self._write("UPDATE tasks SET found = ? WHERE id = ?", (int(found), tid))
+        self._task_row_changed(tid, found=bool(found))
         self._state_map()[tid] = (status, bool(found))
         return True
 
     def set_holders(self, holders: Mapping[str, Sequence[str]]) -> None:
         """Record who holds each task (a whole allocation, in one statement)."""
-        self._write_many("UPDATE tasks SET holders = ? WHERE id = ?",
-                         [(json.dumps(list(rs)), tid) for tid, rs in holders.items()])
+        rows = [(json.dumps(list(rs)), tid) for tid, rs in holders.items()]
+        self._write_many("UPDATE tasks SET holders = ? WHERE id = ?", rows)
+        for text, tid in rows:
+            self._task_row_changed(tid, holders=tuple(json.loads(text)))
 
     # ------------------------------------------------------------------ requests
     def record_request(self, rid: str, t: float, op: str, doc: Mapping[str, Any],
@@ -597,14 +671,14 @@ class KnowledgeBase:
                        message: str = "") -> bool:
         """Keep a request the robot received with what it made of it; False when a request
         with this id was kept before (a duplicate or a replay: nothing changes then)."""
-        cur = self._writing().execute(
+        cur = self._writing("requests").execute(
             "INSERT OR IGNORE INTO requests VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
             (rid, t, op, _sorted_json(doc), issued, status, field, message))
         return bool(cur.rowcount)
 
     def request_status(self, rid: str) -> tuple[str, str | None, str] | None:
         """(status, field, message) of a request kept before, else None."""
-        row = self._reading().execute(
+        row = self._reading("requests").execute(
             "SELECT status, field, message FROM requests WHERE id = ?", (rid,)).fetchone()
         return None if row is None else (str(row[0]), row[1], str(row[2]))
 
@@ -620,7 +694,7 @@ class KnowledgeBase:
             args = (status,)
         return [{"id": i, "t": t, "op": op, "doc": json.loads(doc), "issued": issued,
                  "status": st, "field": f, "message": msg}
-                for i, t, op, doc, issued, st, f, msg in self._reading().execute(
+                for i, t, op, doc, issued, st, f, msg in self._reading("requests").execute(
                     q + " ORDER BY rowid", args)]
 
     # ------------------------------------------------------------------ map
@@ -628,7 +702,7 @@ class KnowledgeBase:
         """Add obstacles to the map; returns the ones that were not known before."""
         new: list[Box] = []
         if self._map_keys is None:
-            self._map_keys = {tuple(r) for r in self._reading().execute(
+            self._map_keys = {tuple(r) for r in self._reading("map_obstacles").execute(
                 "SELECT xmin, ymin, xmax, ymax FROM map_obstacles")}
         for b in boxes:
             key = (b.min[0], b.min[1], b.max[0], b.max[1])
@@ -651,7 +725,7 @@ class KnowledgeBase:
 
     def obstacles(self) -> list[Box]:
         if self._obstacles is None:
-            rows = self._reading().execute(
+            rows = self._reading("map_obstacles").execute(
                 "SELECT xmin, ymin, xmax, ymax FROM map_obstacles ORDER BY found_at, rowid")
             self._obstacles = [Box(min=(r[0], r[1]), max=(r[2], r[3])) for r in rows]
         return list(self._obstacles)
@@ -672,7 +746,7 @@ class KnowledgeBase:
 
     def rates(self, process: str) -> dict[str, dict[str, float]]:
         out: dict[str, dict[str, float]] = {}
-        for robot, tasks, rates in self._reading().execute(
+        for robot, tasks, rates in self._reading("success_rates").execute(
                 "SELECT robot, tasks, rates FROM success_rates WHERE process = ?", (process,)):
             out[robot] = dict(zip(json.loads(tasks), json.loads(rates), strict=True))
         return out
@@ -683,8 +757,9 @@ class KnowledgeBase:
                     (process, t, trigger, _sorted_json(assignments)))
 
     def allocations(self) -> list[tuple[str, float, str, dict[str, list[str]]]]:
-        return [(p, t, trig, json.loads(a)) for p, t, trig, a in self._reading().execute(
-            "SELECT process, t, trigger, assignments FROM allocations ORDER BY t, rowid")]
+        rows = self._reading("allocations").execute(
+            "SELECT process, t, trigger, assignments FROM allocations ORDER BY t, rowid")
+        return [(p, t, trig, json.loads(a)) for p, t, trig, a in rows]
 
     def store_observation(self, t: float, kind: str, task: str | None,
                           data: dict[str, Any]) -> None:
@@ -698,8 +773,8 @@ class KnowledgeBase:
         if kind is not None:
             q += " WHERE kind = ?"
             args = (kind,)
-        return [(t, k, task, json.loads(d)) for t, k, task, d in self._reading().execute(
-            q, args)]
+        rows = self._reading("observations").execute(q, args)
+        return [(t, k, task, json.loads(d)) for t, k, task, d in rows]
 
     def store_attempt(self, robot: str, task: str, started: float, ended: float,
                       success: bool, evidence: dict[str, Any]) -> None:
@@ -709,12 +784,29 @@ class KnowledgeBase:
 
     def attempts(self) -> list[dict[str, Any]]:
         out = []
-        for robot, task, started, ended, outcome, ev in self._reading().execute(
+        for robot, task, started, ended, outcome, ev in self._reading("attempts").execute(
                 "SELECT robot, task, started, ended, outcome, evidence FROM attempts "
                 "ORDER BY started, rowid"):
             out.append({"robot": robot, "task": task, "started": started, "ended": ended,
                         "success": bool(outcome), "evidence": json.loads(ev)})
         return out
+
+
+#: the tables, and the one a writing statement writes
+_TABLES = ("meta", "robots", "tasks", "requests", "map_obstacles", "poses", "success_rates",
+           "allocations", "observations", "attempts")
+
+
+@functools.cache
+def _table_written(sql: str) -> str:
+    """The table an INSERT or UPDATE statement writes.
+
+    >>> _table_written("UPDATE tasks SET found = ? WHERE id = ?")
+    'tasks'
+    """
+    table = re.search(r"^(?:INSERT(?: OR \w+)? INTO|UPDATE) (\w+)", sql)
+    assert table is not None and table[1] in _TABLES, sql
+    return table[1]
 
 
 #: meta values of these types are kept decoded (`type`, not `isinstance`: the JSON of a str
