@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from bnmrta.core.domain import Box, Robot, Task
-from bnmrta.kb import KnowledgeBase, status_advances
+from bnmrta.kb import TASK_STATUSES, KnowledgeBase, status_advances
 
 
 def _robot() -> Robot:
@@ -299,3 +302,216 @@ def test_meta_values_are_fresh_copies_and_plain_ones_follow_every_write(tmp_path
     kb.close()
     with KnowledgeBase(tmp_path / "R1.sqlite") as again:
         assert again.get_meta("coordinator") == "R3"
+
+
+# ------------------------------------------------------------------ memory mode = file mode
+#: the methods that change a knowledge base (recorded from missions and replayed)
+WRITES = ("set_meta", "put_robot", "update_robot", "set_robot_tasks", "seed", "put_task",
+          "add_task", "set_task_priority", "set_task_status", "set_task_found", "set_holders",
+          "record_request", "set_request_status", "add_obstacles", "log_pose", "store_rates",
+          "store_allocation", "store_observation", "store_attempt")
+
+Step = tuple[Any, ...]     # ("call", name, args, kwargs) or ("txn", [steps], committed)
+
+
+def _record(monkeypatch: pytest.MonkeyPatch, run: Callable[[], object]) -> list[list[Step]]:
+    """Run a mission (its KBs in memory), recording every write each KB was given by its
+    agents, with the transactions around them, in order (a KB's own inner calls left out)."""
+    logs: dict[KnowledgeBase, list[list[Step]]] = {}
+    depth = [0]
+
+    def log(kb: KnowledgeBase) -> list[Step]:
+        return logs.setdefault(kb, [[]])[-1]
+
+    def recording(name: str) -> Callable[..., Any]:
+        orig = getattr(KnowledgeBase, name)
+
+        def call(self: KnowledgeBase, *args: Any, **kwargs: Any) -> Any:
+            if depth[0] == 0:
+                log(self).append(("call", name, args, kwargs))
+            depth[0] += 1
+            try:
+                return orig(self, *args, **kwargs)
+            finally:
+                depth[0] -= 1
+        return call
+
+    orig_txn = KnowledgeBase.transaction
+
+    @contextlib.contextmanager
+    def transaction(self: KnowledgeBase) -> Iterator[None]:
+        if depth[0]:
+            with orig_txn(self):
+                yield
+            return
+        inner: list[Step] = []
+        log(self).append(("txn", inner, False))
+        logs[self].append(inner)
+        try:
+            with orig_txn(self):
+                yield
+            committed = True
+        except BaseException:
+            committed = False
+            raise
+        finally:
+            logs[self].pop()
+            outer = log(self)
+            outer[-1] = ("txn", inner, committed)
+
+    for name in WRITES:
+        monkeypatch.setattr(KnowledgeBase, name, recording(name))
+    monkeypatch.setattr(KnowledgeBase, "transaction", transaction)
+    run()
+    monkeypatch.undo()
+    return [stack[0] for kb, stack in logs.items() if kb.robot_id]
+
+
+def _mirror_reads(kb: KnowledgeBase, meta_keys: Iterable[str]) -> dict[str, Any]:
+    """What a KB answers from the robot and task lists and the meta values."""
+    robots, tasks = kb.robot_ids(), [r.task.id for r in kb.task_records()]
+    return {
+        "meta": {k: kb.get_meta(k, "absent") for k in meta_keys},
+        "robot_ids": robots, "robot_records": kb.robot_records(),
+        "robot_record": [kb.robot_record(r) for r in robots],
+        "robot": [kb.robot(r) for r in robots],
+        "robot_tasks": list(kb.robot_tasks().items()), "out_of_service": kb.out_of_service(),
+        "task_records": kb.task_records(),
+        "by_status": [kb.task_records(s) for s in (*TASK_STATUSES, ("released", "pending"))],
+        "task_record": [kb.task_record(t) for t in tasks],
+        "task": [kb.task(t) for t in tasks], "task_states": list(kb.task_states().items()),
+        "task_state": [kb.task_state(t) for t in tasks],
+        "obstacles": kb.obstacles(), "map_key": kb.map_key(), "map_version": kb.map_version}
+
+
+def _all_reads(kb: KnowledgeBase, meta_keys: Iterable[str],
+               processes: Iterable[str]) -> dict[str, Any]:
+    """Everything a KB answers, the logs included."""
+    reqs = kb.requests()
+    return {**_mirror_reads(kb, meta_keys), "requests": reqs,
+            "request_status": [kb.request_status(r["id"]) for r in reqs],
+            "by_request_status": [kb.requests(s) for s in ("applied", "deferred", "refused")],
+            "rates": {p: kb.rates(p) for p in processes}, "allocations": kb.allocations(),
+            "observations": kb.observations(),
+            "by_kind": [kb.observations(k) for k in ("range", "photo", "detection")],
+            "attempts": kb.attempts()}
+
+
+def _tables(kb: KnowledgeBase) -> dict[str, list[tuple[Any, ...]]]:
+    """Every row of every table as SQLite holds it (meta by key: a value rewritten in place
+    or replaced has another rowid)."""
+    out = {}
+    for (table,) in kb.db.execute("SELECT name FROM sqlite_master WHERE type = 'table'"):
+        order = "key" if table == "meta" else "rowid"
+        out[table] = kb.db.execute(f"SELECT * FROM {table} ORDER BY {order}").fetchall()
+    return out
+
+
+def _replay(steps: list[Step], kbs: tuple[KnowledgeBase, KnowledgeBase],
+            seen: dict[str, set[str]], count: list[int]) -> None:
+    """Give both KBs the same writes, comparing what each write returns and, after every
+    write, what every read answers (the logs and the tables every 25th write). Every third
+    transaction is first played and rolled back (an agent's handler failing), then played
+    again as it was."""
+    for step in steps:
+        if step[0] == "call":
+            _, name, args, kwargs = step
+            if name == "set_meta":
+                seen["meta"].add(args[0])
+            if name == "store_rates":
+                seen["processes"].add(args[0])
+            got = [getattr(kb, name)(*args, **kwargs) for kb in kbs]
+            assert got[0] == got[1], (name, args)
+        else:
+            _, inner, committed = step
+            count[0] += 1
+            for undo in ((True, False) if count[0] % 3 == 0 else (False,)) if committed \
+                    else (True,):
+                cms = [kb.transaction() for kb in kbs]
+                for cm in cms:
+                    cm.__enter__()
+                _replay(inner, kbs, seen, count)
+                err = RuntimeError("handler failed")
+                for cm in cms:
+                    cm.__exit__(*((RuntimeError, err, None) if undo else (None, None, None)))
+        count[1] += 1
+        memory, file = kbs
+        if count[1] % 25 == 0:
+            assert _all_reads(memory, seen["meta"], seen["processes"]) == _all_reads(
+                file, seen["meta"], seen["processes"])
+            if not memory._in_transaction:
+                assert _tables(memory) == _tables(file)
+        else:
+            assert _mirror_reads(memory, seen["meta"]) == _mirror_reads(file, seen["meta"])
+
+
+def _memory_answers_as_the_file(kb_logs: list[list[Step]], tmp_path: Path) -> int:
+    writes = 0
+    for i, steps in enumerate(kb_logs):
+        rid = f"R{i}"
+        path = tmp_path / f"{i}.sqlite"
+        memory, file = KnowledgeBase(":memory:", rid), KnowledgeBase(path, rid, durable=False)
+        seen: dict[str, set[str]] = {"meta": {"robot_id", "never_set"}, "processes": set()}
+        count = [0, 0]
+        _replay(steps, (memory, file), seen, count)
+        writes += count[1]
+        assert _all_reads(memory, seen["meta"], seen["processes"]) == _all_reads(
+            file, seen["meta"], seen["processes"])
+        assert _tables(memory) == _tables(file)
+        file.close()
+        with KnowledgeBase(path) as again:          # what the file kept, read afresh
+            kept, live = (_all_reads(kb, seen["meta"], seen["processes"]) for kb in (again, memory))
+            assert kept.pop("map_version") == 0     # it counts one object's changes
+            live.pop("map_version")
+            assert kept == live
+        memory.close()
+    return writes
+
+
+def test_an_in_memory_kb_answers_as_a_file_after_a_campaign_workers_mission(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """The writes the six robots of Chapter 9 gave their knowledge bases in a campaign worker
+    (`run_policy`), replayed into an in-memory and a file KB: every read answers the same
+    after every write, inside and after transactions, rolled back or not, the tables hold the
+    same rows, and the file reopened answers the same again."""
+    from bnmrta.evaluation.runs import run_policy
+    from bnmrta.io.mission_file import load_mission
+    from bnmrta.io.tables_file import mission_tables
+
+    m = load_mission(Path(__file__).parent.parent / "missions" / "ch9_search_and_rescue.yaml")
+    logs = _record(monkeypatch, lambda: run_policy(m, mission_tables(m), max_processes=60))
+    assert len(logs) == 6
+    names = {s[1] for steps in logs for s in _flat(steps)}
+    assert {"seed", "update_robot", "set_meta", "set_task_status", "set_holders",
+            "store_observation", "store_rates", "store_attempt"} <= names
+    assert _memory_answers_as_the_file(logs, tmp_path) > 1000
+
+
+def test_an_in_memory_kb_answers_as_a_file_after_a_mission_of_requests(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """The same for a distributed mission where tasks are added, cancelled and re-prioritised
+    and a robot goes out of service and comes back (run-time requests)."""
+    from bnmrta.mission import run_mission
+    from bnmrta.mission.simulate import MEMORY
+    from tests.mission.test_requests import team
+
+    tasks = [{"id": "T1", "skills": ["driving"], "target": [0, 25], "priority": "high"},
+             {"id": "T2", "skills": ["driving", "arm"], "target": [-10, -20], "release": "t=6"}]
+    reqs = [{"at": 3, "op": "add_task", "id": "add-9",
+             "task": {"id": "T9", "skills": ["driving"], "target": [-20, -5]}},
+            {"at": 4, "op": "set_priority", "task": "T2", "priority": "low"},
+            {"at": 5, "op": "cancel_task", "task": "T1"},
+            {"at": 2, "op": "robot_out", "robot": "R3"}, {"at": 9, "op": "robot_in", "robot": "R3"}]
+    logs = _record(monkeypatch, lambda: run_mission(team("distributed", tasks, reqs), seed=0,
+                                                    kb_dir=MEMORY))
+    names = {s[1] for steps in logs for s in _flat(steps)}
+    assert {"add_task", "set_task_priority", "record_request"} <= names
+    assert _memory_answers_as_the_file(logs, tmp_path) > 200
+
+
+def _flat(steps: list[Step]) -> Iterator[Step]:
+    for s in steps:
+        if s[0] == "txn":
+            yield from _flat(s[1])
+        else:
+            yield s
