@@ -410,9 +410,9 @@ def _tables(kb: KnowledgeBase) -> dict[str, list[tuple[Any, ...]]]:
 def _replay(steps: list[Step], kbs: tuple[KnowledgeBase, KnowledgeBase],
             seen: dict[str, set[str]], count: list[int]) -> None:
     """Give both KBs the same writes, comparing what each write returns and, after every
-    write, what every read answers (the logs and the tables every 25th write). Every third
-    transaction is first played and rolled back (an agent's handler failing), then played
-    again as it was."""
+    write, what every read answers (the logs and, if asked, the tables every 25th write).
+    Every third transaction is first played and rolled back (an agent's handler failing),
+    then played again as it was."""
     for step in steps:
         if step[0] == "call":
             _, name, args, kwargs = step
@@ -439,7 +439,7 @@ def _replay(steps: list[Step], kbs: tuple[KnowledgeBase, KnowledgeBase],
         if count[1] % 25 == 0:
             assert _all_reads(memory, seen["meta"], seen["processes"]) == _all_reads(
                 file, seen["meta"], seen["processes"])
-            if not memory._in_transaction:
+            if seen["dump"] and not memory._in_transaction:
                 assert _tables(memory) == _tables(file)
         else:
             assert _mirror_reads(memory, seen["meta"]) == _mirror_reads(file, seen["meta"])
@@ -451,7 +451,10 @@ def _memory_answers_as_the_file(kb_logs: list[list[Step]], tmp_path: Path) -> in
         rid = f"R{i}"
         path = tmp_path / f"{i}.sqlite"
         memory, file = KnowledgeBase(":memory:", rid), KnowledgeBase(path, rid, durable=False)
-        seen: dict[str, set[str]] = {"meta": {"robot_id", "never_set"}, "processes": set()}
+        # the tables of every other KB are compared during the replay too (which writes all
+        # that waits to SQLite), the others' only at the end
+        seen: dict[str, set[str]] = {"meta": {"robot_id", "never_set"}, "processes": set(),
+                                     "dump": {"yes"} if i % 2 else set()}
         count = [0, 0]
         _replay(steps, (memory, file), seen, count)
         writes += count[1]

@@ -63,6 +63,9 @@ CREATE TABLE IF NOT EXISTS attempts (
     robot TEXT, task TEXT, started REAL, ended REAL, outcome INTEGER, evidence TEXT NOT NULL);
 """
 
+#: the path of a knowledge base kept in memory (a campaign's runs: nothing of them is kept)
+MEMORY = ":memory:"
+
 #: Task statuses: fusion moves a task from pending to released to one of the two final ones,
 #: completed or cancelled, and never out of a final one.
 TASK_STATUSES = ("pending", "released", "completed", "cancelled")
@@ -145,7 +148,7 @@ class KnowledgeBase:
             path = Path(self._tmp.name) / f"{robot_id or 'kb'}.sqlite"
         self.path = Path(path)
         self.robot_id = robot_id
-        self._memory = str(path) == ":memory:"
+        self._memory = str(path) == MEMORY
         if self._memory:
             self._sql = _memory_db()
         else:
@@ -184,6 +187,9 @@ class KnowledgeBase:
         self._robot_dirty: dict[str, dict[str, Any]] = {}
         self._meta_dirty: dict[str, tuple[str | None, Any]] = {}
         self._queued: dict[str, list[tuple[str, tuple[Any, ...]]]] = {}   # by table
+        # in memory, the observation rows (the most frequent writes) stay in Python until a
+        # query of one's own (`db`) needs them in SQLite
+        self._observed_in_sql = not self._memory
         self._in_transaction = False    # inside `transaction()`
         self._begun = False             # ... and its SQLite transaction begun
         if robot_id:
@@ -200,6 +206,7 @@ class KnowledgeBase:
     @property
     def db(self) -> sqlite3.Connection:
         """The SQLite connection with every waiting write applied (for a query of one's own)."""
+        self._observed_in_sql = True
         return self._writing(*_TABLES)
 
     def _reading(self, *tables: str) -> sqlite3.Connection:
@@ -287,8 +294,10 @@ class KnowledgeBase:
             return
         # what waits now came before: a rollback puts it back (SQLite's transaction, begun at
         # its first write, takes it in with the transaction's own writes)
+        # (each table's list only grows until it is written, then it is replaced: its length
+        # now says what of it came before)
         waiting = ({rid: dict(cols) for rid, cols in self._robot_dirty.items()},
-                   dict(self._meta_dirty), {t: list(q) for t, q in self._queued.items()})
+                   dict(self._meta_dirty), [(t, q, len(q)) for t, q in self._queued.items()])
         self._in_transaction = True
         if not self._memory:
             self._sql.execute("BEGIN")
@@ -301,7 +310,10 @@ class KnowledgeBase:
                 self._begun = False
                 self._sql.execute("ROLLBACK")
             robots, meta, queued = waiting
-            self._robot_dirty, self._meta_dirty, self._queued = robots, meta, queued
+            for _, q, n in queued:
+                del q[n:]
+            self._robot_dirty, self._meta_dirty = robots, meta
+            self._queued = {t: q for t, q, _ in queued}
             self._states = None        # the mirrors may hold what was rolled back
             self._specs = None
             self._obstacles = None
@@ -768,12 +780,17 @@ class KnowledgeBase:
 
     def observations(self, kind: str | None = None) -> list[tuple[float, str, str | None,
                                                                   dict[str, Any]]]:
-        q = "SELECT t, kind, task, data FROM observations"
-        args: tuple[str, ...] = ()
-        if kind is not None:
-            q += " WHERE kind = ?"
-            args = (kind,)
-        rows = self._reading("observations").execute(q, args)
+        """The observations stored (of one `kind`), in the order stored."""
+        if self._memory and not self._observed_in_sql:   # all of them wait, in order
+            rows: Iterable[tuple[Any, ...]] = [
+                args for _, args in self._queued.get("observations", ())
+                if kind is None or args[1] == kind]
+        else:
+            q = "SELECT t, kind, task, data FROM observations"
+            if kind is not None:
+                q += " WHERE kind = ?"
+            self._observed_in_sql = True
+            rows = self._reading("observations").execute(q, () if kind is None else (kind,))
         return [(t, k, task, json.loads(d)) for t, k, task, d in rows]
 
     def store_attempt(self, robot: str, task: str, started: float, ended: float,

@@ -18,7 +18,7 @@ from bnmrta.agents.settings import Settings
 from bnmrta.agents.setups import build_node, seed_kb
 from bnmrta.core.domain import Mission
 from bnmrta.errors import InputError
-from bnmrta.kb import KnowledgeBase
+from bnmrta.kb import MEMORY, KnowledgeBase
 from bnmrta.runtime.base import Runtime
 from bnmrta.world.hardware import Hardware
 from bnmrta.world.travel import GridCache
@@ -48,9 +48,10 @@ def open_kb(mission: Mission, robot_id: str, path: Path, *, fresh: bool,
     """The robot's KB at `path` and whether it rejoins from it: a KB left by this mission is
     kept (a restarted robot process carries on from what it knew) unless `fresh`; one of
     another mission is refused; a new one is seeded from the mission."""
-    if fresh:
+    memory = str(path) == MEMORY        # a campaign's runs: nothing on disk to find or remove
+    if fresh and not memory:
         remove_kb(path)
-    existed = path.exists()
+    existed = not memory and path.exists()
     kb = KnowledgeBase(path, robot_id, durable=durable)
     owner = kb.get_meta("mission")
     if existed and owner not in (None, mission.name):
