@@ -518,3 +518,44 @@ def _flat(steps: list[Step]) -> Iterator[Step]:
             yield from _flat(s[1])
         else:
             yield s
+
+
+def test_an_award_writes_only_what_changes_and_the_file_holds_the_whole_allocation(
+        tmp_path: Path) -> None:
+    """`set_robot_tasks` and `set_holders` skip rows that already hold the value (a live
+    award's few statements); after writes, a rollback and a replaced robot, another connection
+    reading the file sees every robot's task and every task's holders as written."""
+    import sqlite3
+
+    kb = KnowledgeBase(tmp_path / "R1.sqlite", "R1")
+    kb.seed([_robot().model_copy(update={"id": f"R{k}"}) for k in (1, 2, 3)],
+            [Task(id=t, skills=("driving",), target=(1.0, 1.0)) for t in ("T1", "T2")])
+    other = sqlite3.connect(tmp_path / "R1.sqlite")
+
+    def on_file() -> tuple[list[tuple[str, str | None]], list[tuple[str, str]]]:
+        return (other.execute("SELECT id, task FROM robots ORDER BY id").fetchall(),
+                other.execute("SELECT id, holders FROM tasks ORDER BY id").fetchall())
+
+    with kb.transaction():
+        kb.set_meta_values({"award_key": [1, 0, "R1"], "award": {"task": "T1"}})
+        kb.set_robot_tasks({"R1": "T1", "R2": "T1", "R3": None, "R9": "T2"})
+        kb.set_holders({"T1": ["R1", "R2"], "T2": [], "T9": ["R3"]})
+    assert on_file() == ([("R1", "T1"), ("R2", "T1"), ("R3", None)],
+                         [("T1", '["R1", "R2"]'), ("T2", "[]")])
+    kb.update_robot("R2", task="T2", set_task=True)
+    kb.set_robot_tasks({"R1": "T1", "R2": "T1"})              # R2's task changed since
+    with pytest.raises(RuntimeError), kb.transaction():
+        kb.set_robot_tasks({"R3": "T2"})
+        kb.set_holders({"T2": ["R3"]})
+        raise RuntimeError("handler failed")
+    kb.set_robot_tasks({"R3": "T2"})                          # undone: written again
+    kb.set_holders({"T2": ["R3"], "T1": ["R1", "R2"]})
+    kb.put_robot(_robot().model_copy(update={"id": "R1"}))   # its row starts afresh
+    kb.set_robot_tasks({"R1": "T1"})
+    assert on_file() == ([("R1", "T1"), ("R2", "T1"), ("R3", "T2")],
+                         [("T1", '["R1", "R2"]'), ("T2", '["R3"]')])
+    assert [(r.task.id, r.holders) for r in kb.task_records()] == [
+        ("T1", ("R1", "R2")), ("T2", ("R3",))]
+    assert kb.get_meta("award_key") == [1, 0, "R1"] and kb.get_meta("award") == {"task": "T1"}
+    other.close()
+    kb.close()

@@ -164,9 +164,6 @@ class KnowledgeBase:
         # a new in-memory database is empty: its mirrors start complete
         self._obstacles: list[Box] | None = [] if self._memory else None
         self._map_keys: set[tuple[float, ...]] | None = set() if self._memory else None
-        # specs never change once stored: parse each JSON text once
-        self._task_specs: dict[str, Task] = {}
-        self._robot_specs: dict[str, Robot] = {}
         # this object is the KB's only writer: it mirrors (status, found) of every task, and
         # every task's spec
         self._states: dict[str, tuple[str, bool | None]] | None = {} if self._memory else None
@@ -178,6 +175,10 @@ class KnowledgeBase:
         # task order), so no read of the two lists waits for SQLite
         self._robots_complete = self._memory
         self._task_rows: dict[str, TaskRecord] | None = {} if self._memory else None
+        # ... and every robot's held task and every task's holders (as JSON), to write only
+        # what an award changes
+        self._held: dict[str, str | None] | None = {} if self._memory else None
+        self._holders: dict[str, str] | None = {} if self._memory else None
         self._meta: dict[str, str | None] = {}
         self._meta_plain: dict[str, str | int | float | None] = {}
         self._meta_complete = self._memory     # every meta key is in the two dicts above
@@ -322,6 +323,8 @@ class KnowledgeBase:
             self._robot_rows.clear()
             self._robots_complete = False
             self._task_rows = None
+            self._held = None
+            self._holders = None
             self._meta.clear()
             self._meta_plain.clear()
             self._meta_complete = False
@@ -341,13 +344,26 @@ class KnowledgeBase:
             self._meta_plain[key] = value
             self._meta.pop(key, None)
             return
-        text = json.dumps(value)      # also the copy a caller's later change cannot reach
+        self.set_meta_values({key: value})
+
+    def set_meta_values(self, values: Mapping[str, Any]) -> None:
+        """Several meta values in one statement (an award's key and the award: one write).
+
+        >>> kb = KnowledgeBase()
+        >>> kb.set_meta_values({"award_key": [3, 0, "R1"], "award": {"task": "T2"}})
+        >>> kb.get_meta("award_key"), kb.get_meta("award")
+        ([3, 0, 'R1'], {'task': 'T2'})
+        >>> kb.close()
+        """
+        # the JSON text is also the copy a caller's later change cannot reach
+        texts = [(key, json.dumps(value)) for key, value in values.items()]
         if self._memory:
-            self._meta_dirty[key] = (text, None)
+            self._meta_dirty.update((key, (text, None)) for key, text in texts)
         else:
-            self._sql.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, text))
-        self._meta[key] = text
-        self._meta_plain.pop(key, None)
+            self._sql.executemany("INSERT OR REPLACE INTO meta VALUES (?, ?)", texts)
+        for key, text in texts:
+            self._meta[key] = text
+            self._meta_plain.pop(key, None)
 
     def get_meta(self, key: str, default: Any = None) -> Any:
         """A meta value (`default` when none is kept): a fresh copy, except a plain value
@@ -373,6 +389,7 @@ class KnowledgeBase:
     def put_robot(self, robot: Robot) -> None:
         self._robot_rows.pop(robot.id, None)
         self._robots_complete = False
+        self._held = None
         db = self._writing("robots")
         n = db.execute("SELECT COUNT(*) FROM robots").fetchone()[0]
         db.execute(
@@ -406,6 +423,8 @@ class KnowledgeBase:
         if not cols:
             return
         self._write_robot(rid, cols)
+        if set_task and self._held is not None and rid in self._held:
+            self._held[rid] = task
         rec = self._robot_rows.get(rid)
         if rec is None:
             return
@@ -423,17 +442,28 @@ class KnowledgeBase:
 
     def set_robot_tasks(self, tasks: dict[str, str | None]) -> None:
         """Write the held task of many robots in one statement (an award's whole robot
-        list: one `executemany` instead of a statement per robot). Unknown robots are skipped."""
-        for rid, tid in tasks.items():
+        list: one `executemany` instead of a statement per robot, and only for the robots whose
+        task changes). Unknown robots are skipped."""
+        held = self._held_map()
+        changed = {rid: tid for rid, tid in tasks.items() if rid in held and held[rid] != tid}
+        for rid, tid in changed.items():
+            held[rid] = tid
             rec = self._robot_rows.get(rid)
             if rec is not None:
                 self._robot_rows[rid] = dataclasses.replace(rec, task=tid)
         if self._memory:
-            for rid, tid in tasks.items():
+            for rid, tid in changed.items():
                 self._write_robot(rid, {"task": tid})
-        else:
+        elif changed:
             self._sql.executemany("UPDATE robots SET task = ? WHERE id = ?",
-                                  [(t, rid) for rid, t in tasks.items()])
+                                  [(t, rid) for rid, t in changed.items()])
+
+    def _held_map(self) -> dict[str, str | None]:
+        """The write-through mirror of every robot's held task (to write only what changes)."""
+        if self._held is None:
+            self._held = {rid: t for rid, t in self._reading("robots").execute(
+                "SELECT id, task FROM robots")}
+        return self._held
 
     def robot_record(self, rid: str) -> RobotRecord:
         """A robot's row (the same object until the row is written: read it, do not change
@@ -498,6 +528,8 @@ class KnowledgeBase:
         self._robot_rows.clear()
         self._robots_complete = False
         self._task_rows = None
+        self._held = None
+        self._holders = None
         with self.transaction():
             db = self._writing("robots", "tasks")
             db.executemany(
@@ -531,6 +563,8 @@ class KnowledgeBase:
         if not cur.rowcount:
             return False
         self._task_rows = None      # read again when needed (a task added at run time: rare)
+        if self._holders is not None:
+            self._holders[task.id] = "[]"
         if self._states is not None:
             self._states[task.id] = ("pending", None)
         if self._specs is not None:
@@ -544,7 +578,7 @@ class KnowledgeBase:
 
     def _spec_map(self) -> dict[str, Task]:
         if self._specs is None:
-            self._specs = {tid: self._parse_task(spec) for tid, spec in
+            self._specs = {tid: _parse_task(spec) for tid, spec in
                            self._reading("tasks").execute(
                                "SELECT id, spec FROM tasks ORDER BY ord")}
         return self._specs
@@ -615,27 +649,19 @@ class KnowledgeBase:
                                 "SELECT id, status, found FROM tasks ORDER BY ord")}
         return self._states
 
-    def _parse_task(self, spec: str) -> Task:
-        task = self._task_specs.get(spec)
-        if task is None:
-            task = self._task_specs[spec] = Task.model_validate_json(spec)
-        return task
-
     def _task_record(self, row: tuple[Any, ...]) -> TaskRecord:
         spec, status, released_at, completed_at, found, holders, added, rev = row
-        return TaskRecord(task=self._parse_task(spec), status=status, released_at=released_at,
+        return TaskRecord(task=_parse_task(spec), status=status, released_at=released_at,
                           completed_at=completed_at, found=None if found is None else bool(found),
                           holders=tuple(json.loads(holders)), added=added,
                           rev=None if rev is None else _rev(json.loads(rev)))
 
     def _robot_record(self, row: tuple[Any, ...]) -> RobotRecord:
         spec, x, y, battery, failed, conditions, task, seen_at, oos = row
-        robot = self._robot_specs.get(spec)
-        if robot is None:
-            robot = self._robot_specs[spec] = Robot.model_validate_json(spec)
-        return RobotRecord(spec=robot, position=(float(x), float(y)), battery=float(battery),
-                           failed=bool(failed), conditions=json.loads(conditions), task=task,
-                           seen_at=seen_at, out_of_service=bool(oos))
+        return RobotRecord(spec=_parse_robot(spec), position=(float(x), float(y)),
+                           battery=float(battery), failed=bool(failed),
+                           conditions=json.loads(conditions), task=task, seen_at=seen_at,
+                           out_of_service=bool(oos))
 
     def set_task_status(self, tid: str, status: str, t: float) -> bool:
         """Move a task forward (pending -> released -> completed or cancelled); never back,
@@ -671,10 +697,18 @@ class KnowledgeBase:
         return True
 
     def set_holders(self, holders: Mapping[str, Sequence[str]]) -> None:
-        """Record who holds each task (a whole allocation, in one statement)."""
-        rows = [(json.dumps(list(rs)), tid) for tid, rs in holders.items()]
+        """Record who holds each task (a whole allocation, in one statement, for the tasks
+        whose holders change)."""
+        if self._holders is None:       # the write-through mirror of each task's JSON text
+            self._holders = {tid: h for tid, h in self._reading("tasks").execute(
+                "SELECT id, holders FROM tasks")}
+        rows = [(text, tid) for tid, rs in holders.items()
+                if tid in self._holders and self._holders[tid] != (text := json.dumps(list(rs)))]
+        if not rows:
+            return
         self._write_many("UPDATE tasks SET holders = ? WHERE id = ?", rows)
         for text, tid in rows:
+            self._holders[tid] = text
             self._task_row_changed(tid, holders=tuple(json.loads(text)))
 
     # ------------------------------------------------------------------ requests
@@ -864,6 +898,11 @@ _TASK_COLS = "spec, status, released_at, completed_at, found, holders, added, re
 def _rev(raw: Sequence[Any]) -> tuple[float, str]:
     return (float(raw[0]), str(raw[1]))
 
+
+#: a spec's JSON text parsed once per process (every robot of a fleet, and every run of a
+#: campaign worker's family, stores the same specs; the models are frozen, so shared)
+_parse_task = functools.lru_cache(maxsize=4096)(Task.model_validate_json)
+_parse_robot = functools.lru_cache(maxsize=4096)(Robot.model_validate_json)
 
 _JSON: dict[int, tuple[Robot | Task, str]] = {}
 
