@@ -7,7 +7,6 @@ it started in a `finally`. Compared against the simulated runtime on the same mi
 
 from __future__ import annotations
 
-import contextlib
 import re
 import time
 import warnings
@@ -22,7 +21,7 @@ from bnmrta.core.domain import Mission
 from bnmrta.io.mission_file import load_mission
 from bnmrta.mission.protocol import mission_key
 from bnmrta.mission.simulate import run_mission
-from bnmrta.mission.team import ZENOH_RUNTIME, ZENOH_RUNTIME_ENV, Team, start_team
+from bnmrta.mission.team import Team, start_team
 from bnmrta.runtime.base import Message
 from bnmrta.runtime.live import LiveRuntime, TransportConfig
 from bnmrta.runtime.wire import KEY_ENV
@@ -205,39 +204,6 @@ def test_kill9_auctioneer_mid_auction_mission_completes(
     assert all(len(times) == 1 for times in summary["completed"].values())
     done = {t for step in summary["allocation_sequence"] for t in step}
     assert done == {t.id for t in m.tasks}
-
-
-def zenoh_pools(pid: int) -> dict[str, int]:
-    """The threads of process `pid` per zenoh pool (their names are `<pool>-<index>`)."""
-    pools: dict[str, int] = {}
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        with contextlib.suppress(OSError):     # a thread that ended meanwhile
-            m = re.fullmatch(r"(app|acc|rx|tx|net)-\d+", (task / "comm").read_text().strip())
-            if m:
-                pools[m.group(1)] = pools.get(m.group(1), 0) + 1
-    return pools
-
-
-@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux's /proc")
-def test_the_team_runs_one_zenoh_worker_per_pool(
-    tmp_path: Path, team_box: list[Team], monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """`start_team` hands its processes `ZENOH_RUNTIME` (one worker per zenoh pool): through
-    the router, with the mission under way, every process runs one receive thread, where
-    zenoh's default runs two (threads beyond the workers, for blocking calls, may come and
-    go: they are not counted here)."""
-    monkeypatch.delenv(ZENOH_RUNTIME_ENV, raising=False)
-    path, _ = mission("ch8_centralized.yaml")
-    world_log = tmp_path / "world.log"
-    team = start_team(path, tmp_path / "report", speed=SPEED, timeout=60.0,
-                      world_log=world_log, topology="router")
-    team_box.append(team)
-    assert team.env[ZENOH_RUNTIME_ENV] == ZENOH_RUNTIME
-    wait_line(world_log, r"MRTA process", 40, team)
-    assert team.router is not None
-    for name, proc in [("world", team.world), ("router", team.router), *team.robots.items()]:
-        pools = zenoh_pools(proc.pid)
-        assert pools.get("rx") == 1, (name, pools)
 
 
 def test_launch_command_leaves_no_process_behind(tmp_path: Path) -> None:

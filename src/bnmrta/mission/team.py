@@ -27,7 +27,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,33 +41,6 @@ from bnmrta.serve.auth import TOKEN_ENV
 log = logging.getLogger("bnmrta.live")
 
 TOPOLOGIES = ("mesh", "router")
-
-#: zenoh's thread pools for the team's processes, one worker thread each: zenoh 1.x reads the
-#: `ZENOH_RUNTIME` environment variable (RON) when a process opens its first session. By
-#: default its receive pool has two workers and more threads come and go under load (the
-#: router of a 50-robot team named 45 receive and network threads in one run); with 52
-#: processes on a machine of two cores, each is one more to wake and schedule in a round
-#: (docs/live.md; docs/benchmarks.md, Console, "zenoh's threads").
-#: A value already in the environment is the user's and is kept.
-ZENOH_RUNTIME = ("(app: (worker_threads: 1), acc: (worker_threads: 1), "
-                 "rx: (worker_threads: 1), tx: (worker_threads: 1), net: (worker_threads: 1))")
-ZENOH_RUNTIME_ENV = "ZENOH_RUNTIME"
-
-
-def child_env(environ: Mapping[str, str]) -> dict[str, str]:
-    """The environment of a team's processes: this one's without its team key and console
-    token (the team gets its own), with `ZENOH_RUNTIME` unless `environ` sets one.
-
-    >>> env = child_env({"PATH": "/bin", KEY_ENV: "old",
-    ...                  "ZENOH_RUNTIME": "(rx: (worker_threads: 2))"})
-    >>> sorted(env), env["ZENOH_RUNTIME"]
-    (['PATH', 'ZENOH_RUNTIME'], '(rx: (worker_threads: 2))')
-    >>> child_env({})["ZENOH_RUNTIME"] == ZENOH_RUNTIME
-    True
-    """
-    env = {k: v for k, v in environ.items() if k not in (KEY_ENV, TOKEN_ENV)}
-    env.setdefault(ZENOH_RUNTIME_ENV, ZENOH_RUNTIME)
-    return env
 
 
 def free_loopback_port() -> int:
@@ -186,8 +159,9 @@ def start_team(mission_path: str | Path, report: Path, *, speed: float = 1.0,
     mission = load_live_mission(mission_path)
     port = free_loopback_port()
     endpoint = f"tcp/127.0.0.1:{port}"
-    env = child_env(os.environ)
+    env = {k: v for k, v in os.environ.items() if k != KEY_ENV}
     env[KEY_ENV] = generate_team_key()  # in the environment: not visible in `ps`
+    env.pop(TOKEN_ENV, None)
     if console_token is not None:
         env[TOKEN_ENV] = console_token
     kb_dir = report / "kb"
