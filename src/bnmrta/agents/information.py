@@ -142,9 +142,9 @@ class ExchangeAgent(Agent):
         carrying = self.kb.get_meta("carrying")
         holding = carrying if carrying and carrying != mine else mine  # a carry is finished
         with self.kb.transaction():
-            self.kb.set_meta("award_key", list(key))
-            self.kb.set_meta("award", {"process": c["process"], "round": c["round"],
-                                       "task": mine, "team": team})
+            self.kb.set_meta_values({"award_key": list(key),
+                                     "award": {"process": c["process"], "round": c["round"],
+                                               "task": mine, "team": team}})
             # the whole allocation goes into the robot list: whoever is auctioneer next knows
             # who holds what, even for robots whose bids it will miss
             held = {r: t for t, rs in c["assignments"].items() for r in rs}
