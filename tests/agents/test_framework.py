@@ -162,3 +162,30 @@ def test_periodic_timers_keep_the_order_of_one_shot_chains(ctx: RobotContext) ->
     out.clear()
     rt.run(until=3.0)
     assert out == [(2.5, "c"), (3.0, "c")]
+
+
+class Echo2(Echo):
+    name = "echo2"
+
+
+def test_heartbeats_name_the_running_crucial_agents_as_they_change(ctx: RobotContext) -> None:
+    """The agency counts its running agents again whenever any agent's state changed: a killed
+    agent leaves the next beat, its fresh replacement joins it."""
+    rt = ctx.runtime
+    assert isinstance(rt, SimRuntime)
+    beats: list[tuple[float, tuple[str, ...]]] = []
+    rt.subscribe("R1/spy", "local/heartbeat/information",
+                 lambda m: beats.append((rt.now(), tuple(m.content["agents"]))))
+    node = RobotNode(ctx)
+    node.add(Echo)
+    second = node.add(Echo2)
+    node.start()
+    rt.run(until=2.5)
+    second.kill()
+    rt.run(until=2.5 + ctx.settings.heartbeat_timeout + 2 * ctx.settings.heartbeat_period)
+    takeover = next(d["t"] for k, d in ctx.shared["events"] if k == "takeover")
+    both, alone = ("echo", "echo2"), ("echo",)
+    assert [a for t, a in beats if t < 2.5] == [both] * 3            # t = 0, 1, 2
+    assert {a for t, a in beats if 2.5 < t < takeover} == {alone}
+    after = [a for t, a in beats if t > takeover]
+    assert after and set(after) == {both}

@@ -114,7 +114,7 @@ class Agent:
         its agency's (`Agency.start_heartbeats`): they name it while it runs."""
         if self.state is not AgentState.CREATED:
             raise RuntimeError(f"{self.endpoint} cannot start from state {self.state}")
-        self.state = AgentState.RUNNING
+        self._set_state(AgentState.RUNNING)
         self.setup()
 
     def setup(self) -> None:
@@ -127,13 +127,17 @@ class Agent:
         if self.state is AgentState.RUNNING:
             self.teardown()
             self._release()
-            self.state = AgentState.STOPPED
+            self._set_state(AgentState.STOPPED)
 
     def kill(self) -> None:
         """Crash: no more handlers or timers, no cleanup (what a backup agent must cope with)."""
         if self.state is AgentState.RUNNING:
             self._release()
-            self.state = AgentState.DEAD
+            self._set_state(AgentState.DEAD)
+
+    def _set_state(self, state: AgentState) -> None:
+        self.state = state
+        _STATE_CHANGES[0] += 1
 
     def _release(self) -> None:
         for t in list(self._timers):
@@ -211,6 +215,10 @@ class Agent:
 
 _MESSAGE_DEFAULTS = Message(Performative.INFORM, "", "").__dict__
 
+#: how many times any agent's lifecycle state changed (in this process): an agency's
+#: heartbeat names the same agents until it moves
+_STATE_CHANGES = [0]
+
 
 def _message(performative: Performative, sender: str, topic: str, content: dict[str, Any],
              receiver: str | None, conversation_id: str, in_reply_to: str) -> Message:
@@ -285,6 +293,9 @@ class Agency:
         self.takeovers: list[tuple[float, str]] = []
         self._pulse: TimerHandle | None = None
         self._beat: tuple[tuple[str, ...], Message] | None = None
+        # the crucial agents that run, as counted when `_STATE_CHANGES` was `_alive_at`
+        self._alive: tuple[str, ...] = ()
+        self._alive_at = -1
         self._crucial: list[str] | None = None
 
     def add(self, cls: type[Agent]) -> Agent:
@@ -294,6 +305,7 @@ class Agency:
         self.agents[cls.name] = agent
         self.factories[cls.name] = cls
         self._crucial = None
+        self._alive_at = -1
         return agent
 
     def crucial(self) -> list[str]:
@@ -328,8 +340,12 @@ class Agency:
             self._pulse = self.ctx.runtime.call_later(0.0, self._heartbeat)
 
     def _heartbeat(self) -> None:
-        agents = self.agents
-        alive = tuple(n for n in self.crucial() if agents[n].state is AgentState.RUNNING)
+        alive = self._alive
+        if self._alive_at != _STATE_CHANGES[0]:     # an agent started, stopped or died
+            agents = self.agents
+            alive = self._alive = tuple([n for n in self.crucial()
+                                         if agents[n].state is AgentState.RUNNING])
+            self._alive_at = _STATE_CHANGES[0]
         if alive:
             # the same message while the same agents run (most beats): nobody changes a
             # message's content, and the local bus delivers it as sent

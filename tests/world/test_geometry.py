@@ -1,0 +1,31 @@
+"""Geometry of the simulated world: what a range sensor reports."""
+
+from __future__ import annotations
+
+import random
+
+from bnmrta.core.domain import Box
+from bnmrta.world.geometry import distance_to_box, sensed_part
+
+
+def test_a_sensed_part_is_the_validated_box_of_its_corners() -> None:
+    """`sensed_part` builds its box without validation: over 2000 random scenes (280 of
+    them seen) it equals, field for field and type for type, the box validation would build."""
+    rng = random.Random(7)
+    seen = 0
+    for _ in range(2000):
+        x0, y0 = rng.uniform(-50, 50), rng.uniform(-50, 50)
+        box = Box(min=(x0, y0), max=(x0 + rng.uniform(0.1, 30), y0 + rng.uniform(0.1, 30)))
+        p = (rng.uniform(-60, 60), rng.uniform(-60, 60))
+        reach = rng.choice([5.0, 12.0, 30.0])
+        part = sensed_part(p, box, reach)
+        if part is None:
+            continue
+        seen += 1
+        checked = Box(min=part.min, max=part.max, known=False)
+        assert part == checked and part.model_fields_set == checked.model_fields_set
+        assert all(type(v) is float for v in (*part.min, *part.max))
+        assert distance_to_box(p, box) <= reach
+        assert box.min[0] <= part.min[0] < part.max[0] <= box.max[0]
+        assert box.min[1] <= part.min[1] < part.max[1] <= box.max[1]
+    assert seen > 200
