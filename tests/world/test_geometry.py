@@ -8,9 +8,9 @@ from bnmrta.core.domain import Box
 from bnmrta.world.geometry import distance_to_box, sensed_part
 
 
-def test_a_sensed_part_is_the_validated_box_of_its_corners() -> None:
-    """`sensed_part` builds its box without validation: over 2000 random scenes (280 of
-    them seen) it equals, field for field and type for type, the box validation would build."""
+def test_a_sensed_part_is_the_part_of_the_box_within_reach() -> None:
+    """Over 2000 random scenes (280 of them seen): the part lies in the box and within the
+    square of the reach, the box was within reach, and it is a box of floats (not `known`)."""
     rng = random.Random(7)
     seen = 0
     for _ in range(2000):
@@ -22,10 +22,11 @@ def test_a_sensed_part_is_the_validated_box_of_its_corners() -> None:
         if part is None:
             continue
         seen += 1
-        checked = Box(min=part.min, max=part.max, known=False)
-        assert part == checked and part.model_fields_set == checked.model_fields_set
+        assert not part.known
         assert all(type(v) is float for v in (*part.min, *part.max))
         assert distance_to_box(p, box) <= reach
         assert box.min[0] <= part.min[0] < part.max[0] <= box.max[0]
         assert box.min[1] <= part.min[1] < part.max[1] <= box.max[1]
+        for lo, hi, c in ((part.min[0], part.max[0], p[0]), (part.min[1], part.max[1], p[1])):
+            assert c - reach <= lo and hi <= c + reach
     assert seen > 200

@@ -67,10 +67,7 @@ def sensed_part(p: Point, box: Box, reach: float) -> Box | None:
     hi = (min(box.max[0], p[0] + reach), min(box.max[1], p[1] + reach))
     if hi[0] - lo[0] <= EPS or hi[1] - lo[1] <= EPS:
         return None  # the sensor grazes an edge or corner: nothing with an area to report
-    # built without validation (a robot scans four times a second): the corners are floats
-    # clipped from a valid box, and min is below max by more than EPS, as `Box` requires
-    return Box.model_construct(min=(float(lo[0]), float(lo[1])),
-                               max=(float(hi[0]), float(hi[1])), known=False)
+    return Box(min=lo, max=hi, known=False)
 
 
 def polyline_length(points: list[Point]) -> float:
