@@ -494,8 +494,8 @@ def test_an_in_memory_kb_answers_as_a_file_after_a_mission_of_requests(
         monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     """The same for a distributed mission where tasks are added, cancelled and re-prioritised
     and a robot goes out of service and comes back (run-time requests)."""
+    from bnmrta.kb import MEMORY
     from bnmrta.mission import run_mission
-    from bnmrta.mission.simulate import MEMORY
     from tests.mission.test_requests import team
 
     tasks = [{"id": "T1", "skills": ["driving"], "target": [0, 25], "priority": "high"},

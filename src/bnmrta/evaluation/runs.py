@@ -29,8 +29,9 @@ from typing import Any
 from bnmrta.core.domain import Mission
 from bnmrta.core.tables import TableSet
 from bnmrta.evaluation.campaign import PolicySpec, Unit, unit_mission
+from bnmrta.kb import MEMORY
 from bnmrta.mission.result import MissionResult, MrtaProcess
-from bnmrta.mission.simulate import MEMORY, run_mission
+from bnmrta.mission.simulate import run_mission
 
 #: One row per mission and policy.
 MISSION_COLUMNS: tuple[str, ...] = (

@@ -29,7 +29,7 @@ from bnmrta.core.domain import Mission
 from bnmrta.core.tables import TableSet
 from bnmrta.errors import InputError
 from bnmrta.io.tables_file import mission_tables
-from bnmrta.kb import KnowledgeBase
+from bnmrta.kb import MEMORY, KnowledgeBase
 from bnmrta.mission.monitor import EventSink, Monitor
 from bnmrta.mission.node import assemble_robot
 from bnmrta.mission.requests import SCHEDULED, RequestSender, schedule_requests
@@ -113,8 +113,6 @@ def run_mission(mission: Mission, seed: int | None = None, *,
         kb_dir=base if kept else None)
 
 
-#: `kb_dir` for knowledge bases in memory (SQLite's ":memory:" databases).
-MEMORY = ":memory:"
 
 
 @contextlib.contextmanager
