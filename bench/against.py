@@ -15,17 +15,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
-import subprocess
-import sys
-import tempfile
 import time
 import warnings
 from pathlib import Path
 from typing import Any
 
-from revision import unpack_src
+from revision import THIS_TREE, alternate
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = ("ch8_centralized", "ch8_decentralized", "ch8_distributed", "ch9_search_and_rescue",
@@ -58,27 +54,15 @@ def child(repeat: int) -> None:
 
 
 def against(ref: str, rounds: int, repeat: int) -> None:
-    with tempfile.TemporaryDirectory(prefix="bnmrta-against-") as tmp:
-        sources = {ref: str(unpack_src(ref, Path(tmp))), "this tree": str(ROOT / "src")}
-        got: dict[str, list[dict[str, Any]]] = {k: [] for k in sources}
-        loads = []
-        for i in range(rounds):
-            order = list(sources.items())
-            for name, src in (order if i % 2 == 0 else order[::-1]):
-                env = {**os.environ, "PYTHONPATH": src, "OPENBLAS_NUM_THREADS": "1"}
-                done = subprocess.run([sys.executable, __file__, "--child", "--repeat",
-                                       str(repeat)], env=env, check=True,
-                                      capture_output=True, text=True, cwd=tmp)
-                got[name].append(json.loads(done.stdout.strip().splitlines()[-1]))
-                loads.append(os.getloadavg()[0])
+    got, loads = alternate(ref, [__file__, "--child", "--repeat", str(repeat)], rounds)
     print(f"CPU medians of {rounds} alternating rounds of {repeat} runs each; load average "
           f"{min(loads):.1f}-{max(loads):.1f}")
     print(f"| mission | {ref} | this tree | this tree / {ref} |")
     print("|---|---:|---:|---:|")
     for name in MISSIONS:
         a = statistics.median(r[name][0] for r in got[ref])
-        b = statistics.median(r[name][0] for r in got["this tree"])
-        ea, eb = got[ref][0][name][1], got["this tree"][0][name][1]
+        b = statistics.median(r[name][0] for r in got[THIS_TREE])
+        ea, eb = got[ref][0][name][1], got[THIS_TREE][0][name][1]
         print(f"| {name} | {a:.0f} ms ({ea} events) | {b:.0f} ms ({eb} events) | {b / a:.2f} |")
 
 

@@ -171,28 +171,14 @@ def bench_worker_cpu(repeat: int) -> None:
 def bench_against(ref: str, rounds: int, repeat: int) -> None:
     """This tree against git `ref`: `bench_worker_cpu` in child processes, the two sources
     alternating (`rounds` each, the order flipped every round), medians of the rounds."""
-    import json
-    import subprocess
-    import tempfile
+    from revision import THIS_TREE, alternate
 
-    from revision import unpack_src
-
-    with tempfile.TemporaryDirectory(prefix="bnmrta-against-") as tmp:
-        sources = {ref: str(unpack_src(ref, Path(tmp))), "this tree": str(ROOT / "src")}
-        got: dict[str, list[dict[str, float]]] = {k: [] for k in sources}
-        for i in range(rounds):
-            for name, src in (list(sources.items()) if i % 2 == 0
-                              else list(sources.items())[::-1]):
-                env = {**os.environ, "PYTHONPATH": src, "OPENBLAS_NUM_THREADS": "1"}
-                done = subprocess.run([sys.executable, __file__, "--only", "worker-cpu",
-                                       "--repeat", str(repeat)], env=env, check=True,
-                                      capture_output=True, text=True, cwd=tmp)
-                got[name].append(json.loads(done.stdout.strip().splitlines()[-1]))
+    got, _ = alternate(ref, [__file__, "--only", "worker-cpu", "--repeat", str(repeat)], rounds)
     print(f"| mission (CPU median of {rounds} runs of {repeat}) | {ref} | this tree | ratio |")
     print("|---|---:|---:|---:|")
     for case in got[ref][0]:
         a = statistics.median(r[case] for r in got[ref])
-        b = statistics.median(r[case] for r in got["this tree"])
+        b = statistics.median(r[case] for r in got[THIS_TREE])
         print(f"| {case} | {a:.0f} ms | {b:.0f} ms | {a / b:.2f} |")
 
 

@@ -22,16 +22,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 CASES = ("open", "drive", "award (file)", "award, one meta statement (file)")
@@ -112,27 +109,15 @@ def child(repeat: int) -> None:
 
 
 def against(ref: str, rounds: int, repeat: int) -> None:
-    from revision import unpack_src
+    from revision import THIS_TREE, alternate
 
-    with tempfile.TemporaryDirectory(prefix="bnmrta-kb-against-") as tmp:
-        sources = {ref: str(unpack_src(ref, Path(tmp))), "this tree": str(ROOT / "src")}
-        got: dict[str, list[dict[str, Any]]] = {k: [] for k in sources}
-        loads = []
-        for i in range(rounds):
-            order = list(sources.items())
-            for name, src in (order if i % 2 == 0 else order[::-1]):
-                env = {**os.environ, "PYTHONPATH": src, "OPENBLAS_NUM_THREADS": "1"}
-                done = subprocess.run([sys.executable, __file__, "--child", "--repeat",
-                                       str(repeat)], env=env, check=True,
-                                      capture_output=True, text=True, cwd=tmp)
-                got[name].append(json.loads(done.stdout.strip().splitlines()[-1]))
-                loads.append(os.getloadavg()[0])
+    got, loads = alternate(ref, [__file__, "--child", "--repeat", str(repeat)], rounds)
     print(f"CPU medians of {rounds} alternating rounds ({repeat} repeats each); load average "
           f"{min(loads):.1f}-{max(loads):.1f}")
     print(f"| case (per call) | {ref} | this tree | {ref} / this tree |")
     print("|---|---:|---:|---:|")
     for case in CASES:
-        mine = statistics.median(r[case] for r in got["this tree"])
+        mine = statistics.median(r[case] for r in got[THIS_TREE])
         if case in got[ref][0]:
             theirs = statistics.median(r[case] for r in got[ref])
             print(f"| {case} | {theirs:.0f} us | {mine:.0f} us | {theirs / mine:.2f} |")

@@ -251,33 +251,20 @@ def engine_cpu(sizes: Sequence[int], repeats: int, seed: int) -> None:
 def against(ref: str, sizes: Sequence[int], rounds: int, repeats: int, seed: int) -> None:
     """`engine_cpu` with this tree's source and REF's, alternating (the order flipped every
     round), medians of the rounds."""
-    import json
-    import subprocess
-    import tempfile
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from revision import unpack_src
+    from revision import THIS_TREE, alternate
 
-    root = Path(__file__).resolve().parent.parent
-    with tempfile.TemporaryDirectory(prefix="bnmrta-rates-") as tmp:
-        sources = {ref: str(unpack_src(ref, Path(tmp))), "this tree": str(root / "src")}
-        got: dict[str, list[dict[str, float]]] = {k: [] for k in sources}
-        for i in range(rounds):
-            for name, src in (list(sources.items()) if i % 2 == 0
-                              else list(sources.items())[::-1]):
-                env = {**os.environ, "PYTHONPATH": src}
-                done = subprocess.run(
-                    [sys.executable, __file__, "--engine-cpu", "--sizes",
-                     ",".join(map(str, sizes)), "--repeats", str(repeats), "--seed", str(seed)],
-                    env=env, check=True, capture_output=True, text=True, cwd=tmp)
-                got[name].append(json.loads(done.stdout.strip().splitlines()[-1]))
+    got, _ = alternate(ref, [__file__, "--engine-cpu", "--sizes", ",".join(map(str, sizes)),
+                             "--repeats", str(repeats), "--seed", str(seed)], rounds,
+                       threads=True)
     print(f"| engine, whole matrix (CPU median of {rounds} rounds of {repeats}) | {ref} | "
           "this tree | ratio |")
     print("|---|---:|---:|---:|")
     for case in got[ref][0]:
         a = statistics.median(r[case] for r in got[ref])
-        b = statistics.median(r[case] for r in got["this tree"])
+        b = statistics.median(r[case] for r in got[THIS_TREE])
         print(f"| {case} | {a:.2f} ms | {b:.2f} ms | {a / b:.2f} |")
     print(f"\nload average {os.getloadavg()[0]:.1f} at the end")
 
