@@ -38,8 +38,12 @@ def earlier_report(rep: Path) -> dict[str, bytes]:
 
 
 def attempts(rep: Path) -> int:
-    """How many attempts the report's timeline shows (a robot starting a task)."""
-    return sum(e["kind"] == "task_started" for e in json.loads((rep / "timeline.json").read_text()))
+    """How many attempts the report's timeline shows ended with an outcome, each a record: a
+    robot's part done (`robot_done`) or failed (`task_failed`). (Not every `task_started`: an
+    attempt abandoned, say re-allocated away when a loaded machine made a reply late, or still
+    under way when the mission ended, has no outcome and no record.)"""
+    kinds = [e["kind"] for e in json.loads((rep / "timeline.json").read_text())]
+    return kinds.count("robot_done") + kinds.count("task_failed")
 
 
 def test_launch_overwrite_leaves_exactly_the_new_run(tmp_path: Path) -> None:
