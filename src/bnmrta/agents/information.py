@@ -568,15 +568,16 @@ class RequestAgent(Agent):
             self._ack(reply, rid, "duplicate" if kept[0] == "applied" else kept[0], *kept[1:])
             return
         issued = float(c.get("issued", self.now()))
-        try:
-            req = validate_request(raw)
-        except ValidationError as e:
-            err = e.errors()[0]
-            where = ".".join(str(p) for p in err["loc"] if p != raw.get("op")) or None
-            verdict: tuple[str, str | None, str] = ("refused", where, err["msg"])
-        else:
-            verdict = self.apply(req, issued)
-        self.kb.record_request(rid, self.now(), str(raw.get("op")), raw, issued, *verdict)
+        with self.kb.transaction():     # the request's effect and its record: one commit
+            try:
+                req = validate_request(raw)
+            except ValidationError as e:
+                err = e.errors()[0]
+                where = ".".join(str(p) for p in err["loc"] if p != raw.get("op")) or None
+                verdict: tuple[str, str | None, str] = ("refused", where, err["msg"])
+            else:
+                verdict = self.apply(req, issued)
+            self.kb.record_request(rid, self.now(), str(raw.get("op")), raw, issued, *verdict)
         self.emit("request_received", request=rid, op=raw.get("op"), status=verdict[0],
                   spec=raw)
         self._ack(reply, rid, *verdict)
