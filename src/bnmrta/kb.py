@@ -119,11 +119,16 @@ class RobotRecord:
     out_of_service: bool = False
 
     def as_robot(self) -> Robot:
-        """The robot as the task networks see it now (pose, battery, conditions, failure)."""
-        cond = {**self.spec.skill_condition, **self.conditions}
-        return self.spec.model_copy(update={
-            "position": self.position, "battery": self.battery, "failed": self.failed,
-            "skill_condition": cond})
+        """The robot as the task networks see it now (pose, battery, conditions, failure),
+        made once per record (a record and a `Robot` are immutable, and the KB returns the
+        same record until the row is written: every bid and check reads it)."""
+        robot: Robot | None = self.__dict__.get("_robot")
+        if robot is None:
+            cond = {**self.spec.skill_condition, **self.conditions}
+            robot = self.__dict__["_robot"] = self.spec.model_copy(update={
+                "position": self.position, "battery": self.battery, "failed": self.failed,
+                "skill_condition": cond})
+        return robot
 
 
 class KnowledgeBase:

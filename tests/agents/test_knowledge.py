@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bnmrta.agents.knowledge import current_robot, known_grid, own_rates
+from bnmrta.agents.knowledge import known_grid, own_rates
 from bnmrta.agents.setups import seed_kb
 from bnmrta.core.domain import Box, MapSpec, Mission, Robot, Task
 from bnmrta.core.inference import RateMemo, success_rate_matrix
@@ -42,14 +42,14 @@ def test_the_robot_is_made_once_per_row_and_again_when_the_row_changes() -> None
     mission = _mission()
     with KnowledgeBase(robot_id="R1", durable=False) as kb:
         seed_kb(kb, mission, "R1")
-        rec, robot = current_robot(kb, "R1")
-        assert robot == rec.as_robot() and current_robot(kb, "R1")[1] is robot
+        rec, robot = kb.robot_record("R1"), kb.robot("R1")
+        assert robot == rec.as_robot() and kb.robot("R1") is robot
         kb.update_robot("R1", position=(3.0, 4.0), battery=2.5)
-        rec2, robot2 = current_robot(kb, "R1")
+        rec2, robot2 = kb.robot_record("R1"), kb.robot("R1")
         assert robot2 == rec2.as_robot() and robot2.position == (3.0, 4.0)
         assert robot2.battery == 2.5
         kb.update_robot("R1", conditions={"camera": 0.25})
-        assert current_robot(kb, "R1")[1].skill_condition["camera"] == 0.25
+        assert kb.robot("R1").skill_condition["camera"] == 0.25
 
 
 def test_own_rates_with_a_memo_are_the_rates_computed_from_scratch() -> None:

@@ -17,7 +17,7 @@ from typing import Any
 from bnmrta.agents.evidence import attempt_evidence
 from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.agents.information import send_via_exchange
-from bnmrta.agents.knowledge import current_robot, known_grid, own_rates, task_cost
+from bnmrta.agents.knowledge import known_grid, own_rates, task_cost
 from bnmrta.core.domain import RATE_MODELS, Point, Task
 from bnmrta.core.inference import RateMemo
 from bnmrta.core.tables import battery_bin_of, cost_bin
@@ -208,7 +208,7 @@ class PlanningAgent(Agent):
         self.kb.set_meta("executing", tid)
         if not resumed or self.attempt is None:
             task = self.kb.task(tid)
-            robot = current_robot(self.kb, self.robot_id)[1]
+            robot = self.kb.robot(self.robot_id)
             d = task_cost(self.settings.mission, known_grid(self.kb, grids(self)), robot, task)
             self.attempt = {"task": tid, "started": self.now(), "evidence": attempt_evidence(
                 self.kb, robot, task, d, self.settings.tables)}
@@ -678,7 +678,7 @@ class ReallocationAgent(Agent):
         new = {tuple(map(tuple, b)) for b in msg.content.get("boxes", [])}
         known = self.kb.obstacles()
         old = [b for b in known if (tuple(b.min), tuple(b.max)) not in new]
-        robot = current_robot(self.kb, self.robot_id)[1]
+        robot = self.kb.robot(self.robot_id)
         mission = self.settings.mission
         was, is_ = grids(self).grid_of(old), known_grid(self.kb, grids(self))
         before = task_cost(mission, was, robot, task)

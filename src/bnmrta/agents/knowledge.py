@@ -8,7 +8,6 @@ same state.
 
 from __future__ import annotations
 
-import weakref
 from collections.abc import Sequence
 
 import numpy as np
@@ -17,32 +16,15 @@ from bnmrta.core.domain import Mission, Robot, Task
 from bnmrta.core.inference import RateMemo
 from bnmrta.core.tables import FloatArray, TableSet
 from bnmrta.evaluation.policies import robot_rates
-from bnmrta.kb import KnowledgeBase, RobotRecord
+from bnmrta.kb import KnowledgeBase
 from bnmrta.world.grid import Grid
 from bnmrta.world.travel import GridCache, travel_seconds
-
-#: each KB's robot as the networks see it, with the row it was made from (`current_robot`)
-_ROBOTS: weakref.WeakKeyDictionary[KnowledgeBase, dict[str, tuple[RobotRecord, Robot]]] = (
-    weakref.WeakKeyDictionary())
 
 
 def known_grid(kb: KnowledgeBase, grids: GridCache) -> Grid:
     """The grid of the map this robot's KB knows now (the mission's plus sensed obstacles),
     found by the KB's map version (`GridCache.grid_at`)."""
     return grids.grid_at(kb, kb.map_version, kb.obstacles)
-
-
-def current_robot(kb: KnowledgeBase, robot_id: str) -> tuple[RobotRecord, Robot]:
-    """A robot's row in the KB and the robot as the networks see it (`RobotRecord.as_robot`),
-    made once per row: the KB returns the same row object until the row is written, and a
-    `Robot` is immutable."""
-    rec = kb.robot_record(robot_id)
-    mine = _ROBOTS.setdefault(kb, {})
-    got = mine.get(robot_id)
-    if got is not None and got[0] is rec:
-        return got
-    got = mine[robot_id] = (rec, rec.as_robot())
-    return got
 
 
 def task_cost(mission: Mission, grid: Grid, robot: Robot, task: Task) -> float:
@@ -56,7 +38,8 @@ def own_rates(kb: KnowledgeBase, robot_id: str, tasks: Sequence[Task], mission: 
     """The robot's success rate (under the mission's rate model, `rates:`) and cost D for each
     task, from what its KB knows now; a robot out of service (an operator's request) succeeds
     at nothing: every rate 0. `memo` remembers the networks' rates (the same floats)."""
-    rec, robot = current_robot(kb, robot_id)
+    rec = kb.robot_record(robot_id)
+    robot = rec.as_robot()
     travel = travel_seconds(mission, known_grid(kb, grids), [robot], list(tasks), cache=grids)
     rates = robot_rates(mission, robot, tasks, travel[0], tables, memo)
     if rec.out_of_service:
