@@ -61,13 +61,29 @@ def sensed_part(p: Point, box: Box, reach: float) -> Box | None:
     square of half-side `reach` around `p`, so a robot learns the end of a long wall it looks at,
     not the whole wall. Occlusion is not modelled (the IR sensor of Sec. 9.2.1 is short-ranged).
     """
-    if distance_to_box(p, box) > reach:
+    part = sensed_bounds(p[0], p[1], reach, box.min[0], box.min[1], box.max[0], box.max[1])
+    return None if part is None else Box(min=part[0], max=part[1], known=False)
+
+
+def sensed_bounds(x: float, y: float, reach: float, x0: float, y0: float, x1: float,
+                  y1: float) -> tuple[Point, Point] | None:
+    """`sensed_part` in plain numbers: the corners of the part of the box (x0, y0)-(x1, y1) a
+    sensor at (x, y) reports, or None (what the world's scan calls once per obstacle, without
+    building a `Box` it may not need).
+
+    >>> sensed_bounds(0.0, 0.0, 5.0, 2.0, -1.0, 9.0, 1.0)
+    ((2.0, -1.0), (5.0, 1.0))
+    >>> sensed_bounds(0.0, 0.0, 5.0, 6.0, -1.0, 9.0, 1.0) is None
+    True
+    """
+    # `distance_to_box`, the same operations on the same numbers
+    if math.hypot(max(x0 - x, 0.0, x - x1), max(y0 - y, 0.0, y - y1)) > reach:
         return None
-    lo = (max(box.min[0], p[0] - reach), max(box.min[1], p[1] - reach))
-    hi = (min(box.max[0], p[0] + reach), min(box.max[1], p[1] + reach))
+    lo = (max(x0, x - reach), max(y0, y - reach))
+    hi = (min(x1, x + reach), min(y1, y + reach))
     if hi[0] - lo[0] <= EPS or hi[1] - lo[1] <= EPS:
         return None  # the sensor grazes an edge or corner: nothing with an area to report
-    return Box(min=lo, max=hi, known=False)
+    return lo, hi
 
 
 def polyline_length(points: list[Point]) -> float:

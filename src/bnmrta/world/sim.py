@@ -36,7 +36,7 @@ from bnmrta.errors import InputError
 from bnmrta.io.tables_file import load_tables
 from bnmrta.runtime.base import Clock, TimerHandle
 from bnmrta.world import faults as _faults
-from bnmrta.world.geometry import contains, segment_hits_box, sensed_part
+from bnmrta.world.geometry import contains, segment_hits_box, sensed_bounds
 from bnmrta.world.grid import Grid, PlanningError, mission_grid
 from bnmrta.world.streams import Streams
 from bnmrta.world.truth import TruthModel
@@ -215,6 +215,10 @@ class World:
         self.targets: dict[str, Target] = _place_targets((*mission.tasks,
                                                           *mission.scheduled_tasks))
         self._sensed: set[tuple[str, int]] = set()
+        #: per robot, its last scan: (x, y, range, obstacle epoch) and the parts it saw
+        self._last_scan: dict[str, tuple[tuple[float, float, float, int], tuple[Box, ...]]] = {}
+        self._parts: dict[tuple[Point, Point], Box] = {}    # the sensed parts, by corners
+        self._marked: dict[str, set[tuple[Point, Point]]] = {}  # parts on a robot's map
         self._maps: dict[str, Grid] = {}
         self._travelled: set[str] = set()
         self._map_version: dict[str, int] = {}
@@ -644,22 +648,32 @@ class World:
 
     # ------------------------------------------------------------------ sensing
     def scan(self, robot_id: str) -> list[Box]:
-        """What the robot's IR range sensor sees now (see `geometry.sensed_part`)."""
+        """What the robot's IR range sensor sees now (see `geometry.sensed_part`).
+
+        Every scan is one use of the sensor (its draw comes first, as ever). A scan from the
+        pose of the robot's last one, with the same range and no obstacle appeared since, sees
+        what that one saw: its parts are returned again, and what it logged and mapped stays
+        done (a sensed part is logged once, and marking a part again blocks nothing new)."""
         r = self.robots[robot_id]
         if not r.alive or not self._works(robot_id, SENSOR):
             return []
+        (x, y), reach = r.position, r.spec.sensor_range
+        key = (x, y, reach, self.obstacle_epoch)
+        last = self._last_scan.get(robot_id)
+        if last is not None and last[0] == key:
+            return list(last[1])
         out: list[Box] = []
         # parts of obstacles not on the start map: only they can change the robot's own map
         # (a part of a known box blocks lattice points its whole box blocked from the start)
         unknown: list[Box] = []
-        (x, y), reach = r.position, r.spec.sensor_range
         for x0, y0, x1, y1, ob in self._active():
             # farther than reach along one axis: out of range (`sensed_part`)
             if x0 - x > reach or x - x1 > reach or y0 - y > reach or y - y1 > reach:
                 continue
-            part = sensed_part(r.position, ob.box, reach)
-            if part is None:
+            bounds = sensed_bounds(x, y, reach, x0, y0, x1, y1)
+            if bounds is None:
                 continue
+            part = self._part(bounds)
             out.append(part)
             if ob.known:
                 continue
@@ -669,7 +683,20 @@ class World:
                 self._log("obstacle_sensed", robot_id, obstacle=ob.index,
                           part=[list(part.min), list(part.max)])
         self._hw_map_update(robot_id, unknown)
+        self._last_scan[robot_id] = (key, tuple(out))
         return out
+
+    def _part(self, bounds: tuple[Point, Point]) -> Box:
+        """The sensed part with these corners: one `Box` per distinct part of a run (a Box is
+        immutable; a robot that sees a whole box, or the same end of a wall, sees it again).
+        Corners with a zero are built afresh: 0.0 and -0.0 are one key but print apart."""
+        part = self._parts.get(bounds)
+        if part is None:
+            (a, b), (c, d) = bounds
+            part = Box(min=bounds[0], max=bounds[1], known=False)
+            if 0.0 not in (a, b, c, d):
+                self._parts[bounds] = part
+        return part
 
     def _robot_map(self, robot_id: str) -> Grid:
         """The robot's own map: the planners' initial one (built as they build it) plus
@@ -679,8 +706,16 @@ class World:
         return self._maps[robot_id]
 
     def _hw_map_update(self, robot_id: str, boxes: list[Box]) -> None:
-        if boxes and self._robot_map(robot_id).add_obstacles(boxes):
+        """Mark sensed parts on the robot's map. A part marked before is left out: its lattice
+        points are blocked still (a map's blocked points only grow), so it would change
+        nothing."""
+        marked = self._marked.setdefault(robot_id, set())
+        new = [b for b in boxes if (b.min, b.max) not in marked]
+        if not new:
+            return
+        if self._robot_map(robot_id).add_obstacles(new):
             self._map_version[robot_id] = self._map_version.get(robot_id, 0) + 1
+        marked.update((b.min, b.max) for b in new)
 
     def detect(self, robot_id: str, point: Point, on_done: Done) -> None:
         """`Hardware.detect_target`: the robot looks for `detect_time` seconds.
