@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import math
 import random
 
 from bnmrta.core.domain import Box
-from bnmrta.world.geometry import distance_to_box, sensed_part
+from bnmrta.world.geometry import distance_to_box, sensed_bounds, sensed_part
 
 
 def test_a_sensed_part_is_the_part_of_the_box_within_reach() -> None:
@@ -30,3 +31,45 @@ def test_a_sensed_part_is_the_part_of_the_box_within_reach() -> None:
         for lo, hi, c in ((part.min[0], part.max[0], p[0]), (part.min[1], part.max[1], p[1])):
             assert c - reach <= lo and hi <= c + reach
     assert seen > 200
+
+
+def _sensed_part_by_distance(p: tuple[float, float], box: Box, reach: float) -> Box | None:
+    """`sensed_part` as it was written before `sensed_bounds`: `distance_to_box`, then the
+    box clipped to the reach square, as a validated Box."""
+    if distance_to_box(p, box) > reach:
+        return None
+    lo = (max(box.min[0], p[0] - reach), max(box.min[1], p[1] - reach))
+    hi = (min(box.max[0], p[0] + reach), min(box.max[1], p[1] + reach))
+    if hi[0] - lo[0] <= 1e-9 or hi[1] - lo[1] <= 1e-9:
+        return None
+    return Box(min=lo, max=hi, known=False)
+
+
+def test_sensed_bounds_give_the_very_floats_of_the_box_clipping() -> None:
+    """Over 20000 random scenes (about 1800 seen, 8 grazed: within reach, no area), a quarter
+    of them on a half-inch lattice so that edges, corners and exact reach are met, where floats
+    disagree if anything does: the same parts, to the bit and the sign, as the
+    distance-then-clip formula, and None exactly where it gives None."""
+    rng = random.Random(11)
+    seen = grazed = 0
+    for n in range(20000):
+        snap = n % 4 == 0
+        def v(lo: float, hi: float) -> float:
+            x = rng.uniform(lo, hi)
+            return round(x * 2) / 2 if snap else x
+        x0, y0 = v(-50, 50), v(-50, 50)
+        box = Box(min=(x0, y0), max=(x0 + max(v(0, 30), 0.5), y0 + max(v(0, 30), 0.5)))
+        p = (v(-60, 60), v(-60, 60))
+        reach = rng.choice([0.5, 4.0, 6.0, 12.0, 30.0])
+        want = _sensed_part_by_distance(p, box, reach)
+        got = sensed_bounds(p[0], p[1], reach, *box.min, *box.max)
+        assert sensed_part(p, box, reach) == want
+        if want is None:
+            assert got is None
+            grazed += distance_to_box(p, box) <= reach
+            continue
+        seen += 1
+        assert got == (want.min, want.max)
+        assert [math.copysign(1.0, c) for c in (*got[0], *got[1])] == \
+            [math.copysign(1.0, c) for c in (*want.min, *want.max)]
+    assert seen > 1500 and grazed > 0

@@ -46,6 +46,11 @@ from bnmrta.world.uncertainty import Uncertainty
 FAILED_CONDITION = 0.001
 #: Table 6.5: the minimum working voltage; a robot whose battery falls below it fails.
 MIN_VOLTAGE = 2.0
+#: The side (inches) of the buckets `World._blocking` finds nearby obstacles by, and the most
+#: buckets one obstacle may cover (or one look-up span) before the index gives way to a loop.
+BUCKET = 4.0
+MAX_BUCKETS = 4096
+MAX_LOOKUP = 16
 #: The skill each hardware call uses (the thesis's skill names, Sec. 9.2.1).
 DRIVING, CAMERA, ARM, SENSOR = "driving", "camera", "arm", "sensor"
 
@@ -207,6 +212,8 @@ class World:
         self.obstacle_epoch = 0
         self._active_epoch = -1
         self._active_bounds: list[tuple[float, float, float, float, Obstacle]] = []
+        self._bucket_epoch = -1
+        self._bucket_index: dict[tuple[int, int], tuple[int, ...]] | None = None
         boxes = mission.map.obstacles if mission.map is not None else ()
         for box in boxes:
             self.obstacles.append(Obstacle(
@@ -438,16 +445,69 @@ class World:
         # `segment_hits_box`'s own first test, made once for the segment: a box clear of the
         # segment's bounding box (by the same slack) cannot be hit, so it is skipped before
         # the two calls (a tick checks one short step against every obstacle of the map)
-        lo_x, hi_x = min(a[0], b[0]), max(a[0], b[0])
-        lo_y, hi_y = min(a[1], b[1]), max(a[1], b[1])
-        slack = 1e-6 * (1.0 + abs(b[0] - a[0]) + abs(b[1] - a[1]))
-        for x0, y0, x1, y1, ob in self._active():
+        ax, ay = a
+        bx, by = b
+        lo_x, hi_x = (ax, bx) if ax <= bx else (bx, ax)
+        lo_y, hi_y = (ay, by) if ay <= by else (by, ay)
+        slack = 1e-6 * (1.0 + abs(bx - ax) + abs(by - ay))
+        active = self._active()
+        index = (self._bucket_index if self._bucket_epoch == self._active_epoch
+                 else self._buckets())
+        i0, j0 = math.floor(lo_x / BUCKET), math.floor(lo_y / BUCKET)
+        near: Sequence[int]
+        if (index is not None and slack < 0.5 * BUCKET and i0 == math.floor(hi_x / BUCKET)
+                and j0 == math.floor(hi_y / BUCKET)):
+            near = index.get((i0, j0), ())     # the common case: within one bucket
+        else:
+            near = self._near(lo_x, lo_y, hi_x, hi_y, slack)
+        for k in near:
+            x0, y0, x1, y1, ob = active[k]
             if hi_x < x0 - slack or lo_x > x1 + slack or hi_y < y0 - slack or lo_y > y1 + slack:
                 continue
             box = ob.box
             if not contains(box, a) and segment_hits_box(a, b, box):
                 return ob
         return None
+
+    def _near(self, lo_x: float, lo_y: float, hi_x: float, hi_y: float, slack: float
+              ) -> Sequence[int]:
+        """The positions in `_active()`, in order, of every obstacle that may lie within
+        `slack` of the rectangle (lo_x, lo_y)-(hi_x, hi_y): those of the buckets it covers
+        (`_bucket_index`), or all of them when the index cannot say."""
+        index = self._buckets()
+        if index is None or slack >= 0.5 * BUCKET:
+            return range(len(self._active_bounds))
+        i0, i1 = math.floor(lo_x / BUCKET), math.floor(hi_x / BUCKET)
+        j0, j1 = math.floor(lo_y / BUCKET), math.floor(hi_y / BUCKET)
+        if i0 == i1 and j0 == j1:
+            return index.get((i0, j0), ())
+        if (i1 - i0 + 1) * (j1 - j0 + 1) > MAX_LOOKUP:
+            return range(len(self._active_bounds))
+        return sorted({k for i in range(i0, i1 + 1) for j in range(j0, j1 + 1)
+                       for k in index.get((i, j), ())})
+
+    def _buckets(self) -> dict[tuple[int, int], tuple[int, ...]] | None:
+        """The active obstacles by square bucket of `BUCKET` inches: a bucket lists (in
+        order) every obstacle whose box, grown by one bucket on each side, meets it, so a
+        segment shorter than half a bucket finds every box it could touch in the buckets of
+        its own bounding box. None when an obstacle would cover too many buckets (the index
+        would cost more than the loop it saves). Made again only when an obstacle appeared."""
+        active = self._active()
+        if self._bucket_epoch != self._active_epoch:
+            self._bucket_epoch = self._active_epoch
+            index: dict[tuple[int, int], list[int]] | None = {}
+            for k, (x0, y0, x1, y1, _) in enumerate(active):
+                i0, i1 = math.floor(x0 / BUCKET) - 1, math.floor(x1 / BUCKET) + 1
+                j0, j1 = math.floor(y0 / BUCKET) - 1, math.floor(y1 / BUCKET) + 1
+                if index is None or (i1 - i0 + 1) * (j1 - j0 + 1) > MAX_BUCKETS:
+                    index = None
+                    break
+                for i in range(i0, i1 + 1):
+                    for j in range(j0, j1 + 1):
+                        index.setdefault((i, j), []).append(k)
+            self._bucket_index = (None if index is None
+                                  else {c: tuple(ks) for c, ks in index.items()})
+        return self._bucket_index
 
     def _active(self) -> list[tuple[float, float, float, float, Obstacle]]:
         """The active obstacles in order, with their bounds as plain numbers, made again only
