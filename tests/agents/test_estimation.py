@@ -126,3 +126,27 @@ def test_the_estimate_converges_to_the_truth_on_a_long_run() -> None:
     assert 5 <= good.count(False) <= 40
     assert all(q > 0.999 if g else q < 0.001 for q, g in zip(p, good, strict=True))
 
+
+
+def test_uses_add_the_log_likelihood_ratio_of_each_use_to_the_bit() -> None:
+    """2000 random updates (failure probabilities 0 and 1 included, so the bounds are met):
+    the posterior after `uses` is, to the last bit, the logit of the prior plus worked times
+    log((1 - q_good) / (1 - q_bad)) plus failed times log(q_good / q_bad), bounded, through
+    the logistic."""
+    rng = np.random.default_rng(3)
+    for _ in range(2000):
+        fg, fb = (float(rng.choice([0.0, 1.0])) if rng.random() < 0.1 else
+                  float(rng.uniform(0.0, 0.6)) for _ in range(2))
+        prior = float(rng.uniform(0.01, 0.99))
+        worked, failed = int(rng.integers(0, 4)), int(rng.integers(0, 3))
+        est = ConditionEstimate({"arm": prior}, {"arm": SkillModel(fail_good=fg, fail_bad=fb)})
+        est.uses("arm", worked=worked, failed=failed)
+
+        def log_ratio(a: float, b: float) -> float:
+            if a <= 0.0 and b <= 0.0:
+                return 0.0
+            return -100.0 if a <= 0.0 else 100.0 if b <= 0.0 else math.log(a / b)
+        lr = worked * log_ratio(1.0 - fg, 1.0 - fb) + failed * log_ratio(fg, fb)
+        want = prior if lr == 0.0 else 1.0 / (1.0 + math.exp(
+            -max(-50.0, min(50.0, math.log(prior / (1.0 - prior)) + lr))))
+        assert est.p_good("arm") == want

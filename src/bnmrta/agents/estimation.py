@@ -107,6 +107,10 @@ class ConditionEstimate:
         self.target_prior = target_prior
         self.p = dict(self.priors)
         self.t = start
+        #: each skill's log-likelihood ratio of a use that worked and of one that failed
+        self._use_lr = {s: (_log_ratio(1.0 - m.fail_good, 1.0 - m.fail_bad),
+                            _log_ratio(m.fail_good, m.fail_bad))
+                        for s, m in self.models.items()}
 
     # ------------------------------------------------------------------ the filter
     @property
@@ -134,11 +138,10 @@ class ConditionEstimate:
 
     def uses(self, skill: str, worked: int, failed: int) -> None:
         """Uses of the skill that worked and that failed."""
-        m = self.models.get(skill)
-        if m is None:
+        lr = self._use_lr.get(skill)
+        if lr is None:
             return
-        self._evidence(skill, worked * _log_ratio(1.0 - m.fail_good, 1.0 - m.fail_bad)
-                       + failed * _log_ratio(m.fail_good, m.fail_bad))
+        self._evidence(skill, worked * lr[0] + failed * lr[1])
 
     def driven(self, inches: float) -> None:
         """The robot drove `inches` without its drive stalling (slow progress is none)."""

@@ -235,12 +235,13 @@ class ConditionAgent(Agent):
                 odometer == float(self._seen.get("odometer", 0.0)):
             return      # no counter moved (most checks): nothing to feed the estimate
         moved = False
-        for s in est.skills:
-            du = int(uses.get(s, 0)) - int(seen_uses.get(s, 0))
-            df = int(faults.get(s, 0)) - int(seen_faults.get(s, 0))
-            if du > 0 or df > 0:
-                est.uses(s, worked=max(du - df, 0), failed=max(df, 0))
-                moved = True
+        if uses != seen_uses or faults != seen_faults:   # (while driving: the odometer only)
+            for s in est.skills:
+                du = int(uses.get(s, 0)) - int(seen_uses.get(s, 0))
+                df = int(faults.get(s, 0)) - int(seen_faults.get(s, 0))
+                if du > 0 or df > 0:
+                    est.uses(s, worked=max(du - df, 0), failed=max(df, 0))
+                    moved = True
         driven = odometer - float(self._seen.get("odometer", 0.0))
         if driven > 0.0:
             est.driven(driven)
@@ -252,13 +253,9 @@ class ConditionAgent(Agent):
         """The estimates that moved `report_step` away from what the KB holds."""
         est = self.estimate
         assert est is not None
-        step = self._report_step
-        out = {}
-        for s in est.skills:
-            p = est.p_good(s)
-            if abs(p - conditions.get(s, est.priors[s])) >= step:
-                out[s] = p
-        return out
+        step, priors = self._report_step, est.priors
+        return {s: p for s, p in est.p.items()
+                if abs(p - conditions.get(s, priors[s])) >= step}
 
     def check(self) -> None:
         hw = _hw(self)
