@@ -54,7 +54,7 @@ def test_sensed_bounds_give_the_very_floats_of_the_box_clipping() -> None:
     seen = grazed = 0
     for n in range(20000):
         snap = n % 4 == 0
-        def v(lo: float, hi: float) -> float:
+        def v(lo: float, hi: float, snap: bool = snap) -> float:
             x = rng.uniform(lo, hi)
             return round(x * 2) / 2 if snap else x
         x0, y0 = v(-50, 50), v(-50, 50)
