@@ -36,7 +36,7 @@ from bnmrta.errors import InputError
 from bnmrta.io.tables_file import load_tables
 from bnmrta.runtime.base import Clock, TimerHandle
 from bnmrta.world import faults as _faults
-from bnmrta.world.geometry import contains, segment_hits_box, sensed_part
+from bnmrta.world.geometry import contains, segment_hits_box, sensed_bounds
 from bnmrta.world.grid import Grid, PlanningError, mission_grid
 from bnmrta.world.streams import Streams
 from bnmrta.world.truth import TruthModel
@@ -46,6 +46,11 @@ from bnmrta.world.uncertainty import Uncertainty
 FAILED_CONDITION = 0.001
 #: Table 6.5: the minimum working voltage; a robot whose battery falls below it fails.
 MIN_VOLTAGE = 2.0
+#: The side (inches) of the buckets `World._blocking` finds nearby obstacles by, and the most
+#: buckets one obstacle may cover (or one look-up span) before the index gives way to a loop.
+BUCKET = 4.0
+MAX_BUCKETS = 4096
+MAX_LOOKUP = 16
 #: The skill each hardware call uses (the thesis's skill names, Sec. 9.2.1).
 DRIVING, CAMERA, ARM, SENSOR = "driving", "camera", "arm", "sensor"
 
@@ -207,6 +212,8 @@ class World:
         self.obstacle_epoch = 0
         self._active_epoch = -1
         self._active_bounds: list[tuple[float, float, float, float, Obstacle]] = []
+        self._bucket_epoch = -1
+        self._bucket_index: dict[tuple[int, int], tuple[int, ...]] | None = None
         boxes = mission.map.obstacles if mission.map is not None else ()
         for box in boxes:
             self.obstacles.append(Obstacle(
@@ -215,6 +222,10 @@ class World:
         self.targets: dict[str, Target] = _place_targets((*mission.tasks,
                                                           *mission.scheduled_tasks))
         self._sensed: set[tuple[str, int]] = set()
+        #: per robot, its last scan: (x, y, range, obstacle epoch) and the parts it saw
+        self._last_scan: dict[str, tuple[tuple[float, float, float, int], tuple[Box, ...]]] = {}
+        self._parts: dict[tuple[Point, Point], Box] = {}    # the sensed parts, by corners
+        self._marked: dict[str, set[tuple[Point, Point]]] = {}  # parts on a robot's map
         self._maps: dict[str, Grid] = {}
         self._travelled: set[str] = set()
         self._map_version: dict[str, int] = {}
@@ -434,16 +445,69 @@ class World:
         # `segment_hits_box`'s own first test, made once for the segment: a box clear of the
         # segment's bounding box (by the same slack) cannot be hit, so it is skipped before
         # the two calls (a tick checks one short step against every obstacle of the map)
-        lo_x, hi_x = min(a[0], b[0]), max(a[0], b[0])
-        lo_y, hi_y = min(a[1], b[1]), max(a[1], b[1])
-        slack = 1e-6 * (1.0 + abs(b[0] - a[0]) + abs(b[1] - a[1]))
-        for x0, y0, x1, y1, ob in self._active():
+        ax, ay = a
+        bx, by = b
+        lo_x, hi_x = (ax, bx) if ax <= bx else (bx, ax)
+        lo_y, hi_y = (ay, by) if ay <= by else (by, ay)
+        slack = 1e-6 * (1.0 + abs(bx - ax) + abs(by - ay))
+        active = self._active()
+        index = (self._bucket_index if self._bucket_epoch == self._active_epoch
+                 else self._buckets())
+        i0, j0 = math.floor(lo_x / BUCKET), math.floor(lo_y / BUCKET)
+        near: Sequence[int]
+        if (index is not None and slack < 0.5 * BUCKET and i0 == math.floor(hi_x / BUCKET)
+                and j0 == math.floor(hi_y / BUCKET)):
+            near = index.get((i0, j0), ())     # the common case: within one bucket
+        else:
+            near = self._near(lo_x, lo_y, hi_x, hi_y, slack)
+        for k in near:
+            x0, y0, x1, y1, ob = active[k]
             if hi_x < x0 - slack or lo_x > x1 + slack or hi_y < y0 - slack or lo_y > y1 + slack:
                 continue
             box = ob.box
             if not contains(box, a) and segment_hits_box(a, b, box):
                 return ob
         return None
+
+    def _near(self, lo_x: float, lo_y: float, hi_x: float, hi_y: float, slack: float
+              ) -> Sequence[int]:
+        """The positions in `_active()`, in order, of every obstacle that may lie within
+        `slack` of the rectangle (lo_x, lo_y)-(hi_x, hi_y): those of the buckets it covers
+        (`_bucket_index`), or all of them when the index cannot say."""
+        index = self._buckets()
+        if index is None or slack >= 0.5 * BUCKET:
+            return range(len(self._active_bounds))
+        i0, i1 = math.floor(lo_x / BUCKET), math.floor(hi_x / BUCKET)
+        j0, j1 = math.floor(lo_y / BUCKET), math.floor(hi_y / BUCKET)
+        if i0 == i1 and j0 == j1:
+            return index.get((i0, j0), ())
+        if (i1 - i0 + 1) * (j1 - j0 + 1) > MAX_LOOKUP:
+            return range(len(self._active_bounds))
+        return sorted({k for i in range(i0, i1 + 1) for j in range(j0, j1 + 1)
+                       for k in index.get((i, j), ())})
+
+    def _buckets(self) -> dict[tuple[int, int], tuple[int, ...]] | None:
+        """The active obstacles by square bucket of `BUCKET` inches: a bucket lists (in
+        order) every obstacle whose box, grown by one bucket on each side, meets it, so a
+        segment shorter than half a bucket finds every box it could touch in the buckets of
+        its own bounding box. None when an obstacle would cover too many buckets (the index
+        would cost more than the loop it saves). Made again only when an obstacle appeared."""
+        active = self._active()
+        if self._bucket_epoch != self._active_epoch:
+            self._bucket_epoch = self._active_epoch
+            index: dict[tuple[int, int], list[int]] | None = {}
+            for k, (x0, y0, x1, y1, _) in enumerate(active):
+                i0, i1 = math.floor(x0 / BUCKET) - 1, math.floor(x1 / BUCKET) + 1
+                j0, j1 = math.floor(y0 / BUCKET) - 1, math.floor(y1 / BUCKET) + 1
+                if index is None or (i1 - i0 + 1) * (j1 - j0 + 1) > MAX_BUCKETS:
+                    index = None
+                    break
+                for i in range(i0, i1 + 1):
+                    for j in range(j0, j1 + 1):
+                        index.setdefault((i, j), []).append(k)
+            self._bucket_index = (None if index is None
+                                  else {c: tuple(ks) for c, ks in index.items()})
+        return self._bucket_index
 
     def _active(self) -> list[tuple[float, float, float, float, Obstacle]]:
         """The active obstacles in order, with their bounds as plain numbers, made again only
@@ -644,22 +708,32 @@ class World:
 
     # ------------------------------------------------------------------ sensing
     def scan(self, robot_id: str) -> list[Box]:
-        """What the robot's IR range sensor sees now (see `geometry.sensed_part`)."""
+        """What the robot's IR range sensor sees now (see `geometry.sensed_part`).
+
+        Every scan is one use of the sensor (its draw comes first, as ever). A scan from the
+        pose of the robot's last one, with the same range and no obstacle appeared since, sees
+        what that one saw: its parts are returned again, and what it logged and mapped stays
+        done (a sensed part is logged once, and marking a part again blocks nothing new)."""
         r = self.robots[robot_id]
         if not r.alive or not self._works(robot_id, SENSOR):
             return []
+        (x, y), reach = r.position, r.spec.sensor_range
+        key = (x, y, reach, self.obstacle_epoch)
+        last = self._last_scan.get(robot_id)
+        if last is not None and last[0] == key:
+            return list(last[1])
         out: list[Box] = []
         # parts of obstacles not on the start map: only they can change the robot's own map
         # (a part of a known box blocks lattice points its whole box blocked from the start)
         unknown: list[Box] = []
-        (x, y), reach = r.position, r.spec.sensor_range
         for x0, y0, x1, y1, ob in self._active():
             # farther than reach along one axis: out of range (`sensed_part`)
             if x0 - x > reach or x - x1 > reach or y0 - y > reach or y - y1 > reach:
                 continue
-            part = sensed_part(r.position, ob.box, reach)
-            if part is None:
+            bounds = sensed_bounds(x, y, reach, x0, y0, x1, y1)
+            if bounds is None:
                 continue
+            part = self._part(bounds)
             out.append(part)
             if ob.known:
                 continue
@@ -669,7 +743,20 @@ class World:
                 self._log("obstacle_sensed", robot_id, obstacle=ob.index,
                           part=[list(part.min), list(part.max)])
         self._hw_map_update(robot_id, unknown)
+        self._last_scan[robot_id] = (key, tuple(out))
         return out
+
+    def _part(self, bounds: tuple[Point, Point]) -> Box:
+        """The sensed part with these corners: one `Box` per distinct part of a run (a Box is
+        immutable; a robot that sees a whole box, or the same end of a wall, sees it again).
+        Corners with a zero are built afresh: 0.0 and -0.0 are one key but print apart."""
+        part = self._parts.get(bounds)
+        if part is None:
+            (a, b), (c, d) = bounds
+            part = Box(min=bounds[0], max=bounds[1], known=False)
+            if 0.0 not in (a, b, c, d):
+                self._parts[bounds] = part
+        return part
 
     def _robot_map(self, robot_id: str) -> Grid:
         """The robot's own map: the planners' initial one (built as they build it) plus
@@ -679,8 +766,16 @@ class World:
         return self._maps[robot_id]
 
     def _hw_map_update(self, robot_id: str, boxes: list[Box]) -> None:
-        if boxes and self._robot_map(robot_id).add_obstacles(boxes):
+        """Mark sensed parts on the robot's map. A part marked before is left out: its lattice
+        points are blocked still (a map's blocked points only grow), so it would change
+        nothing."""
+        marked = self._marked.setdefault(robot_id, set())
+        new = [b for b in boxes if (b.min, b.max) not in marked]
+        if not new:
+            return
+        if self._robot_map(robot_id).add_obstacles(new):
             self._map_version[robot_id] = self._map_version.get(robot_id, 0) + 1
+        marked.update((b.min, b.max) for b in new)
 
     def detect(self, robot_id: str, point: Point, on_done: Done) -> None:
         """`Hardware.detect_target`: the robot looks for `detect_time` seconds.
