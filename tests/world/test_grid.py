@@ -165,3 +165,18 @@ def test_a_bounded_field_is_the_whole_one_within_its_bound(seed: int) -> None:
     assert not g._near
     with pytest.raises(PlanningError, match="inside an obstacle"):
         g.field_within((30.0, 24.0), 5.0)
+
+
+def test_grids_of_one_shape_share_edges_not_costs_or_obstacles() -> None:
+    # The edges' layout is kept per shape and resolution: grids of the same lattice with other
+    # obstacles, or the same lattice size at another resolution, each get their own rules.
+    coarse = Grid(MapSpec(bounds=((0, 0), (18, 18)), resolution=2.0))
+    fine = Grid(MapSpec(bounds=((0, 0), (9, 9)), resolution=1.0))
+    walled = Grid(MapSpec(bounds=((0, 0), (9, 9)), resolution=1.0))
+    walled.add_obstacles([Box(min=(3.5, -1), max=(4.5, 7))])
+    assert (coarse.nx, coarse.ny) == (fine.nx, fine.ny) == (walled.nx, walled.ny)
+    for g in (fine, coarse, walled, fine):
+        graph = g._build().tocoo()
+        assert sorted(zip(graph.row.tolist(), graph.col.tolist(), graph.data.tolist(),
+                          strict=True)) == _reference_graph(g)
+    assert walled._build().nnz < fine._build().nnz

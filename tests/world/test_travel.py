@@ -31,6 +31,7 @@ from bnmrta.world.grid import Grid, mission_grid
 from bnmrta.world.travel import (
     GridCache,
     corners,
+    cost_below,
     delivery_leg,
     one_corners,
     path_lengths,
@@ -317,6 +318,30 @@ def test_one_corners_are_the_open_corners_of_corners_to_the_last_bit() -> None:
             assert len(got) == len(set(got)) and set(got) == want
 
 
+def _random_mission(rng: np.random.Generator) -> tuple[Grid, Mission, list[Robot]]:
+    """A random map, 2-5 robots (the first with a start cost) and 1-6 tasks (some delivering,
+    targets anywhere), and the robots' state: half of them moved from their start."""
+    grid = _random_grid(rng)
+
+    (x0, y0), (x1, y1) = grid.spec.bounds
+
+    def point(x0: float = x0, y0: float = y0, x1: float = x1,
+              y1: float = y1) -> tuple[float, float]:
+        return (float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1)))
+    robots = [Robot(id=f"R{i}", skills=("driving",), battery=3.3, position=point(),
+                    speed=float(rng.uniform(0.5, 4.0)))
+              for i in range(int(rng.integers(2, 6)))]
+    tasks = [Task(id=f"T{j}", skills=("driving",), target=point(),
+                  work_time=float(rng.uniform(0, 10)),
+                  deliver_to=point() if rng.random() < 0.4 else None)
+             for j in range(int(rng.integers(1, 7)))]
+    costs = {robots[0].id: {tasks[0].id: float(rng.uniform(0, 50))}}
+    mission = Mission(robots=robots, tasks=tasks, map=grid.spec, costs=costs)
+    state = [r if rng.random() < 0.5 else r.model_copy(update={"position": point()})
+             for r in robots]
+    return grid, mission, state
+
+
 def test_one_robots_costs_are_its_row_of_the_teams_to_the_last_bit() -> None:
     """300 random missions (maps, 2-5 robots anywhere, some at their start with `costs:`,
     tasks delivering or not, targets in obstacles): `travel_seconds` of each robot alone (the
@@ -324,24 +349,8 @@ def test_one_robots_costs_are_its_row_of_the_teams_to_the_last_bit() -> None:
     shared cache (twice: the second reads the fields and legs the first kept)."""
     rng = np.random.default_rng(22)
     for _ in range(300):
-        grid = _random_grid(rng)
-
-        (x0, y0), (x1, y1) = grid.spec.bounds
-
-        def point(x0: float = x0, y0: float = y0, x1: float = x1,
-                  y1: float = y1) -> tuple[float, float]:
-            return (float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1)))
-        robots = [Robot(id=f"R{i}", skills=("driving",), battery=3.3, position=point(),
-                        speed=float(rng.uniform(0.5, 4.0)))
-                  for i in range(int(rng.integers(2, 6)))]
-        tasks = [Task(id=f"T{j}", skills=("driving",), target=point(),
-                      work_time=float(rng.uniform(0, 10)),
-                      deliver_to=point() if rng.random() < 0.4 else None)
-                 for j in range(int(rng.integers(1, 7)))]
-        costs = {robots[0].id: {tasks[0].id: float(rng.uniform(0, 50))}}
-        mission = Mission(robots=robots, tasks=tasks, map=grid.spec, costs=costs)
-        state = [r if rng.random() < 0.5 else r.model_copy(update={"position": point()})
-                 for r in robots]
+        grid, mission, state = _random_mission(rng)
+        tasks = mission.tasks
         team = travel_seconds(mission, grid, state, tasks)
         cache = GridCache(mission)
         g = cache.grid_of([])
@@ -351,3 +360,47 @@ def test_one_robots_costs_are_its_row_of_the_teams_to_the_last_bit() -> None:
             for _ in range(2):
                 assert (travel_seconds(mission, g, [r], tasks, cache=cache)[0].tolist()
                         == team[i].tolist())
+
+
+def test_a_live_robots_plain_costs_are_its_row_of_the_teams_bounded_ones() -> None:
+    """300 random missions: one live robot's costs (`one_robot` cache, the plain-float path,
+    bounded searches) equal its row of the team's on such a cache (the array path,
+    `path_lengths(near=True)`), to the last bit, on a fresh cache and on one that keeps the
+    bounded and whole fields of earlier bids."""
+    rng = np.random.default_rng(23)
+    for _ in range(300):
+        _, mission, state = _random_mission(rng)
+        team_cache = GridCache(mission, one_robot=True)
+        team = travel_seconds(mission, team_cache.grid_of([]), state, mission.tasks,
+                              cache=team_cache)
+        kept = GridCache(mission, one_robot=True)
+        for i, r in enumerate(state):
+            fresh = GridCache(mission, one_robot=True)
+            for cache in (fresh, kept, kept):
+                got = travel_seconds(mission, cache.grid_of([]), [r], mission.tasks, cache=cache)
+                assert got[0].tolist() == team[i].tolist()
+
+
+def test_cost_below_is_the_cost_or_says_it_is_at_least_the_bound() -> None:
+    """300 random missions, every robot and task, bounds around the true cost (below it, at
+    it, just above, far above, infinite): `cost_below` gives the exact cost of
+    `travel_seconds` or None, and None only when that cost is the bound or more."""
+    rng = np.random.default_rng(24)
+    nones = exact = 0
+    for _ in range(300):
+        grid, mission, state = _random_mission(rng)
+        want = travel_seconds(mission, grid, state, mission.tasks)
+        for i, r in enumerate(state):
+            for k, task in enumerate(mission.tasks):
+                d = float(want[i, k])
+                finite = d if math.isfinite(d) else 10.0
+                for bound in (0.0, finite * 0.5, finite, math.nextafter(finite, math.inf),
+                              finite * 1.5 + 1.0, math.inf):
+                    got = cost_below(mission, Grid(grid.spec), r, task, bound)
+                    if got is None:
+                        nones += 1
+                        assert d >= bound
+                    else:
+                        exact += 1
+                        assert got == d or (math.isinf(got) and math.isinf(d))
+    assert nones > 500 and exact > 500

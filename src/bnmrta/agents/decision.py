@@ -20,12 +20,12 @@ from bnmrta.agents.information import send_via_exchange
 from bnmrta.agents.knowledge import known_grid, own_rates, task_cost
 from bnmrta.core.domain import RATE_MODELS, Point, Task
 from bnmrta.core.inference import RateMemo
-from bnmrta.core.tables import battery_bin_of, cost_bin
+from bnmrta.core.tables import battery_bin_of, cost_bin_of
 from bnmrta.kb import FINAL_STATUSES
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.topics import BID, COOP
 from bnmrta.world.grid import Grid, PlanningError
-from bnmrta.world.travel import GridCache, corners, same_cost
+from bnmrta.world.travel import GridCache, corners, cost_below, same_cost
 
 
 def grids(agent: Agent) -> GridCache:
@@ -680,16 +680,25 @@ class ReallocationAgent(Agent):
         old = [b for b in known if (tuple(b.min), tuple(b.max)) not in new]
         robot = self.kb.robot(self.robot_id)
         mission = self.settings.mission
-        was, is_ = grids(self).grid_of(old), known_grid(self.kb, grids(self))
+        cache = grids(self)
+        was, is_ = cache.grid_of(old), cache.grid_at(self.kb, self.kb.map_version, lambda: known)
         before = task_cost(mission, was, robot, task)
         if not math.isfinite(before) or same_cost(was, is_, robot.position, task):
             return      # no cost to push up, or its route is open: the same cost
-        now = task_cost(mission, is_, robot, task)
         tables = self.settings.tables
 
         def bin_of(c: float) -> int:
-            return int(cost_bin(c, tables.cost_bin_width, tables.n_cost_bins))
-        if math.isfinite(before) and (not math.isfinite(now) or bin_of(now) > bin_of(before)):
+            return cost_bin_of(c, tables.cost_bin_width, tables.n_cost_bins)
+        # the least cost in a higher bin than before's (inf: before is in the last bin)
+        edge = math.inf
+        if bin_of(before) < tables.n_cost_bins - 1:
+            edge = (bin_of(before) + 1) * tables.cost_bin_width
+            while bin_of(edge) <= bin_of(before):
+                edge = math.nextafter(edge, math.inf)
+        now = cost_below(mission, is_, robot, task, edge)
+        if now is None:     # in a higher bin (or cut off): the cost itself, for the record
+            now = task_cost(mission, is_, robot, task)
+        if not math.isfinite(now) or bin_of(now) > bin_of(before):
             trigger(self, "obstacle found (cost change)", task=task.id,
                     cost=now if math.isfinite(now) else None, was=before)
 

@@ -25,6 +25,28 @@ _STEPS = ((1, 0, 1.0), (-1, 0, 1.0), (0, 1, 1.0), (0, -1, 1.0),
           (1, 1, SQRT2), (1, -1, SQRT2), (-1, 1, SQRT2), (-1, -1, SQRT2))
 
 
+_Layout = tuple[NDArray[np.signedinteger], NDArray[np.float64]]
+_LAYOUTS: dict[tuple[int, int, float], _Layout] = {}
+
+
+def _layout(nx: int, ny: int, resolution: float) -> _Layout:
+    """Every edge a grid of this shape could have, flat by node then step (`_STEPS` order):
+    its target node and its cost in inches (one pair of arrays per shape, never changed)."""
+    key = (nx, ny, resolution)
+    got = _LAYOUTS.get(key)
+    if got is None:
+        dtype = np.int32 if nx * ny * len(_STEPS) < 2**31 else np.int64
+        idx = np.arange(nx * ny, dtype=dtype).reshape(nx, ny)
+        target = np.empty((nx, ny, len(_STEPS)), dtype=dtype)
+        cost = np.empty((nx, ny, len(_STEPS)))
+        for k, (dx, dy, c) in enumerate(_STEPS):
+            target[:, :, k] = idx + dx * ny + dy
+            cost[:, :, k] = c * resolution
+        target.flags.writeable = cost.flags.writeable = False
+        got = _LAYOUTS[key] = (target.ravel(), cost.ravel())
+    return got
+
+
 class PlanningError(ValueError):
     """A point off the map or inside an obstacle."""
 
@@ -106,7 +128,11 @@ class Grid:
         """The grid graph in CSR form, built row by row: node i's edges are its free
         neighbours in `_STEPS` order (a diagonal only when both orthogonal neighbours are free,
         no corner cutting). Every step has its reverse with the same cost and the same four
-        cells checked, so the graph is symmetric (tests/world/test_grid.py checks it)."""
+        cells checked, so the graph is symmetric (tests/world/test_grid.py checks it).
+
+        The edges' targets and costs of every node and step depend on the grid's shape alone
+        (`_layout`); a grid only picks the open ones: every newly sensed obstacle makes a new
+        grid, and its graph is built again before its first search."""
         if self._graph is not None:
             return self._graph
         nx, ny = self.nx, self.ny
@@ -114,21 +140,19 @@ class Grid:
         free = ~self.blocked
         pad = np.zeros((nx + 2, ny + 2), dtype=bool)     # off the map counts as blocked
         pad[1:-1, 1:-1] = free
-        idx = np.arange(n).reshape(nx, ny)
         ok = np.empty((len(_STEPS), nx, ny), dtype=bool)
-        target = np.empty((len(_STEPS), nx, ny), dtype=np.int64)
-        cost = np.empty(len(_STEPS))
-        for k, (dx, dy, c) in enumerate(_STEPS):
-            ok[k] = free & pad[1 + dx:nx + 1 + dx, 1 + dy:ny + 1 + dy]
+        for k, (dx, dy, _) in enumerate(_STEPS):
+            np.logical_and(free, pad[1 + dx:nx + 1 + dx, 1 + dy:ny + 1 + dy], out=ok[k])
             if dx and dy:
-                ok[k] &= pad[1 + dx:nx + 1 + dx, 1:ny + 1] & pad[1:nx + 1, 1 + dy:ny + 1 + dy]
-            target[k] = idx + dx * ny + dy
-            cost[k] = c * self.spec.resolution
-        by_node = ok.reshape(len(_STEPS), n).T                     # (nodes, steps)
-        indptr = np.concatenate(([0], np.cumsum(by_node.sum(axis=1))))
-        self._graph = csr_matrix(
-            (np.broadcast_to(cost, by_node.shape)[by_node],
-             target.reshape(len(_STEPS), n).T[by_node], indptr), shape=(n, n))
+                ok[k] &= pad[1 + dx:nx + 1 + dx, 1:ny + 1]
+                ok[k] &= pad[1:nx + 1, 1 + dy:ny + 1 + dy]
+        by_node = np.ascontiguousarray(ok.transpose(1, 2, 0))     # (nx, ny, steps)
+        open_ = np.flatnonzero(by_node)                            # node * 8 + step
+        target, cost = _layout(nx, ny, self.spec.resolution)
+        indptr = np.zeros(n + 1, dtype=target.dtype)
+        # a node's eight flags are eight bytes of 0 or 1: their bits counted, its degree
+        np.cumsum(np.bitwise_count(by_node.view(np.uint64).reshape(n)), out=indptr[1:])
+        self._graph = csr_matrix((cost.take(open_), target.take(open_), indptr), shape=(n, n))
         return self._graph
 
     def distance_field(self, goal: Point) -> NDArray[np.float64]:

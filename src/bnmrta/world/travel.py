@@ -210,8 +210,8 @@ def travel_seconds(mission: Mission, grid: Grid, robots: Sequence[Robot],
         return np.zeros((len(robots), len(tasks)))
     goals = tuple(_goal(t) for t in tasks)
     near = cache is not None and cache.one_robot
-    if len(robots) == 1 and not near:
-        return _one_robot_seconds(mission, grid, robots[0], tasks, goals, cache)
+    if len(robots) == 1:
+        return _one_robot_seconds(mission, grid, robots[0], tasks, goals, cache, near=near)
     fields = cache.fields(grid, goals) if cache is not None and not near else None
     length = path_lengths(grid, [r.position for r in robots], goals, fields=fields, near=near)
     legs = np.array([cache.leg(grid, t) if cache is not None else delivery_leg(grid, t)
@@ -228,11 +228,13 @@ def travel_seconds(mission: Mission, grid: Grid, robots: Sequence[Robot],
 
 
 def _one_robot_seconds(mission: Mission, grid: Grid, robot: Robot, tasks: Sequence[Task],
-                       goals: tuple[Point, ...], cache: GridCache | None) -> FloatArray:
+                       goals: tuple[Point, ...], cache: GridCache | None, *,
+                       near: bool = False) -> FloatArray:
     """`travel_seconds` of one robot in plain floats: the same operations in the same order
     on the same doubles (a bid's row is the row `bnmrta rates` shows for the team, tests/world/
     test_travel.py), without the array calls that cost more than the numbers for one robot.
-    It reads four cells of each goal's field where the grid keeps it: no stack to copy."""
+    It reads four cells of each goal's field where the grid keeps it: no stack to copy; with
+    `near`, of a field searched only as far as the robot (`_near_length`)."""
     open_corners = one_corners(grid, robot.position)
     fixed = start_costs(mission, robot)
     out: list[float] = []
@@ -240,12 +242,88 @@ def _one_robot_seconds(mission: Mission, grid: Grid, robot: Robot, tasks: Sequen
         if task.id in fixed:
             out.append(float(fixed[task.id]))
             continue
-        f = _field(grid, goal)
-        length = math.inf if f is None else min(
-            (float(f[i, j]) + step for i, j, step in open_corners), default=math.inf)
+        if near:
+            length = _near_length(grid, open_corners, goal)
+        else:
+            f = _field(grid, goal)
+            length = math.inf if f is None else _least(f, open_corners)
         leg = cache.leg(grid, task) if cache is not None else delivery_leg(grid, task)
         out.append((length + leg) / robot.speed + task.work_time)
     return np.array([out], dtype=np.float64)
+
+
+def cost_below(mission: Mission, grid: Grid, robot: Robot, task: Task,
+               bound: float) -> float | None:
+    """Cost D of one task for the robot (`travel_seconds`' float) when it is below `bound`
+    seconds, else the exact cost or None; None means "`bound` or more" (unreachable too).
+
+    Why: a re-allocation check on a newly sensed obstacle only asks whether the held task's
+    cost moved into a higher bin. The search from the task reaches no farther than that bin's
+    edge (`Grid.field_within`), where the whole field would cover the map; every length it
+    finds below its bound is the whole field's to the last bit, and the one fallback, the
+    mission's start costs, is read as `travel_seconds` reads it.
+
+    >>> from bnmrta.world.grid import mission_grid
+    >>> m = Mission(robots=[Robot(id="R1", skills=["driving"], battery=3.5, position=(0, 0))],
+    ...             tasks=[Task(id="T1", skills=["driving"], target=(100.0, 0.0))])
+    >>> g = mission_grid(m)
+    >>> cost_below(m, g, m.robots[0], m.tasks[0], 60.0), cost_below(m, g, m.robots[0],
+    ...                                                            m.tasks[0], 40.0)
+    (50.0, None)
+    """
+    fixed = start_costs(mission, robot)
+    if task.id in fixed or not math.isfinite(bound):
+        return float(travel_seconds(mission, grid, [robot], [task])[0, 0])
+    leg = delivery_leg(grid, task, near=True)
+    if not math.isfinite(leg):
+        return None
+    speed, work = robot.speed, task.work_time
+    # the least length (inches) whose cost reaches `bound`: every longer one costs as much
+    # or more (each floating-point step of the cost is monotonic)
+    limit = max((bound - work) * speed - leg, 0.0) * (1.0 + 1e-9) + 1e-9
+    while (limit + leg) / speed + work < bound:
+        limit = 2.0 * limit + 1.0
+    goal = _goal(task)
+    try:
+        near = grid.field_within(goal, limit)
+    except PlanningError:
+        return None
+    length = min((float(near[i, j]) + step for i, j, step in one_corners(grid, robot.position)),
+                 default=math.inf)
+    if length < limit:      # a corner within the bound gave it: the whole field's least sum
+        return (length + leg) / speed + work
+    return None
+
+
+def _least(field_: FloatArray, open_corners: list[tuple[int, int, float]]) -> float:
+    """The least field value plus step over the open corners (inf without one)."""
+    return min((float(field_[i, j]) + step for i, j, step in open_corners), default=math.inf)
+
+
+def _near_length(grid: Grid, open_corners: list[tuple[int, int, float]], goal: Point) -> float:
+    """`_near_lengths` of one position (its `one_corners`) in plain floats: the same bound,
+    the same searches, the same sums (tests/world/test_travel.py compares the two)."""
+    try:
+        c = grid.cell(goal)
+    except PlanningError:
+        return math.inf
+    whole = grid.known_field(goal)
+    if whole is not None:
+        return _least(whole, open_corners)
+    if not open_corners:
+        return math.inf
+    r2 = math.sqrt(2.0) - 1.0
+    farthest = max((max(abs(i - c[0]), abs(j - c[1])) + r2 * min(abs(i - c[0]), abs(j - c[1])))
+                   * grid.spec.resolution for i, j, _ in open_corners)
+    limit = farthest * NEAR_FACTOR + NEAR_MARGIN * grid.spec.resolution
+    try:
+        length = _least(grid.field_within(goal, limit), open_corners)
+    except PlanningError:
+        return math.inf
+    if length < limit:
+        return length
+    f = _field(grid, goal)
+    return math.inf if f is None else _least(f, open_corners)
 
 
 def same_cost(old: Grid, new: Grid, position: Point, task: Task) -> bool:
