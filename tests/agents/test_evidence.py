@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -9,10 +10,11 @@ import pytest
 
 from bnmrta.agents.evidence import given_c, p_success
 from bnmrta.core.domain import Mission
-from bnmrta.core.inference import success_rate_matrix
-from bnmrta.core.tables import expert_tables
+from bnmrta.core.inference import RateMemo, success_rate_matrix
+from bnmrta.core.tables import expert_tables, thesis_as_run_tables
 from bnmrta.mission import run_mission
 from bnmrta.mission.records import attempts_to_records
+from tests.core._reference import random_robot, random_tables, random_task
 from tests.mission.conftest import mission
 
 
@@ -64,3 +66,27 @@ def test_a_failed_skill_is_one_the_robot_has_in_bad_condition() -> None:
     assert a["evidence"]["conditions"]["driving"] == pytest.approx(0.8)
     (rec,) = attempts_to_records(r)["R1"]
     assert rec.skills == {"driving": True, "camera": True}
+
+
+@pytest.mark.parametrize("which", [0, 1, 2], ids=["expert", "thesis-as-run", "random"])
+def test_a_remembered_p_success_is_the_computed_one_bit_for_bit(which: int) -> None:
+    """2000 random robots, tasks and costs per table set (conditions and batteries from a few
+    values so that states repeat; costs in every bin, 0, unreachable): `p_success` with a
+    `RateMemo` of `given_c(tables)` gives the very float it computes without one, and the
+    memo both hits and misses (a wrong hit would show)."""
+    rng = np.random.default_rng(40 + which)
+    tables = [expert_tables(), thesis_as_run_tables(),
+              random_tables(rng, (1, 2, 3), [f"T{j}" for j in range(6)])][which]
+    pool = [random_task(rng, f"T{j}", int(rng.integers(1, 4))) for j in range(6)]
+    memo = RateMemo(given_c(tables))
+    for _ in range(2000):
+        robot = random_robot(rng, "R1")
+        robot = robot.model_copy(update={
+            "battery": float(rng.choice([2.2, 3.0, 3.5, 4.7])),
+            "skill_condition": {s: float(rng.choice([0.0, 0.35, 0.9]))
+                                for s in robot.skills if rng.random() < 0.5}})
+        task = pool[int(rng.integers(0, len(pool)))]
+        cost = float(rng.choice([0.0, 3.0, float(rng.uniform(0, 60)), math.inf]))
+        got = p_success(robot, task, tables, cost, memo)
+        assert got.hex() == p_success(robot, task, tables, cost).hex()
+    assert memo.hits > 500 and memo.misses > 100

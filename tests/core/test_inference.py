@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from bnmrta.core.domain import Robot, RobotType, Task
-from bnmrta.core.inference import RateMemo, success_rate_matrix
+from bnmrta.core.inference import RateMemo, robot_evidence, skill_conditions, success_rate_matrix
 from bnmrta.core.tables import TableSet, expert_tables, thesis_as_run_tables
 from tests.core._reference import SKILL_POOL, random_robot, random_tables, random_task
 
@@ -142,3 +142,18 @@ def test_the_memo_stays_bounded() -> None:
         assert _bits(got) == _bits(success_rate_matrix([robot], tasks, tables,
                                                        travel[None, :])[0])
         assert len(memo._rows) <= 50
+
+
+def test_one_robots_skill_conditions_are_its_evidence_row() -> None:
+    """3000 random robots (conditions, failures, skills had or lacked, repeated skills) and the
+    three kinds of table set: `skill_conditions` is `robot_evidence`'s p_good row, bit for bit,
+    in its order."""
+    rng = np.random.default_rng(31)
+    for tables in _table_sets(rng):
+        for _ in range(1000):
+            robot = _repeating_robot(rng)
+            skills = [str(s) for s in rng.choice(SKILL_POOL, size=int(rng.integers(1, 6)))]
+            ev = robot_evidence([robot], tables, skills)
+            got = skill_conditions(robot, tables, skills)
+            assert list(got) == list(ev.skills)
+            assert [float(v).hex() for v in got.values()] == _bits(ev.p_good[0])

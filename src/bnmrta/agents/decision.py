@@ -14,7 +14,7 @@ import json
 import math
 from typing import Any
 
-from bnmrta.agents.evidence import attempt_evidence
+from bnmrta.agents.evidence import attempt_evidence, given_c
 from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.agents.information import send_via_exchange
 from bnmrta.agents.knowledge import known_grid, own_rates, task_cost
@@ -41,6 +41,16 @@ def rate_memo(agent: Agent) -> RateMemo:
     m = agent.ctx.shared.get("rate_memo")
     if not isinstance(m, RateMemo) or m.tables is not agent.settings.tables:
         m = agent.ctx.shared["rate_memo"] = RateMemo(agent.settings.tables)
+    return m
+
+
+def success_memo(agent: Agent) -> RateMemo:
+    """The robot's remembered P(H=Yes | C=Yes, evidence) (`evidence.p_success`) of the
+    mission's table set: what each attempt's record keeps."""
+    sure = given_c(agent.settings.tables)
+    m = agent.ctx.shared.get("success_memo")
+    if not isinstance(m, RateMemo) or m.tables is not sure:
+        m = agent.ctx.shared["success_memo"] = RateMemo(sure)
     return m
 
 
@@ -211,7 +221,7 @@ class PlanningAgent(Agent):
             robot = self.kb.robot(self.robot_id)
             d = task_cost(self.settings.mission, known_grid(self.kb, grids(self)), robot, task)
             self.attempt = {"task": tid, "started": self.now(), "evidence": attempt_evidence(
-                self.kb, robot, task, d, self.settings.tables)}
+                self.kb, robot, task, d, self.settings.tables, success_memo(self))}
             self.kb.set_meta("attempt", self.attempt)
             declare = getattr(self.ctx.hardware, "task_started", None)
             if callable(declare):   # the body hears which task the robot sets off on
@@ -715,7 +725,13 @@ class ReallocationAgent(Agent):
         """The robot's rate for the task it holds, computed again only when something it
         depends on changed since the last check: the task, the robot's spec, pose, battery
         bin, failure, conditions and service, the KB's map version (a shipped rate model is a
-        function of these alone; a plug-in's is computed every time)."""
+        function of these alone; a plug-in's is computed every time). Its cost's field is
+        searched only as far as the robot (`travel_seconds`' `near`, the same floats): a check
+        comes on every sensed obstacle and every period, mostly on maps no bid is made on.
+
+        The memo (`rate_memo`) answers most of what this cache misses: of a Chapter 9 run's 31
+        checks this cache answers 1 and the memo 30; the two cost about the same CPU with the
+        cache as without it (docs/benchmarks.md, the decfast branch)."""
         rec = self.kb.robot_record(self.robot_id)
         mission, tables = self.settings.mission, self.settings.tables
         key = (task, rec.spec, rec.position, battery_bin_of(rec.battery, tables.battery_edges),
@@ -724,7 +740,7 @@ class ReallocationAgent(Agent):
         if last is not None and last[0] == key and mission.rates in RATE_MODELS:
             return last[1]
         _, rates, _ = own_rates(self.kb, self.robot_id, [task], mission, tables, grids(self),
-                                rate_memo(self))
+                                rate_memo(self), near=True)
         self._last_check = (key, float(rates[0]))
         return float(rates[0])
 

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from bnmrta.core.domain import Robot, Task
-from bnmrta.core.inference import robot_evidence, success_rate_matrix
+from bnmrta.core.inference import RateMemo, skill_conditions, success_rate_matrix
 from bnmrta.core.tables import TableSet, binary
 from bnmrta.kb import KnowledgeBase
 
@@ -37,8 +37,11 @@ def given_c(tables: TableSet) -> TableSet:
     return hit[1]
 
 
-def p_success(robot: Robot, task: Task, tables: TableSet, cost: float) -> float:
-    """P(H=Yes | C=Yes, evidence) of `robot` doing `task` at cost D = `cost` seconds.
+def p_success(robot: Robot, task: Task, tables: TableSet, cost: float,
+              memo: RateMemo | None = None) -> float:
+    """P(H=Yes | C=Yes, evidence) of `robot` doing `task` at cost D = `cost` seconds; `memo`,
+    a `RateMemo` of `given_c(tables)`, remembers it (the same float: every attempt of a robot
+    starts from a state much like its last).
 
     >>> from bnmrta.core.domain import Robot, Task
     >>> from bnmrta.core.tables import expert_tables
@@ -48,14 +51,16 @@ def p_success(robot: Robot, task: Task, tables: TableSet, cost: float) -> float:
     0.5864
     """
     travel = np.array([[cost if math.isfinite(cost) else math.inf]])
-    return float(success_rate_matrix([robot], [task], given_c(tables), travel)[0, 0])
+    sure = given_c(tables)
+    if memo is not None and memo.tables is sure:
+        return float(memo.row(robot, [task], travel[0])[0])
+    return float(success_rate_matrix([robot], [task], sure, travel)[0, 0])
 
 
 def attempt_evidence(kb: KnowledgeBase, robot: Robot, task: Task, cost: float,
-                     tables: TableSet) -> dict[str, Any]:
+                     tables: TableSet, memo: RateMemo | None = None) -> dict[str, Any]:
     """The evidence of an attempt `robot` (as its KB sees it now) starts at `task`, whose cost
-    D is `cost` seconds (inf: no path)."""
-    ev = robot_evidence([robot], tables, task.skills)
+    D is `cost` seconds (inf: no path); `memo` as `p_success` takes it."""
     award = kb.get_meta("award") or {}
     process = award.get("process")
     bid = kb.rates(str(process)).get(robot.id, {}).get(task.id) if process else None
@@ -63,8 +68,8 @@ def attempt_evidence(kb: KnowledgeBase, robot: Robot, task: Task, cost: float,
         "a": robot.other_tasks, "b": robot.type.value, "c": True,
         "d": cost if math.isfinite(cost) else None, "e": robot.battery,
         "skills": {s: s in robot.skills for s in task.skills},
-        "conditions": {s: float(p) for s, p in zip(ev.skills, ev.p_good[0], strict=True)},
+        "conditions": skill_conditions(robot, tables, task.skills),
         "process": process,
         "rate": None if bid is None else float(bid),
-        "p_success": p_success(robot, task, tables, cost),
+        "p_success": p_success(robot, task, tables, cost, memo),
     }

@@ -74,6 +74,19 @@ def robot_evidence(robots: Sequence[Robot], tables: TableSet,
     )
 
 
+def skill_conditions(robot: Robot, tables: TableSet, skills: Sequence[str]) -> dict[str, float]:
+    """P(K=Good | J) of each of `skills` (once each, in order) for one robot: its row of
+    `robot_evidence(...).p_good`, the same floats, without the team's arrays.
+
+    >>> from bnmrta.core.tables import expert_tables
+    >>> r = Robot(id="R1", skills=("driving",), skill_condition={"driving": 0.7}, battery=3.3,
+    ...           position=(0, 0))
+    >>> skill_conditions(r, expert_tables(), ["driving", "camera", "driving"])
+    {'driving': 0.7, 'camera': 0.001}
+    """
+    return {s: _skill_good(robot, s, _k_rows(tables, s)) for s in dict.fromkeys(skills)}
+
+
 def _k_rows(tables: TableSet, skill: str) -> tuple[float, float, float, float]:
     """P(K=Good) of a skill: had, lacked, had but failed, lacked and failed (`_skill_good`)."""
     k, fail = tables.k_for(skill), tables.k_failed
