@@ -404,35 +404,3 @@ def test_cost_below_is_the_cost_or_says_it_is_at_least_the_bound() -> None:
                         exact += 1
                         assert got == d or (math.isinf(got) and math.isinf(d))
     assert nones > 500 and exact > 500
-
-
-@settings(max_examples=80, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow])
-@given(scenes(), st.data())
-def test_same_cost_on_a_bounded_field_is_the_whole_fields_answer(
-        scene: tuple[Mission, list[Robot]], data: st.DataObject) -> None:
-    """80 random scenes, an obstacle between each robot and its task: `same_cost` gives the
-    same answer when the old grid knows only the fields a bounded search left (what the
-    re-allocation check's near cost searched first) as when it searches them whole, and its
-    True still means the same cost to the last bit."""
-    mission, state = scene
-    assert mission.map is not None
-    plain = mission.model_copy(update={"costs": {}})
-    for robot, task in zip(state, mission.tasks, strict=False):
-        new = Grid(mission.map)
-        cx = data.draw(st.floats(min(robot.position[0], task.target[0]),
-                                 max(robot.position[0], task.target[0])))
-        cy = data.draw(st.floats(min(robot.position[1], task.target[1]),
-                                 max(robot.position[1], task.target[1])))
-        half = data.draw(st.floats(0.2, 3.0))
-        new.add_obstacles([Box(min=(cx - half, cy - half), max=(cx + half, cy + half))])
-        whole = mission_grid(mission)
-        cache = GridCache(plain)
-        bounded = cache.grid_of([])
-        near = travel_seconds(plain, bounded, [robot], [task], cache=cache, near=True)
-        want = same_cost(whole, new, robot.position, task)
-        assert same_cost(bounded, new, robot.position, task) == want
-        assert near.tobytes() == travel_seconds(plain, whole, [robot], [task]).tobytes()
-        if want:
-            after = travel_seconds(plain, new, [robot], [task])
-            assert after.tobytes() == near.tobytes()

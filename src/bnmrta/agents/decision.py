@@ -25,7 +25,7 @@ from bnmrta.kb import FINAL_STATUSES
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.topics import BID, COOP
 from bnmrta.world.grid import Grid, PlanningError
-from bnmrta.world.travel import GridCache, corners, cost_below, same_cost, travel_seconds
+from bnmrta.world.travel import GridCache, corners, cost_below, same_cost
 
 
 def grids(agent: Agent) -> GridCache:
@@ -692,9 +692,7 @@ class ReallocationAgent(Agent):
         mission = self.settings.mission
         cache = grids(self)
         was, is_ = cache.grid_of(old), cache.grid_at(self.kb, self.kb.map_version, lambda: known)
-        # searched only as far as the robot (the same cost): the map without the new boxes
-        # is often one nobody priced before
-        before = float(travel_seconds(mission, was, [robot], [task], cache=cache, near=True)[0, 0])
+        before = task_cost(mission, was, robot, task)
         if not math.isfinite(before) or same_cost(was, is_, robot.position, task):
             return      # no cost to push up, or its route is open: the same cost
         tables = self.settings.tables

@@ -174,16 +174,6 @@ class Grid:
         """The whole distance field to `goal` if it was searched already, else None."""
         return self._cache.get(self.cell(goal))
 
-    def searched(self, goal: Point) -> tuple[float, NDArray[np.float64]] | None:
-        """The field to `goal` as far as it was searched, with that bound: the whole one
-        (bound inf), else the widest bounded one kept (`field_within`), else None. Every value
-        below the bound is the whole field's to the last bit."""
-        c = self.cell(goal)
-        full = self._cache.get(c)
-        if full is not None:
-            return math.inf, full
-        return self._near.get(c)
-
     def field_within(self, goal: Point, limit: float) -> NDArray[np.float64]:
         """The distance field to `goal` as far as `limit` inches: every value up to `limit` is
         the full field's to the last bit (a bounded Dijkstra settles those points through the

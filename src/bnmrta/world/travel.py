@@ -251,8 +251,7 @@ def _one_robot_seconds(mission: Mission, grid: Grid, robot: Robot, tasks: Sequen
         else:
             f = _field(grid, goal)
             length = math.inf if f is None else _least(f, open_corners)
-        leg = (cache.leg(grid, task, near=near) if cache is not None
-               else delivery_leg(grid, task, near=near))
+        leg = cache.leg(grid, task) if cache is not None else delivery_leg(grid, task)
         out.append((length + leg) / robot.speed + task.work_time)
     return np.array([out], dtype=np.float64)
 
@@ -336,51 +335,26 @@ def same_cost(old: Grid, new: Grid, position: Point, task: Task) -> bool:
     blocks every point `old` does and more (newly sensed obstacles): shown by the route the
     cost measures on `old` (the best corner, its path to the target, the delivery leg's path)
     being open on `new` (`grid.path_still_open`). False: not shown, compute it. Cheaper than
-    the new grid's distance fields (a Dijkstra each); on `old`, a field searched only as far
-    as the route serves (`_least_corner`)."""
+    the new grid's distance fields (a Dijkstra each)."""
     if bool((old.blocked & ~new.blocked).any()):
         return False
-    ii, jj, step = corners(old, [position])
-    best = _least_corner(old, _goal(task), ii[0], jj[0], step[0])
-    if best is None or not math.isfinite(best[2]):
+    f = _field(old, _goal(task))
+    if f is None:
         return False
-    f, k, _ = best
+    ii, jj, step = corners(old, [position])
+    k = int(np.argmin(f[ii[0], jj[0]] + step[0]))
+    if not math.isfinite(float(f[ii[0, k], jj[0, k]] + step[0, k])):
+        return False
     target = old.cell(_goal(task))
     if not path_still_open(old, new, f, (int(ii[0, k]), int(jj[0, k])), target):
         return False
     if task.deliver_to is None:
         return True
-    leg = _least_corner(old, task.deliver_to, np.array([target[0]]), np.array([target[1]]),
-                        np.zeros(1))
-    if leg is None:
-        return False
-    return path_still_open(old, new, leg[0], target, old.cell(task.deliver_to))
-
-
-def _least_corner(grid: Grid, goal: Point, ii: IntArray, jj: IntArray,
-                  step: FloatArray) -> tuple[FloatArray, int, float] | None:
-    """The goal's field, the corner (index into ii, jj) with the least field value plus step
-    (the first of equals) and that sum; None when the goal is off the map or blocked. The
-    field as far as it was searched (`Grid.searched`) when the sum is below its bound: the
-    same corner as the whole field's, and every point of a shortest path from it to the goal
-    has its whole-field value there (`path_still_open` walks the same steps); else the whole
-    field."""
     try:
-        got = grid.searched(goal)
+        leg = old.distance_field(task.deliver_to)
     except PlanningError:
-        return None
-    if got is not None:
-        bound, f = got
-        sums = f[ii, jj] + step
-        k = int(np.argmin(sums))
-        if float(sums[k]) < bound:
-            return f, k, float(sums[k])
-    whole = _field(grid, goal)
-    if whole is None:
-        return None
-    sums = whole[ii, jj] + step
-    k = int(np.argmin(sums))
-    return whole, k, float(sums[k])
+        return False
+    return path_still_open(old, new, leg, target, old.cell(task.deliver_to))
 
 
 def _goal(task: Task) -> Point:
@@ -468,11 +442,9 @@ class GridCache:
             self._stacks[key] = st
         return st
 
-    def leg(self, grid: Grid, task: Task, *, near: bool | None = None) -> float:
-        """`delivery_leg`, cached per grid and task (`near` by default when the cache serves
-        one robot; the same number either way)."""
+    def leg(self, grid: Grid, task: Task) -> float:
+        """`delivery_leg`, cached per grid and task."""
         key = (id(grid), task.id)
         if key not in self._legs:
-            self._legs[key] = delivery_leg(grid, task,
-                                           near=self.one_robot if near is None else near)
+            self._legs[key] = delivery_leg(grid, task, near=self.one_robot)
         return self._legs[key]
