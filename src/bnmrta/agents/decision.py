@@ -725,13 +725,14 @@ class ReallocationAgent(Agent):
         """The robot's rate for the task it holds, computed again only when something it
         depends on changed since the last check: the task, the robot's spec, pose, battery
         bin, failure, conditions and service, the KB's map version (a shipped rate model is a
-        function of these alone; a plug-in's is computed every time). Its cost's field is
-        searched only as far as the robot (`travel_seconds`' `near`, the same floats): a check
-        comes on every sensed obstacle and every period, mostly on maps no bid is made on.
+        function of these alone; a plug-in's is computed every time).
 
         The memo (`rate_memo`) answers most of what this cache misses: of a Chapter 9 run's 31
-        checks this cache answers 1 and the memo 30; the two cost about the same CPU with the
-        cache as without it (docs/benchmarks.md, the decfast branch)."""
+        checks this cache answers 1 and the memo 30; the checks cost about the same CPU with
+        the cache as without it (docs/benchmarks.md, the decfast branch). The cost's field is
+        searched whole, not only as far as the robot (`travel_seconds`' `near`): the planner
+        and the next bids need the whole field of the same map, and a bounded search first
+        measured no faster."""
         rec = self.kb.robot_record(self.robot_id)
         mission, tables = self.settings.mission, self.settings.tables
         key = (task, rec.spec, rec.position, battery_bin_of(rec.battery, tables.battery_edges),
@@ -740,7 +741,7 @@ class ReallocationAgent(Agent):
         if last is not None and last[0] == key and mission.rates in RATE_MODELS:
             return last[1]
         _, rates, _ = own_rates(self.kb, self.robot_id, [task], mission, tables, grids(self),
-                                rate_memo(self), near=True)
+                                rate_memo(self))
         self._last_check = (key, float(rates[0]))
         return float(rates[0])
 
