@@ -213,45 +213,29 @@ class Grid:
         return np.array([field_[c] for c in cells], dtype=np.float64)
 
     def path(self, start: Point, goal: Point) -> list[Point]:
-        """The lattice points of a shortest path from `start` to `goal` (inclusive): from each
-        point, the neighbour (first in `_STEPS` order) with the least field value plus step.
-
-        The walk reads the field and the free points from flat Python lists with a blocked
-        border, the same doubles: a numpy index per neighbour cost more than the sum it reads
-        (the world replans a robot's path on every blocked step)."""
+        """The lattice points of a shortest path from `start` to `goal` (inclusive)."""
         field_ = self.distance_field(goal)
         cur = self.cell(start)
         if not math.isfinite(field_[cur]):
             raise PlanningError(f"no collision-free path from {tuple(start)} to {tuple(goal)}")
         out = [self.point(cur)]
         goal_c = self.cell(goal)
-        # flat, with a blocked border: every neighbour of a free point is in the lists
-        w = self.ny + 2
-        free_pad = np.zeros((self.nx + 2, w), dtype=bool)
-        free_pad[1:-1, 1:-1] = ~self.blocked
-        free: list[bool] = free_pad.ravel().tolist()
-        padded = np.full((self.nx + 2, w), math.inf)
-        padded[1:-1, 1:-1] = field_
-        values: list[float] = padded.ravel().tolist()
-        res = self.spec.resolution
-        steps = [(dx * w + dy, dx * w if dx and dy else 0, dy if dx and dy else 0, cost * res)
-                 for dx, dy, cost in _STEPS]
-        here = (cur[0] + 1) * w + cur[1] + 1
-        goal_k = (goal_c[0] + 1) * w + goal_c[1] + 1
-        while here != goal_k:
-            best, best_v = here, math.inf
-            for dk, side_a, side_b, step in steps:
-                k = here + dk
-                if not free[k] or (side_a and not (free[here + side_a] and free[here + side_b])):
+        free = ~self.blocked
+        while cur != goal_c:
+            best, best_v = cur, math.inf
+            for dx, dy, cost in _STEPS:
+                nxt = (cur[0] + dx, cur[1] + dy)
+                if not (0 <= nxt[0] < self.nx and 0 <= nxt[1] < self.ny) or not free[nxt]:
                     continue
-                v = values[k] + step
+                if dx and dy and not (free[cur[0] + dx, cur[1]] and free[cur[0], cur[1] + dy]):
+                    continue
+                v = field_[nxt] + cost * self.spec.resolution
                 if v < best_v:
-                    best, best_v = k, v
-            if best == here or not values[best] < values[here]:  # pragma: no cover - exact
+                    best, best_v = nxt, v
+            if best == cur or not field_[best] < field_[cur]:  # pragma: no cover - exact field
                 raise PlanningError("path extraction stalled")
-            here = best
-            i, j = divmod(here, w)
-            out.append(self.point((i - 1, j - 1)))
+            cur = best
+            out.append(self.point(cur))
         return out
 
 
