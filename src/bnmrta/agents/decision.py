@@ -730,9 +730,8 @@ class ReallocationAgent(Agent):
         The memo (`rate_memo`) answers most of what this cache misses: of a Chapter 9 run's 31
         checks this cache answers 1 and the memo 30; the checks cost about the same CPU with
         the cache as without it (docs/benchmarks.md, the decfast branch). The cost's field is
-        searched whole, not only as far as the robot (`travel_seconds`' `near`): the planner
-        and the next bids need the whole field of the same map, and a bounded search first
-        measured no faster."""
+        searched whole, not only as far as the robot: the planner and the next bids need the
+        whole field of the same map, and a bounded search first measured no faster."""
         rec = self.kb.robot_record(self.robot_id)
         mission, tables = self.settings.mission, self.settings.tables
         key = (task, rec.spec, rec.position, battery_bin_of(rec.battery, tables.battery_edges),

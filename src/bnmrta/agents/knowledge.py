@@ -33,16 +33,14 @@ def task_cost(mission: Mission, grid: Grid, robot: Robot, task: Task) -> float:
 
 
 def own_rates(kb: KnowledgeBase, robot_id: str, tasks: Sequence[Task], mission: Mission,
-              tables: TableSet, grids: GridCache, memo: RateMemo | None = None, *,
-              near: bool | None = None) -> tuple[Robot, FloatArray, FloatArray]:
+              tables: TableSet, grids: GridCache,
+              memo: RateMemo | None = None) -> tuple[Robot, FloatArray, FloatArray]:
     """The robot's success rate (under the mission's rate model, `rates:`) and cost D for each
     task, from what its KB knows now; a robot out of service (an operator's request) succeeds
-    at nothing: every rate 0. `memo` remembers the networks' rates (the same floats); `near`
-    as `travel_seconds` takes it (the same costs)."""
+    at nothing: every rate 0. `memo` remembers the networks' rates (the same floats)."""
     rec = kb.robot_record(robot_id)
     robot = rec.as_robot()
-    travel = travel_seconds(mission, known_grid(kb, grids), [robot], list(tasks), cache=grids,
-                            near=near)
+    travel = travel_seconds(mission, known_grid(kb, grids), [robot], list(tasks), cache=grids)
     rates = robot_rates(mission, robot, tasks, travel[0], tables, memo)
     if rec.out_of_service:
         rates = np.zeros_like(rates)

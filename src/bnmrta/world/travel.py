@@ -201,19 +201,15 @@ def delivery_leg(grid: Grid, task: Task, *, near: bool = False) -> float:
 
 
 def travel_seconds(mission: Mission, grid: Grid, robots: Sequence[Robot],
-                   tasks: Sequence[Task], *, cache: GridCache | None = None,
-                   near: bool | None = None) -> FloatArray:
+                   tasks: Sequence[Task], *, cache: GridCache | None = None) -> FloatArray:
     """Cost D in seconds, robots x tasks (the module docstring says how it is measured).
 
     `cache`, when given, supplies stacked distance fields and delivery legs (same numbers,
-    fewer look-ups when many robots bid on the same goals). `near`: a goal's field not
-    searched yet is searched only as far as the robots (`path_lengths`; the same numbers);
-    by default when the cache serves one robot (`GridCache.one_robot`)."""
+    fewer look-ups when many robots bid on the same goals)."""
     if not tasks or not robots:
         return np.zeros((len(robots), len(tasks)))
     goals = tuple(_goal(t) for t in tasks)
-    if near is None:
-        near = cache is not None and cache.one_robot
+    near = cache is not None and cache.one_robot
     if len(robots) == 1:
         return _one_robot_seconds(mission, grid, robots[0], tasks, goals, cache, near=near)
     fields = cache.fields(grid, goals) if cache is not None and not near else None
