@@ -14,18 +14,18 @@ import json
 import math
 from typing import Any
 
-from bnmrta.agents.evidence import attempt_evidence
+from bnmrta.agents.evidence import attempt_evidence, given_c
 from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.agents.information import send_via_exchange
 from bnmrta.agents.knowledge import known_grid, own_rates, task_cost
 from bnmrta.core.domain import RATE_MODELS, Point, Task
 from bnmrta.core.inference import RateMemo
-from bnmrta.core.tables import battery_bin_of, cost_bin
+from bnmrta.core.tables import battery_bin_of, cost_bin_of
 from bnmrta.kb import FINAL_STATUSES
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.topics import BID, COOP
 from bnmrta.world.grid import Grid, PlanningError
-from bnmrta.world.travel import GridCache, corners, same_cost
+from bnmrta.world.travel import GridCache, corners, cost_below, same_cost
 
 
 def grids(agent: Agent) -> GridCache:
@@ -41,6 +41,16 @@ def rate_memo(agent: Agent) -> RateMemo:
     m = agent.ctx.shared.get("rate_memo")
     if not isinstance(m, RateMemo) or m.tables is not agent.settings.tables:
         m = agent.ctx.shared["rate_memo"] = RateMemo(agent.settings.tables)
+    return m
+
+
+def success_memo(agent: Agent) -> RateMemo:
+    """The robot's remembered P(H=Yes | C=Yes, evidence) (`evidence.p_success`) of the
+    mission's table set: what each attempt's record keeps."""
+    sure = given_c(agent.settings.tables)
+    m = agent.ctx.shared.get("success_memo")
+    if not isinstance(m, RateMemo) or m.tables is not sure:
+        m = agent.ctx.shared["success_memo"] = RateMemo(sure)
     return m
 
 
@@ -211,7 +221,7 @@ class PlanningAgent(Agent):
             robot = self.kb.robot(self.robot_id)
             d = task_cost(self.settings.mission, known_grid(self.kb, grids(self)), robot, task)
             self.attempt = {"task": tid, "started": self.now(), "evidence": attempt_evidence(
-                self.kb, robot, task, d, self.settings.tables)}
+                self.kb, robot, task, d, self.settings.tables, success_memo(self))}
             self.kb.set_meta("attempt", self.attempt)
             declare = getattr(self.ctx.hardware, "task_started", None)
             if callable(declare):   # the body hears which task the robot sets off on
@@ -680,16 +690,25 @@ class ReallocationAgent(Agent):
         old = [b for b in known if (tuple(b.min), tuple(b.max)) not in new]
         robot = self.kb.robot(self.robot_id)
         mission = self.settings.mission
-        was, is_ = grids(self).grid_of(old), known_grid(self.kb, grids(self))
+        cache = grids(self)
+        was, is_ = cache.grid_of(old), cache.grid_at(self.kb, self.kb.map_version, lambda: known)
         before = task_cost(mission, was, robot, task)
         if not math.isfinite(before) or same_cost(was, is_, robot.position, task):
             return      # no cost to push up, or its route is open: the same cost
-        now = task_cost(mission, is_, robot, task)
         tables = self.settings.tables
 
         def bin_of(c: float) -> int:
-            return int(cost_bin(c, tables.cost_bin_width, tables.n_cost_bins))
-        if math.isfinite(before) and (not math.isfinite(now) or bin_of(now) > bin_of(before)):
+            return cost_bin_of(c, tables.cost_bin_width, tables.n_cost_bins)
+        # the least cost in a higher bin than before's (inf: before is in the last bin)
+        edge = math.inf
+        if bin_of(before) < tables.n_cost_bins - 1:
+            edge = (bin_of(before) + 1) * tables.cost_bin_width
+            while bin_of(edge) <= bin_of(before):
+                edge = math.nextafter(edge, math.inf)
+        now = cost_below(mission, is_, robot, task, edge)
+        if now is None:     # in a higher bin (or cut off): the cost itself, for the record
+            now = task_cost(mission, is_, robot, task)
+        if not math.isfinite(now) or bin_of(now) > bin_of(before):
             trigger(self, "obstacle found (cost change)", task=task.id,
                     cost=now if math.isfinite(now) else None, was=before)
 
@@ -706,7 +725,13 @@ class ReallocationAgent(Agent):
         """The robot's rate for the task it holds, computed again only when something it
         depends on changed since the last check: the task, the robot's spec, pose, battery
         bin, failure, conditions and service, the KB's map version (a shipped rate model is a
-        function of these alone; a plug-in's is computed every time)."""
+        function of these alone; a plug-in's is computed every time).
+
+        The memo (`rate_memo`) answers most of what this cache misses: of a Chapter 9 run's 31
+        checks this cache answers 1 and the memo 30; the checks cost about the same CPU with
+        the cache as without it (docs/benchmarks.md, the decfast branch). The cost's field is
+        searched whole, not only as far as the robot: the planner and the next bids need the
+        whole field of the same map, and a bounded search first measured no faster."""
         rec = self.kb.robot_record(self.robot_id)
         mission, tables = self.settings.mission, self.settings.tables
         key = (task, rec.spec, rec.position, battery_bin_of(rec.battery, tables.battery_edges),
