@@ -91,6 +91,31 @@ def test_mrta_processes_are_rate_limited(solo: Any) -> None:
     assert len(merged) + len(waiting) == 200 and len(waiting) < 70    # merged, none dropped
 
 
+def test_an_operators_request_is_not_held_back_by_the_burst_limit(solo: Any) -> None:
+    """Issue 12: the burst limit slows a livelock of processes; an operator's request is one
+    deliberate event, so its process starts when the auctioneer takes it in even with the
+    burst used up (it counts in the burst: the next trigger waits the longer for it)."""
+    r1 = solo(mission("ch8_centralized"), "R1", process_burst=4, process_window=10.0)
+    for k in range(40):
+        r1.rt.call_later(30.0 + 0.1 * k, lambda k=k: r1.tell(
+            NEED, {"reason": f"task failure {k}", "origin": "R2"}, sender="R2/exchange",
+            performative=Performative.REQUEST))
+    r1.run(35.0)
+    assert r1.kinds("processes_throttled")
+    before = len(r1.kinds("announcement"))
+    r1.rt.call_later(0.0, lambda: _add_task(r1, "T9"))
+    r1.run(36.0)
+    (got,) = r1.kinds("request_received", request="add-T9")
+    ann = r1.kinds("announcement")[before:]
+    assert len(ann) == 1 and "T9" in ann[0]["tasks"]
+    assert ann[0]["t"] == pytest.approx(got["t"], abs=1e-9)
+    starts = [e["t"] for e in r1.kinds("announcement") if e["t"] >= 30.0]
+    r1.run(50.0)
+    later = [e["t"] for e in r1.kinds("announcement") if e["t"] > ann[0]["t"]]
+    # the request's start counts: the next start keeps 4 starts within any 10 s after it
+    assert later and later[0] >= starts[-4] + 10.0 - 1e-9
+
+
 class Team:
     """The rest of a team as the test plays it for one auctioneer: every robot of `rates`
     bids on every CFP with those rates (saying what it holds), and acknowledges every award

@@ -114,54 +114,62 @@ class ExchangeAgent(Agent):
 
         Every award that reaches this robot is first recorded as an observation
         (`award_received`, at handler entry, stale or not): when this robot knew the award, which
-        the live benchmark compares with the announcement."""
+        the live benchmark compares with the announcement. The observation and the adoption are
+        one commit (on a robot's file, every commit is a write to its journal); the agents are
+        told and the auctioneer acknowledged once it is in."""
         c = msg.content
-        self.kb.store_observation(self.now(), "award_received", None,
-                                  {"process": c["process"], "round": c["round"]})
-        self._note_round(c)
         reply = str(c.get("reply_to") or msg.sender)
+        with self.kb.transaction():
+            self.kb.store_observation(self.now(), "award_received", None,
+                                      {"process": c["process"], "round": c["round"]})
+            self._note_round(c)
+            ack, adopted = self._adopt_award(c)
+        if adopted is not None:
+            mine, team = adopted
+            self.local("award", {"process": c["process"], "task": mine, "team": team},
+                       to="planning")
+            self.local("coop/team", {"task": mine, "team": team, "process": c["process"]},
+                       to="coordination")
+        self.send(Performative.AGREE, ACK, ack, reply)
+
+    def _adopt_award(self, c: dict[str, Any]) -> tuple[dict[str, Any], tuple[Any, list[Any]] |
+                                                       None]:
+        """The award into the KB unless superseded or adopted already: (the acknowledgement,
+        (this robot's task, its team) if adopted now)."""
         key = award_key(c, self.settings.rank(str(c["auctioneer"])))
         held = self.kb.get_meta("award_key")
-        ack = {"process": c["process"], "robot": self.robot_id}
+        ack: dict[str, Any] = {"process": c["process"], "robot": self.robot_id}
         if held is not None and tuple(held) > key:
             # superseded: say what this robot holds under the later award, so that auctioneer
             # does not start another team on it (two auctioneers for a while, under loss)
-            holding = self.kb.robot_record(self.robot_id).task
-            self.send(Performative.AGREE, ACK, {**ack, "stale": True, "holding": holding}, reply)
-            return
+            return {**ack, "stale": True,
+                    "holding": self.kb.robot_record(self.robot_id).task}, None
         if held is not None and tuple(held) == key:
             # a retried or replayed copy of the award already adopted: only acknowledge it
             # (adopting it again would restore a task this robot has finished since)
-            self.send(Performative.AGREE, ACK, {
-                **ack, "holding": self.kb.robot_record(self.robot_id).task}, reply)
-            return
+            return {**ack, "holding": self.kb.robot_record(self.robot_id).task}, None
         mine, team = None, []
         for tid, robots in c["assignments"].items():
             if self.robot_id in robots:
                 mine, team = tid, list(robots)
         carrying = self.kb.get_meta("carrying")
         holding = carrying if carrying and carrying != mine else mine  # a carry is finished
-        with self.kb.transaction():
-            self.kb.set_meta_values({"award_key": list(key),
-                                     "award": {"process": c["process"], "round": c["round"],
-                                               "task": mine, "team": team}})
-            # the whole allocation goes into the robot list: whoever is auctioneer next knows
-            # who holds what, even for robots whose bids it will miss
-            held = {r: t for t, rs in c["assignments"].items() for r in rs}
-            self.kb.set_robot_tasks({**{str(rid): held.get(rid)
-                                        for rid in set(c.get("bidders", [])) | set(held)},
-                                     self.robot_id: holding})
-            self.kb.set_holders(c["assignments"])
-        self.local("award", {"process": c["process"], "task": mine, "team": team},
-                   to="planning")
-        self.local("coop/team", {"task": mine, "team": team, "process": c["process"]},
-                   to="coordination")
+        self.kb.set_meta_values({"award_key": list(key),
+                                 "award": {"process": c["process"], "round": c["round"],
+                                           "task": mine, "team": team}})
+        # the whole allocation goes into the robot list: whoever is auctioneer next knows
+        # who holds what, even for robots whose bids it will miss
+        held = {r: t for t, rs in c["assignments"].items() for r in rs}
+        self.kb.set_robot_tasks({**{str(rid): held.get(rid)
+                                    for rid in set(c.get("bidders", [])) | set(held)},
+                                 self.robot_id: holding})
+        self.kb.set_holders(c["assignments"])
         # tasks of the award this robot knows are done: their new teams must not start them
         states = self.kb.task_states()
         done = {t: list(states[t]) for t in c["assignments"]
                 if t in states and states[t][0] == "completed"}
         ack["holding"] = holding
-        self.send(Performative.AGREE, ACK, {**ack, "statuses": done} if done else ack, reply)
+        return ({**ack, "statuses": done} if done else ack), (mine, team)
 
     def receive_execute_task(self, msg: Message) -> None:
         c = msg.content

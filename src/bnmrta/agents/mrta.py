@@ -383,7 +383,9 @@ class AuctioneerAgent(Agent):
 
     def _queue(self, reasons: list[str], prompt: bool = False) -> None:
         """Queue the reasons of a process; start one after the settle (`request_settle` when
-        an operator's request is among them: a start already due later is brought forward)."""
+        an operator's request is among them: a start already due later is brought forward,
+        and the burst limit does not hold it back, though it counts in it: an operator's
+        request is one deliberate event, not a livelock of processes)."""
         for r in reasons:
             if r not in self.queue:
                 self.queue.append(r)
@@ -394,7 +396,7 @@ class AuctioneerAgent(Agent):
         if self._starting and self._begin_at <= self.now() + settle:
             return
         wait = max(settle, self._last_start + self.settings.min_interval - self.now(),
-                   self._throttle())
+                   0.0 if self._prompt else self._throttle())
         if self._starting:
             if self._begin_at <= self.now() + wait:
                 return

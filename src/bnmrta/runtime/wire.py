@@ -228,7 +228,7 @@ class Signer:
                     f"message {msg.performative.value} from {msg.sender} on {msg.topic!r} "
                     f"is not JSON-serialisable: {e}"
                 ) from None
-        return MAGIC + hmac.new(self._key, body, hashlib.sha256).digest() + body
+        return MAGIC + hmac.digest(self._key, body, "sha256") + body
 
     def tag(self, text: str) -> str:
         """A short MAC of `text` (for liveliness token names, which carry no payload)."""
@@ -322,7 +322,8 @@ class Verifier:
             raise Rejected(_claimed_sender(frame), "unsigned")
         mac = frame[len(MAGIC) : len(MAGIC) + MAC_LEN]
         body = frame[len(MAGIC) + MAC_LEN :]
-        if not hmac.compare_digest(mac, hmac.new(self._key, body, hashlib.sha256).digest()):
+        # the one-shot C HMAC (the same digest as `hmac.new`, without its Python object)
+        if not hmac.compare_digest(mac, hmac.digest(self._key, body, "sha256")):
             raise Rejected(_claimed_sender(body), "bad signature")
         try:
             env = json.loads(body)
