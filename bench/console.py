@@ -18,7 +18,10 @@ announcement of that process and announcement -> every robot has the award.
 With `--baseline`, each size runs twice: first with `world.request_settle: 0.05` (before, a
 request's trigger waited the 0.05 s settle of every trigger), then with the default (its
 process starts when the auctioneer takes the request in). A second table splits each request's
-time into stages (`STAGES`), from the world's mission timeline (one clock: one machine).
+time into stages (`STAGES`), from the world's mission timeline (one clock: one machine), and
+another counts the run's MRTA processes, the starts the burst limit held back
+(`processes_throttled`) and the requests the auctioneer took in while another process was
+open (they wait for it: the settle stage).
 
 `fields`: the CPU a live robot's bid spends on a task added at run time, its cost D: for
 every robot of the `award` mission's map and the places its requests put tasks, the whole
@@ -42,6 +45,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import sys
@@ -130,6 +134,8 @@ def award_run(n: int, requests: int, topology: str,
     epoch = float(live["epoch"])
     ann = {e["process"]: e for e in events if e["kind"] == "announcement"}
     alloc = {e["process"]: float(e["t"]) for e in events if e["kind"] == "allocation"}
+    closed = {e["process"]: float(e["t"]) for e in events if e["kind"] == "process_closed"}
+    waited = 0                          # requests taken in while another process was open
     total, to_ann, ann_award, reached = [], [], [], []
     parts: dict[str, list[float]] = {k: [] for k in STAGES}
     for tid, wall in posted.items():
@@ -149,13 +155,17 @@ def award_run(n: int, requests: int, topology: str,
                     if e["kind"] == "request_sent" and e["request"] == rid)
         taken = next(float(e["t"]) for e in events if e["kind"] == "request_received"
                      and e["request"] == rid and e["robot"] == ann[proc]["robot"])
+        waited += any(float(o["t"]) < taken < closed.get(q, math.inf)
+                      for q, o in ann.items() if q != proc)
         for k, dt in zip(STAGES, (sent - t0, taken - sent, a - taken, alloc[proc] - a,
                                   last - alloc[proc]), strict=True):
             parts[k].append(dt * 1000)
     return {"n": n, "topology": topology, "request_settle": request_settle, "code": code,
             "verdict": live["verdict"], "total": total, "to_announcement": to_ann,
             "announcement_to_award": ann_award, "stages": parts, "reached": reached,
-            "requests": len(posted), "load": os.getloadavg()}
+            "requests": len(posted), "load": os.getloadavg(), "waited_for_open": waited,
+            "throttled": sum(e["kind"] == "processes_throttled" for e in events),
+            "processes": len(ann)}
 
 
 def _med(xs: list[float]) -> str:
@@ -187,6 +197,14 @@ def award_main(sizes: list[int], requests: int, topology: str, baseline: bool,
                   f"| {_med(r['to_announcement'])} ms | {_med(r['announcement_to_award'])} ms "
                   f"| {reached} | {r['verdict']} "
                   f"| {' '.join(f'{x:.1f}' for x in r['load'])} |", flush=True)
+    print()
+    print("| robots | request settle | MRTA processes | starts held by the burst limit "
+          "| requests taken in while another process was open |")
+    print("|---|---|---|---|---|")
+    for r in runs:
+        label = "0 (default)" if r["request_settle"] is None else f"{r['request_settle']:g}"
+        print(f"| {r['n']} | {label} | {r['processes']} | {r['throttled']} "
+              f"| {r['waited_for_open']} of {len(r['total'])} |")
     print()
     print("where the time goes (median ms): " + ", ".join(
         f"{k}: {STAGES[k]}" for k in STAGES))
