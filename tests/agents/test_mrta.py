@@ -116,6 +116,31 @@ def test_an_operators_request_is_not_held_back_by_the_burst_limit(solo: Any) -> 
     assert later and later[0] >= starts[-4] + 10.0 - 1e-9
 
 
+def test_an_operators_request_supersedes_a_process_still_collecting_bids(solo: Any) -> None:
+    """Issue 12: a request that comes while the open process collects bids does not wait for
+    it to award and execute: that process is dropped (`process_aborted`) and the request's
+    starts when the auctioneer takes it in, offering the dropped one's tasks too, its reasons
+    first. Nobody bids here: the request's process closes its bidding after the window."""
+    r1 = solo(mission("ch8_centralized"), "R1")
+    r1.run(30.0)
+    before = len(r1.kinds("announcement"))
+    r1.rt.call_later(0.0, lambda: r1.tell(NEED, {"reason": "task failure", "origin": "R2"},
+                                          sender="R2/exchange",
+                                          performative=Performative.REQUEST))
+    r1.run(30.2)
+    (first,) = r1.kinds("announcement")[before:]
+    r1.rt.call_later(0.0, lambda: _add_task(r1, "T9"))
+    r1.run(33.0)
+    (got,) = r1.kinds("request_received", request="add-T9")
+    first_again, new = r1.kinds("announcement")[before:before + 2]
+    assert first_again == first and new["t"] == pytest.approx(got["t"], abs=1e-9)
+    assert new["reasons"][0] == "task failure" and "T9" in new["tasks"]
+    assert set(first["tasks"]) < set(new["tasks"])
+    assert r1.kinds("process_aborted", process=first["process"])
+    allocated = [e["process"] for e in r1.kinds("allocation")]
+    assert first["process"] not in allocated and new["process"] in allocated
+
+
 class Team:
     """The rest of a team as the test plays it for one auctioneer: every robot of `rates`
     bids on every CFP with those rates (saying what it holds), and acknowledges every award

@@ -390,6 +390,8 @@ class AuctioneerAgent(Agent):
             if r not in self.queue:
                 self.queue.append(r)
         self._prompt = self._prompt or prompt
+        if prompt and self.proc is not None and self.proc["phase"] == "bidding":
+            self._supersede()
         if self.proc is not None or (self._starting and not prompt):
             return
         settle = self.settings.request_settle if self._prompt else self.settings.settle
@@ -404,6 +406,21 @@ class AuctioneerAgent(Agent):
         self._starting = True
         self._begin_at = self.now() + wait
         self._begin_timer = self.after(wait, self._begin)
+
+    def _supersede(self) -> None:
+        """An operator's request while the open process still collects bids: that process
+        is dropped and the request's starts at once, offering every released task, the
+        dropped one's too, with its reasons first (its bids did not price what the request
+        changed; waiting for it to award and execute first held the request back by
+        most of a round). Late bids of the dropped process are ignored."""
+        p = self.proc
+        assert p is not None
+        self.cancel(p.get("deadline"))
+        self.proc = None
+        self.kb.set_meta("open_process", None)
+        self.queue = [r for r in p["reasons"] if r not in self.queue] + self.queue
+        self.emit("process_aborted", process=p["pid"],
+                  reason="superseded by an operator's request")
 
     def _throttle(self) -> float:
         """How long the next process must wait to keep within `process_burst` starts per
