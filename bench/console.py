@@ -20,8 +20,9 @@ request's trigger waited the 0.05 s settle of every trigger), then with the defa
 process starts when the auctioneer takes the request in). A second table splits each request's
 time into stages (`STAGES`), from the world's mission timeline (one clock: one machine), and
 another counts the run's MRTA processes, the starts the burst limit held back
-(`processes_throttled`) and the requests the auctioneer took in while another process was
-open (they wait for it: the settle stage).
+(`processes_throttled`), the requests the auctioneer took in while another process was open
+(one still collecting bids is superseded, `process_aborted`; one awarding or executing is
+waited for: the settle stage) and the processes so superseded.
 
 `fields`: the CPU a live robot's bid spends on a task added at run time, its cost D: for
 every robot of the `award` mission's map and the places its requests put tasks, the whole
@@ -134,7 +135,8 @@ def award_run(n: int, requests: int, topology: str,
     epoch = float(live["epoch"])
     ann = {e["process"]: e for e in events if e["kind"] == "announcement"}
     alloc = {e["process"]: float(e["t"]) for e in events if e["kind"] == "allocation"}
-    closed = {e["process"]: float(e["t"]) for e in events if e["kind"] == "process_closed"}
+    closed = {e["process"]: float(e["t"]) for e in events
+              if e["kind"] in ("process_closed", "process_aborted")}
     waited = 0                          # requests taken in while another process was open
     total, to_ann, ann_award, reached = [], [], [], []
     parts: dict[str, list[float]] = {k: [] for k in STAGES}
@@ -165,6 +167,7 @@ def award_run(n: int, requests: int, topology: str,
             "announcement_to_award": ann_award, "stages": parts, "reached": reached,
             "requests": len(posted), "load": os.getloadavg(), "waited_for_open": waited,
             "throttled": sum(e["kind"] == "processes_throttled" for e in events),
+            "superseded": sum(e["kind"] == "process_aborted" for e in events),
             "processes": len(ann)}
 
 
@@ -199,12 +202,13 @@ def award_main(sizes: list[int], requests: int, topology: str, baseline: bool,
                   f"| {' '.join(f'{x:.1f}' for x in r['load'])} |", flush=True)
     print()
     print("| robots | request settle | MRTA processes | starts held by the burst limit "
-          "| requests taken in while another process was open |")
-    print("|---|---|---|---|---|")
+          "| requests taken in while another process was open | processes a request "
+          "superseded |")
+    print("|---|---|---|---|---|---|")
     for r in runs:
         label = "0 (default)" if r["request_settle"] is None else f"{r['request_settle']:g}"
         print(f"| {r['n']} | {label} | {r['processes']} | {r['throttled']} "
-              f"| {r['waited_for_open']} of {len(r['total'])} |")
+              f"| {r['waited_for_open']} of {len(r['total'])} | {r['superseded']} |")
     print()
     print("where the time goes (median ms): " + ", ".join(
         f"{k}: {STAGES[k]}" for k in STAGES))
