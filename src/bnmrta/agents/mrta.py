@@ -383,18 +383,22 @@ class AuctioneerAgent(Agent):
 
     def _queue(self, reasons: list[str], prompt: bool = False) -> None:
         """Queue the reasons of a process; start one after the settle (`request_settle` when
-        an operator's request is among them: a start already due later is brought forward)."""
+        an operator's request is among them: a start already due later is brought forward,
+        and the burst limit does not hold it back, though it counts in it: an operator's
+        request is one deliberate event, not a livelock of processes)."""
         for r in reasons:
             if r not in self.queue:
                 self.queue.append(r)
         self._prompt = self._prompt or prompt
+        if prompt and self.proc is not None and self.proc["phase"] == "bidding":
+            self._supersede()
         if self.proc is not None or (self._starting and not prompt):
             return
         settle = self.settings.request_settle if self._prompt else self.settings.settle
         if self._starting and self._begin_at <= self.now() + settle:
             return
         wait = max(settle, self._last_start + self.settings.min_interval - self.now(),
-                   self._throttle())
+                   0.0 if self._prompt else self._throttle())
         if self._starting:
             if self._begin_at <= self.now() + wait:
                 return
@@ -402,6 +406,21 @@ class AuctioneerAgent(Agent):
         self._starting = True
         self._begin_at = self.now() + wait
         self._begin_timer = self.after(wait, self._begin)
+
+    def _supersede(self) -> None:
+        """An operator's request while the open process still collects bids: that process
+        is dropped and the request's starts at once, offering every released task, the
+        dropped one's too, with its reasons first (its bids did not price what the request
+        changed; waiting for it to award and execute first held the request back by
+        most of a round). Late bids of the dropped process are ignored."""
+        p = self.proc
+        assert p is not None
+        self.cancel(p.get("deadline"))
+        self.proc = None
+        self.kb.set_meta("open_process", None)
+        self.queue = [r for r in p["reasons"] if r not in self.queue] + self.queue
+        self.emit("process_aborted", process=p["pid"],
+                  reason="superseded by an operator's request")
 
     def _throttle(self) -> float:
         """How long the next process must wait to keep within `process_burst` starts per
