@@ -17,12 +17,14 @@ that `bnmrta.evaluation.results` writes as Parquet.
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import time
 import traceback
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -131,8 +133,42 @@ def run_policy(mission: Mission, tables: TableSet, stall_limit: float = 120.0,
                max_processes: int = 500) -> MissionResult:
     """One mission with the policy it names, as a campaign worker runs it (raises `Runaway`
     past the budget)."""
-    return run_mission(mission, mission.seed, tables=tables, stall_limit=stall_limit,
-                       on_event=_Budget(max_processes), kb_dir=MEMORY)
+    with collected_after():
+        return run_mission(mission, mission.seed, tables=tables, stall_limit=stall_limit,
+                           on_event=_Budget(max_processes), kb_dir=MEMORY)
+
+
+#: the collector's threshold of new objects during a run (CPython's default is 700)
+RUN_GC_THRESHOLD = 50_000
+
+
+@contextmanager
+def collected_after(threshold: int = RUN_GC_THRESHOLD) -> Iterator[None]:
+    """Run a mission with the cyclic garbage collector's young generation `threshold` objects
+    deep, then collect the young generations once.
+
+    Why: a simulated mission's agents, knowledge bases and messages hold each other (cycles)
+    and live until the mission ends, so the collector's passes during a run free little and
+    move the whole mission into the oldest generation, where only a full pass frees it: about
+    48 ms every tenth Chapter 9 run in a worker, 9% of its CPU. With the deeper threshold a
+    small mission's objects are still young at its end, and one pass frees them; a long or
+    runaway mission still has passes every `threshold` objects, so its memory stays bounded.
+
+    >>> import gc
+    >>> before = gc.get_threshold()
+    >>> with collected_after(10_000):
+    ...     gc.get_threshold()[0]
+    10000
+    >>> gc.get_threshold() == before
+    True
+    """
+    old = gc.get_threshold()
+    gc.set_threshold(max(threshold, old[0]), *old[1:])
+    try:
+        yield
+    finally:
+        gc.set_threshold(*old)
+        gc.collect(1)
 
 
 def base_row(unit: Unit, policy: PolicySpec, campaign: str) -> dict[str, Any]:

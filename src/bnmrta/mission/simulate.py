@@ -219,21 +219,26 @@ def run_bounded(runtime: SimRuntime, limit: float, budget: EventBudget,
     second_ends, before = -math.inf, runtime.events_run
     max_rate, max_queued = budget.max_rate, budget.max_queued
 
+    now_of = runtime.now
+
     def stop() -> bool:         # asked before every event: kept to a few comparisons
         nonlocal verdict, second_ends, before
         verdict = done()
         if verdict is not None:
             return True
-        now = runtime.now()
+        now = now_of()
         if now >= second_ends:
             second_ends, before = math.floor(now) + 1.0, runtime.events_run
-        elif runtime.events_run - before > max_rate:
+            return False
+        if runtime.events_run - before > max_rate:
             verdict = (f"event storm: more than {max_rate} events within one simulated "
                        f"second (at t={now:.2f} s)")
-        elif runtime.queued > max_queued:
+            return True
+        if runtime.queued > max_queued:
             verdict = (f"event storm: more than {max_queued} events queued "
                        f"(at t={now:.2f} s)")
-        return verdict is not None
+            return True
+        return False
     if run is None:
         runtime.run(until=limit, stop=stop)
     else:
@@ -250,6 +255,8 @@ def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float |
 
     halt = pace.halt if pace is not None else None
 
+    now_of = runtime.now
+
     def done() -> str | None:       # asked before every event
         if monitor.done:
             return ""
@@ -257,7 +264,7 @@ def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float |
             verdict = monitor.nothing_more_can_happen()
             if verdict is not None:
                 return verdict
-        if runtime.now() - monitor.last_progress > stall_limit:
+        if now_of() - monitor.last_progress > stall_limit:
             return "stalled"
         if halt is not None and halt():
             return "stopped"
