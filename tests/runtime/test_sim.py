@@ -233,43 +233,45 @@ def test_run_drops_cancelled_entries_and_ends_at_until_or_at_max_events() -> Non
     assert rt.run(until=12.0) == 12.0 and hits == [1.0, 2.0, 3.0]
 
 
-def test_the_queue_runs_events_in_the_order_a_heap_of_time_and_sequence_would() -> None:
-    # 40 random schedules of 300 timers each: times drawn from a few values so that many tie,
-    # callbacks that schedule more (some at once, at the current time), a tenth cancelled, and
-    # runs cut by `until` and `max_events` in between; the reference is a heap of every
-    # (time, sequence number) pair, the order the queue must reproduce exactly
+def _random_schedule(seed: int) -> tuple[list[int], list[int], SimRuntime]:
+    """300 timers at a few distinct times (so that many tie), callbacks that schedule more
+    (some at once), a tenth cancelled, the run cut by `max_events` and `until` in between:
+    what ran, and what a heap of every (time, sequence number) pair would have run."""
     import heapq
     import random
 
+    rng = random.Random(seed)
+    rt = SimRuntime()
+    ran: list[int] = []
+    ref: list[tuple[float, int]] = []
+    cancelled: set[int] = set()
+    seq = [0]
+
+    def schedule(delay: float) -> None:
+        seq[0] += 1
+        me = seq[0]
+        heapq.heappush(ref, (rt.now() + max(0.0, delay), me))
+
+        def cb() -> None:
+            ran.append(me)
+            if rng.random() < 0.3:
+                schedule(rng.choice((0.0, 0.0, 0.5, 1.0)))
+        timer = rt.call_later(delay, cb)
+        if rng.random() < 0.1:
+            timer.cancel()
+            cancelled.add(me)
+
+    for _ in range(300):
+        schedule(rng.choice((0.0, 0.25, 0.5, 1.0, 1.0, 2.0, 3.5)))
+    rt.run(max_events=50)
+    assert rt.run(until=1.0) == 1.0
+    rt.run()
+    return ran, [me for _, me in sorted(ref) if me not in cancelled], rt
+
+
+def test_the_queue_runs_events_in_the_order_a_heap_of_time_and_sequence_would() -> None:
     for seed in range(40):
-        rng = random.Random(seed)
-        rt = SimRuntime()
-        ran: list[int] = []
-        ref: list[tuple[float, int]] = []
-        cancelled: set[int] = set()
-        seq = [0]
-
-        def schedule(delay: float) -> None:
-            seq[0] += 1
-            me = seq[0]
-            heapq.heappush(ref, (rt.now() + max(0.0, delay), me))
-
-            def cb() -> None:
-                ran.append(me)
-                if rng.random() < 0.3:
-                    schedule(rng.choice((0.0, 0.0, 0.5, 1.0)))
-            timer = rt.call_later(delay, cb)
-            if rng.random() < 0.1:
-                timer.cancel()
-                cancelled.add(me)
-
-        for _ in range(300):
-            schedule(rng.choice((0.0, 0.25, 0.5, 1.0, 1.0, 2.0, 3.5)))
-        rt.run(max_events=50)
-        rt.run(until=1.0)
-        assert rt.now() == 1.0
-        rt.run()
-        expected = [me for _, me in sorted(ref) if me not in cancelled]
+        ran, expected, rt = _random_schedule(seed)
         assert ran == expected, seed
         assert rt.queued == 0 and rt.pending() == 0
 

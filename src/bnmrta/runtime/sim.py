@@ -279,12 +279,12 @@ class SimRuntime:
             if timer.cancelled:
                 break                               # only cancelled entries were left
             if when > limit:
-                bucket = at.get(when)               # not run: back where it was, first
-                if bucket is None:
+                back = at.get(when)                 # not run: back where it was, first
+                if back is None:
                     at[when] = deque(((timer, cb),))
                     heapq.heappush(times, when)
                 else:
-                    bucket.appendleft((timer, cb))
+                    back.appendleft((timer, cb))
                 self._queued += 1
                 self._now = limit
                 break
