@@ -4,14 +4,16 @@
     python3 scripts/fingerprint.py --check /tmp/before.json         # on the new code
 
 Runs the shipped missions (seed 0), generated missions of every family (nominal and uncertain
-worlds, seeds 0-9), the first chaos scenarios of seed 2026 (lossy networks, crashes, faults) and
+worlds, seeds 0-9), the first chaos scenarios of seed 2026 (lossy networks, crashes, faults),
 runs made as a campaign worker makes them (`evaluation.runs.run_policy`, knowledge bases in
-memory: the shipped missions and every family's seeds 10-15 under three policies), and hashes
-what each run did: its verdict and end time, every MRTA process (rates to the last bit,
-allocations), the world's event log, completions, attempts, trajectory and the network's
-message counts between nodes. The simulator's own bookkeeping (events run, local messages) is
-left out, so fewer idle timer events do not count as a change; anything a robot or the world
-did does. `--check` prints the runs whose hash differs and exits 1 if any does.
+memory: the shipped missions and every family's seeds 10-15 under three policies) and runs in
+which single agents are killed (`kills`: their backups take over), and hashes what each run
+did: its verdict and end time, every MRTA process (rates to the last bit, allocations), the
+world's event log, completions, attempts, trajectory and the network's copies between nodes
+(sent, lost, duplicated). The simulator's own bookkeeping (events run, local messages and the
+deliveries count, which includes them) is left out, so fewer idle timer events or local
+messages do not count as a change; anything a robot or the world did does. `--check` prints
+the runs whose hash differs and exits 1 if any does.
 """
 
 from __future__ import annotations
@@ -29,6 +31,12 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 FAMILY_SEEDS = range(10)
 CHAOS_SEED, CHAOS_RUNS = 2026, 60
+#: agents killed in the `kills` runs (each run kills three, drawn from those the mission's
+#: robots have), the missions, and the runs per mission
+KILLED = ("drive", "condition", "exchange", "planning", "success_rate", "task_allocation",
+          "sensor", "map_update", "task_list", "reallocation", "arm", "camera")
+KILL_MISSIONS, KILL_RUNS = ("ch9_search_and_rescue", "ch8_distributed", "ch8_decentralized",
+                            "ch8_centralized", "search_rescue:1", "warehouse:1"), 4
 WORKER_SEEDS = range(10, 16)
 #: (allocation, rates) of the worker runs
 POLICIES = (("exact", "networks"), ("exact", "cost"), ("greedy", "networks"))
@@ -40,7 +48,7 @@ def _digest(r: Any) -> str:
     procs = [(p.process, p.t, p.auctioneer, p.tasks, p.robots, [[x.hex() for x in row]
              for row in p.rates], sorted(p.assignments.items()), p.missing,
               sorted(p.kept.items()), p.solver) for p in r.processes]
-    net = {k: v for k, v in r.network.items() if k != "local"}
+    net = {k: v for k, v in r.network.items() if k not in ("local", "delivered")}
     events = [{k: v for k, v in e.items() if k not in WALL} for e in r.events]
     body = [r.verdict, r.success, r.end_time.hex(), procs, events, sorted(r.completed.items()),
             sorted(r.found.items()), r.trajectory, r.attempts, net, r.violations]
@@ -57,6 +65,7 @@ def _jobs() -> list[tuple[str, str, int]]:
              for a, r in POLICIES]
     jobs += [("worker", f"{name}/{a}/{r}", s) for name in FAMILIES for s in WORKER_SEEDS
              for a, r in POLICIES]
+    jobs += [("kills", name, i) for name in KILL_MISSIONS for i in range(KILL_RUNS)]
     return jobs
 
 
@@ -74,6 +83,8 @@ def _run(job: tuple[str, str, int]) -> tuple[str, str]:
         r = run_mission(m, m.seed, tables=expert_tables(), stall_limit=120.0)
     elif kind == "worker":
         r = _worker_run(name, n)
+    elif kind == "kills":
+        r = _kills_run(name, n)
     else:
         from bnmrta.io.mission_file import load_mission
         from bnmrta.mission import chaos
@@ -100,6 +111,45 @@ def _worker_run(name: str, seed: int) -> Any:
         tables = mission_tables(m)
     m = m.model_copy(update={"allocation": allocation, "rates": rates})
     return run_policy(m, tables, max_processes=60)
+
+
+def _kills_run(name: str, n: int) -> Any:
+    """Run `n` of a mission with three agents killed (robot, agent and time drawn)."""
+    from bnmrta.agents.settings import Settings
+    from bnmrta.agents.setups import build_node
+    from bnmrta.core.tables import expert_tables
+    from bnmrta.evaluation.families import generate
+    from bnmrta.io.mission_file import load_mission
+    from bnmrta.io.tables_file import mission_tables
+    from bnmrta.mission.simulate import run_mission
+    if ":" in name:
+        family, seed = name.split(":")
+        m, tables = generate(family, int(seed)), expert_tables()
+    else:
+        m = load_mission(ROOT / "missions" / f"{name}.yaml")
+        tables = mission_tables(m)
+    has = _agents_of(m, Settings.from_mission(m, tables), build_node)
+    rng = random.Random(f"{name}/{n}")
+    kills = []
+    for _ in range(3):
+        rid = rng.choice(sorted(has))
+        agent = rng.choice([a for a in KILLED if a in has[rid]])
+        kills.append((rng.choice((2.0, 3.0, 5.5, 7.25, 10.0, 12.0, 15.5)), rid, agent))
+    return run_mission(m, tables=tables, kills=kills, kb_dir=":memory:")
+
+
+def _agents_of(m: Any, settings: Any, build_node: Any) -> dict[str, set[str]]:
+    """The agents each robot of `m` runs (its node built on a throw-away runtime)."""
+    from bnmrta.agents.framework import RobotContext
+    from bnmrta.kb import KnowledgeBase
+    from bnmrta.runtime.sim import SimRuntime
+    out = {}
+    for r in m.robots:
+        kb = KnowledgeBase(":memory:", r.id)
+        node = build_node(RobotContext(r.id, SimRuntime(), kb, settings))
+        out[r.id] = {a.name for a in node.agents()}
+        kb.close()
+    return out
 
 
 def main() -> int:

@@ -174,8 +174,8 @@ def test_heartbeats_name_the_running_crucial_agents_as_they_change(ctx: RobotCon
     rt = ctx.runtime
     assert isinstance(rt, SimRuntime)
     beats: list[tuple[float, tuple[str, ...]]] = []
-    rt.subscribe("R1/spy", "local/heartbeat/information",
-                 lambda m: beats.append((rt.now(), tuple(m.content["agents"]))))
+    rt.subscribe("R1/spy", "local/heartbeat",
+                 lambda m: beats.append((rt.now(), tuple(m.content["information"]))))
     node = RobotNode(ctx)
     node.add(Echo)
     second = node.add(Echo2)

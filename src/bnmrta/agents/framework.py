@@ -291,8 +291,6 @@ class Agency:
         self.agents: dict[str, Agent] = {}
         self.factories: dict[str, AgentFactory] = {}
         self.takeovers: list[tuple[float, str]] = []
-        self._pulse: TimerHandle | None = None
-        self._beat: tuple[tuple[str, ...], Message] | None = None
         # the crucial agents that run, as counted when `_STATE_CHANGES` was `_alive_at`
         self._alive: tuple[str, ...] = ()
         self._alive_at = -1
@@ -331,45 +329,21 @@ class Agency:
             if a.state is AgentState.CREATED:
                 a.start()
 
-    def start_heartbeats(self) -> None:
-        """Every `heartbeat_period` from now, one heartbeat on the local bus naming each
-        crucial agent that runs (one that died or stopped is left out, as its own heartbeats
-        would stop): what one heartbeat per agent would tell the backup, for one timer and one
-        message per agency instead of one per agent (a simulated mission's busiest events)."""
-        if self._pulse is None:
-            self._pulse = self.ctx.runtime.call_later(0.0, self._heartbeat)
-
-    def _heartbeat(self) -> None:
-        alive = self._alive
+    def running_crucial(self) -> tuple[str, ...]:
+        """The crucial agents that run now (what this agency's heartbeat names): counted again
+        only when some agent's lifecycle state changed since the last count."""
         if self._alive_at != _STATE_CHANGES[0]:     # an agent started, stopped or died
             agents = self.agents
-            alive = self._alive = tuple([n for n in self.crucial()
-                                         if agents[n].state is AgentState.RUNNING])
+            self._alive = tuple([n for n in self.crucial()
+                                 if agents[n].state is AgentState.RUNNING])
             self._alive_at = _STATE_CHANGES[0]
-        if alive:
-            # the same message while the same agents run (most beats): nobody changes a
-            # message's content, and the local bus delivers it as sent
-            if self._beat is None or self._beat[0] != alive:
-                rid = self.ctx.robot_id
-                self._beat = (alive, Message(
-                    Performative.INFORM, f"{rid}/{self.kind.value}",
-                    f"local/heartbeat/{self.kind.value}", {"agents": list(alive)}, rid))
-            self.ctx.runtime.publish(self._beat[1])
-        self._pulse = self.ctx.runtime.call_later(self.ctx.settings.heartbeat_period,
-                                                  self._heartbeat)
-
-    def _stop_heartbeats(self) -> None:
-        if self._pulse is not None:
-            self._pulse.cancel()
-            self._pulse = None
+        return self._alive
 
     def stop(self) -> None:
-        self._stop_heartbeats()
         for a in self.agents.values():
             a.stop()
 
     def kill(self) -> None:
-        self._stop_heartbeats()
         for a in self.agents.values():
             a.kill()
 
@@ -393,13 +367,15 @@ class BackupAgent(Agent):
         now = self.now()
         for n in self.watched.crucial():
             self.last_beat[n] = now
-        self.on_local(f"heartbeat/{self.watched.kind.value}", self._beat)
+        self.on_local("heartbeat", self._beat)
         self.every(self.settings.heartbeat_period, self._check)
 
     def _beat(self, msg: Message) -> None:
-        now = self.now()
-        for name in msg.content["agents"]:
-            self.last_beat[str(name)] = now
+        names = msg.content.get(self.watched.kind.value)
+        if names:
+            now = self.now()
+            for name in names:
+                self.last_beat[str(name)] = now
 
     def _check(self) -> None:
         now = self.now()
@@ -414,12 +390,21 @@ class BackupAgent(Agent):
 
 
 class RobotNode:
-    """One robot's computer: its context and three agencies, each with a backup agent."""
+    """One robot's computer: its context and three agencies, each with a backup agent.
+
+    Every `heartbeat_period` the node sends one heartbeat on its local bus naming, agency by
+    agency, each crucial agent that runs (one that died or stopped is left out, as its own
+    heartbeats would stop); every backup agent reads its agency's names. That is what one
+    heartbeat per agent would tell the backups, for one timer and one message per robot
+    instead of one per agent (heartbeats are a simulated mission's busiest events)."""
 
     def __init__(self, ctx: RobotContext) -> None:
         self.ctx = ctx
         self.agencies: dict[AgencyKind, Agency] = {k: Agency(k, ctx) for k in AgencyKind}
         self.backups: dict[AgencyKind, BackupAgent] = {}
+        self._pulse: TimerHandle | None = None
+        # the heartbeat sent last, with the names it was made of (reused while they hold)
+        self._beat: tuple[tuple[tuple[str, ...], ...], Message] | None = None
 
     @property
     def robot_id(self) -> str:
@@ -444,9 +429,32 @@ class RobotNode:
                 b = BackupAgent(self.ctx, ag)
                 self.backups[kind] = b
                 b.start()
-                ag.start_heartbeats()
+                if self._pulse is None:         # the first beat now, then every period
+                    self._pulse = self.ctx.runtime.call_later(0.0, self._heartbeat)
+
+    def _heartbeat(self) -> None:
+        watched = [b.watched for b in self.backups.values()]
+        alive = tuple([ag.running_crucial() for ag in watched])
+        if any(alive):
+            # the same message while the same agents run (most beats): nobody changes a
+            # message's content, and the local bus delivers it as sent
+            if self._beat is None or self._beat[0] != alive:
+                rid = self.ctx.robot_id
+                content = {ag.kind.value: list(names)
+                           for ag, names in zip(watched, alive, strict=True) if names}
+                self._beat = (alive, Message(Performative.INFORM, f"{rid}/heartbeat",
+                                             "local/heartbeat", content, rid))
+            self.ctx.runtime.publish(self._beat[1])
+        self._pulse = self.ctx.runtime.call_later(self.ctx.settings.heartbeat_period,
+                                                  self._heartbeat)
+
+    def _stop_heartbeats(self) -> None:
+        if self._pulse is not None:
+            self._pulse.cancel()
+            self._pulse = None
 
     def stop(self) -> None:
+        self._stop_heartbeats()
         for ag in self.agencies.values():
             ag.stop()
         for b in self.backups.values():
@@ -454,6 +462,7 @@ class RobotNode:
 
     def crash(self) -> None:
         """The computer dies: every agent, backups included, stops without cleanup."""
+        self._stop_heartbeats()
         for ag in self.agencies.values():
             ag.kill()
         for b in self.backups.values():

@@ -1,4 +1,4 @@
-"""A discrete-event simulated runtime: a queue of timed events, a simulated clock, a lossy network.
+"""A discrete-event simulated runtime: one heap of timed events, a simulated clock, a lossy network.
 
 Nothing sleeps: `run` pops the next event and jumps the clock to it, so a mission runs as fast as
 the processor allows. Real time is a small variant (SimPy's `RealtimeEnvironment`): `run_paced`
@@ -10,19 +10,14 @@ Every random choice (loss, jitter, duplication) comes from one seeded
 pure function of its seed.
 
 The network applies only between nodes: agents of the same robot talk over its local bus, which
-neither loses nor delays (it still goes through the queue, so a handler never runs inside
+neither loses nor delays (it still goes through the heap, so a handler never runs inside
 `publish`), and delivers a local topic's message as sent, without the runtime's id and time
 (nothing reads them). Between nodes a copy is lost with probability `drop`; delivered copies
 take `delay + U(0, jitter)` seconds; with probability `duplicate` a second copy follows.
 
 A mission runs thousands of events a simulated minute, most of them periodic timers and local
-messages, so the loop is kept lean. Events are queued by time: a heap of the distinct times
-that have events, and for each time a first-in first-out queue of its events, which is the
-order of (time, sequence number) a heap of every event would give, at a dict lookup and an
-append per event instead of a heap push of a tuple (most events share their time with others:
-every local message is due at once, the robots' periodic timers fire together). A delivery is
-a partial of `_deliver` on a timer shared by all deliveries (none is cancelled); a cancelled
-entry is dropped as it is popped.
+messages, so the loop is kept lean: a delivery is a partial of `_deliver` on a timer shared by
+all deliveries (none is cancelled), a cancelled entry is dropped as it is popped.
 """
 
 from __future__ import annotations
@@ -86,12 +81,8 @@ class SimRuntime:
         self.network = network or NetworkSpec()
         self.rng = random.Random(seed)
         self._now = 0.0
-        # the queue of events: a heap of the distinct times that have events and, for each,
-        # its events in the order they were scheduled; `_queued` counts them (cancelled ones
-        # included, until popped)
-        self._times: list[float] = []
-        self._at: dict[float, deque[tuple[SimTimer, Callable[[], None]]]] = {}
-        self._queued = 0
+        self._seq = 0
+        self._heap: list[tuple[float, int, SimTimer, Callable[[], None]]] = []
         # topic -> node -> endpoint -> handler (insertion-ordered, so delivery order is fixed)
         self._subs: dict[str, dict[str, dict[str, Handler]]] = {}
         self._by_endpoint: dict[str, set[str]] = {}
@@ -110,28 +101,9 @@ class SimRuntime:
         when = self._now + (delay if delay.__class__ is float and delay > 0.0
                             else max(0.0, float(delay)))
         timer = SimTimer(when)
-        self._push(when, timer, callback)
+        self._seq += 1
+        heapq.heappush(self._heap, (when, self._seq, timer, callback))
         return timer
-
-    def _push(self, when: float, timer: SimTimer, callback: Callable[[], None]) -> None:
-        """Queue `callback` at `when`, after everything already queued at that time."""
-        bucket = self._at.get(when)
-        if bucket is None:
-            bucket = self._at[when] = deque()
-            heapq.heappush(self._times, when)
-        bucket.append((timer, callback))
-        self._queued += 1
-
-    def _pop(self) -> tuple[float, SimTimer, Callable[[], None]]:
-        """Take the first event of the earliest time (the queue must not be empty)."""
-        when = self._times[0]
-        bucket = self._at[when]
-        timer, callback = bucket.popleft()
-        self._queued -= 1
-        if not bucket:
-            heapq.heappop(self._times)
-            del self._at[when]
-        return when, timer, callback
 
     def subscribe(self, endpoint: str, topic: str, handler: Handler) -> None:
         self._subs.setdefault(topic, {}).setdefault(node_of(endpoint), {})[endpoint] = handler
@@ -195,13 +167,10 @@ class SimRuntime:
     def _schedule_delivery(self, delay: float, node: str, msg: Message) -> None:
         # a delivery is never cancelled: it shares one timer that never is, and its callback
         # is a partial of `_deliver` (no timer object or closure per message)
-        when = self._now + (delay if delay > 0.0 else 0.0)
-        bucket = self._at.get(when)             # `_push`, inlined (a hot path)
-        if bucket is None:
-            bucket = self._at[when] = deque()
-            heapq.heappush(self._times, when)
-        bucket.append((_LIVE, partial(self._deliver, node, msg)))
-        self._queued += 1
+        deliver: Callable[[], None] = partial(self._deliver, node, msg)
+        self._seq += 1
+        heapq.heappush(self._heap, (self._now + (delay if delay > 0.0 else 0.0), self._seq,
+                                    _LIVE, deliver))
 
     def _deliver(self, node: str, msg: Message) -> None:
         if node in self._down:
@@ -231,17 +200,17 @@ class SimRuntime:
             self._down.discard(node)
 
     def pending(self) -> int:
-        return sum(1 for b in self._at.values() for e in b if not e[0].cancelled)
+        return sum(1 for e in self._heap if not e[2].cancelled)
 
     @property
     def queued(self) -> int:
-        """Entries in the event queue, cancelled ones included (what it holds in memory)."""
-        return self._queued
+        """Entries on the event heap, cancelled ones included (what it holds in memory)."""
+        return len(self._heap)
 
     def step(self) -> bool:
         """Run the next event; False when none is left."""
-        while self._times:
-            when, timer, cb = self._pop()
+        while self._heap:
+            when, _, timer, cb = heapq.heappop(self._heap)
             if timer.cancelled:
                 continue
             self._now = when
@@ -256,43 +225,33 @@ class SimRuntime:
         `max_events` ran. Returns the clock. (`stop` is asked before every event that runs;
         a cancelled entry is dropped without asking, as nothing changed since.)"""
         n = 0
-        times, at = self._times, self._at
+        heap = self._heap
         pop = heapq.heappop
         limit = math.inf if until is None else until
         cap = sys.maxsize if max_events is None else max_events
-        while times:
+        while heap:
             if stop is not None and stop():
                 break
             if n >= cap:
                 break
-            # the first event that is not cancelled (`_pop`, inlined: the loop's hot path)
-            while True:
-                when = times[0]
-                bucket = at[when]
-                timer, cb = bucket.popleft()
-                self._queued -= 1
-                if not bucket:
-                    pop(times)
-                    del at[when]
-                if not timer.cancelled or not times:
+            entry = pop(heap)
+            while entry[2].cancelled:
+                if not heap:
                     break
-            if timer.cancelled:
-                break                               # only cancelled entries were left
-            if when > limit:
-                back = at.get(when)                 # not run: back where it was, first
-                if back is None:
-                    at[when] = deque(((timer, cb),))
-                    heapq.heappush(times, when)
-                else:
-                    back.appendleft((timer, cb))
-                self._queued += 1
-                self._now = limit
-                break
-            self._now = when
-            self.events_run += 1
-            n += 1
-            cb()
-        if not times and until is not None and self._now < until:
+                entry = pop(heap)
+            else:
+                when = entry[0]
+                if when > limit:
+                    heapq.heappush(heap, entry)     # not run: back where it was
+                    self._now = limit
+                    break
+                self._now = when
+                self.events_run += 1
+                n += 1
+                entry[3]()
+                continue
+            break                                   # only cancelled entries were left
+        if not heap and until is not None and self._now < until:
             self._now = until                       # nothing left: the clock runs on
         return self._now
 
@@ -359,16 +318,10 @@ class SimRuntime:
 
     def _peek_time(self) -> float:
         """The time of the next event that is not cancelled (inf when none)."""
-        times, at = self._times, self._at
-        while times:
-            bucket = at[times[0]]
-            while bucket and bucket[0][0].cancelled:
-                bucket.popleft()
-                self._queued -= 1
-            if bucket:
-                return times[0]
-            del at[heapq.heappop(times)]
-        return float("inf")
+        heap = self._heap
+        while heap and heap[0][2].cancelled:
+            heapq.heappop(heap)
+        return heap[0][0] if heap else float("inf")
 
     def _next_time(self, until: float | None) -> float:
         """When the paced loop must act next: the next event, or `until` before it."""
