@@ -403,8 +403,10 @@ class RobotNode:
         self.agencies: dict[AgencyKind, Agency] = {k: Agency(k, ctx) for k in AgencyKind}
         self.backups: dict[AgencyKind, BackupAgent] = {}
         self._pulse: TimerHandle | None = None
-        # the heartbeat sent last, with the names it was made of (reused while they hold)
-        self._beat: tuple[tuple[tuple[str, ...], ...], Message] | None = None
+        # the heartbeat sent last, with the names it was made of (reused while they hold;
+        # None when no crucial agent runs), as made when `_STATE_CHANGES` was `_beat_at`
+        self._beat: tuple[tuple[tuple[str, ...], ...], Message | None] | None = None
+        self._beat_at = -1
 
     @property
     def robot_id(self) -> str:
@@ -433,9 +435,10 @@ class RobotNode:
                     self._pulse = self.ctx.runtime.call_later(0.0, self._heartbeat)
 
     def _heartbeat(self) -> None:
-        watched = [b.watched for b in self.backups.values()]
-        alive = tuple([ag.running_crucial() for ag in watched])
-        if any(alive):
+        if self._beat_at != _STATE_CHANGES[0]:      # an agent started, stopped or died
+            self._beat_at = _STATE_CHANGES[0]
+            watched = [b.watched for b in self.backups.values()]
+            alive = tuple([ag.running_crucial() for ag in watched])
             # the same message while the same agents run (most beats): nobody changes a
             # message's content, and the local bus delivers it as sent
             if self._beat is None or self._beat[0] != alive:
@@ -443,7 +446,9 @@ class RobotNode:
                 content = {ag.kind.value: list(names)
                            for ag, names in zip(watched, alive, strict=True) if names}
                 self._beat = (alive, Message(Performative.INFORM, f"{rid}/heartbeat",
-                                             "local/heartbeat", content, rid))
+                                             "local/heartbeat", content, rid)
+                              if content else None)
+        if self._beat is not None and self._beat[1] is not None:
             self.ctx.runtime.publish(self._beat[1])
         self._pulse = self.ctx.runtime.call_later(self.ctx.settings.heartbeat_period,
                                                   self._heartbeat)
