@@ -189,3 +189,40 @@ def test_heartbeats_name_the_running_crucial_agents_as_they_change(ctx: RobotCon
     assert {a for t, a in beats if 2.5 < t < takeover} == {alone}
     after = [a for t, a in beats if t > takeover]
     assert after and set(after) == {both}
+
+
+class Worker(Agent):
+    name = "worker"
+    agency = AgencyKind.EXECUTION
+    crucial = True
+
+
+def test_one_heartbeat_per_node_names_each_agencys_agents_for_its_own_backup(
+        ctx: RobotContext) -> None:
+    """One message a period for the whole node; each backup reads only its agency's names, so
+    an execution agent that dies is taken over by the execution backup alone, at the first
+    check more than `heartbeat_timeout` after its last beat."""
+    rt = ctx.runtime
+    assert isinstance(rt, SimRuntime)
+    beats: list[tuple[float, dict[str, list[str]]]] = []
+    rt.subscribe("R1/spy", "local/heartbeat", lambda m: beats.append((rt.now(), m.content)))
+    node = RobotNode(ctx)
+    node.add(Echo)
+    worker = node.add(Worker)
+    node.start()
+    rt.run(until=1.5)
+    assert beats == [(0.0, {"execution": ["worker"], "information": ["echo"]}),
+                     (1.0, {"execution": ["worker"], "information": ["echo"]})]
+    worker.kill()
+    rt.run(until=8.0)
+    takeovers = [(d["t"], d["agency"], d["of"]) for k, d in ctx.shared["events"]
+                 if k == "takeover"]
+    # last beat naming the worker at t = 1; checks every second; 3.5 s of silence: t = 5
+    assert takeovers == [(5.0, "execution", "worker")]
+    assert [c for t, c in beats if 1.5 < t < 5.0] == [{"information": ["echo"]}] * 3
+    assert all(c == {"execution": ["worker"], "information": ["echo"]}
+               for t, c in beats if t > 5.0)
+    node.crash()
+    n = len(beats)
+    rt.run(until=12.0)
+    assert len(beats) == n              # a dead computer sends no heartbeat
