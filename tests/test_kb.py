@@ -286,6 +286,27 @@ def test_an_in_memory_kb_keeps_every_observation_in_order() -> None:
     kb.close()
 
 
+def test_an_in_memory_kb_writes_an_observations_json_as_a_file_kb_does(tmp_path: Path) -> None:
+    """In memory the text is made when the row reaches SQLite: the same sorted JSON a file KB
+    writes at once, and reads (before and after the rows reach SQLite) give fresh copies."""
+    memory = KnowledgeBase(":memory:", "R1", durable=False)
+    file = KnowledgeBase(tmp_path / "R1.sqlite", "R1")
+    rows = [(1.5, "range", None, {"boxes": [[[0.1, 2.0], [1.25, 3.0]]]}),
+            (2.0, "condition", None, {"failed": False, "conditions": {"z": 0.3, "a": 1e-17}}),
+            (2.5, "photo", "T1", {"target_visible": True, "point": [1.0, -0.0]})]
+    for t, kind, task, data in rows:
+        memory.store_observation(t, kind, task, data)
+        file.store_observation(t, kind, task, data)
+    first = memory.observations()
+    first[0][3]["boxes"].clear()                    # a caller changing what it was given
+    assert memory.observations() == file.observations() == rows
+    q = "SELECT t, kind, task, data FROM observations ORDER BY rowid"
+    assert memory.db.execute(q).fetchall() == file.db.execute(q).fetchall()
+    assert memory.observations("photo") == [rows[2]]
+    memory.close()
+    file.close()
+
+
 def test_meta_values_are_fresh_copies_and_plain_ones_follow_every_write(tmp_path: Path) -> None:
     kb = KnowledgeBase(tmp_path / "R1.sqlite", "R1")
     kb.set_meta("leaders", {"A": "R1"})

@@ -814,8 +814,11 @@ class KnowledgeBase:
 
     def store_observation(self, t: float, kind: str, task: str | None,
                           data: dict[str, Any]) -> None:
+        """Keep an observation. In memory its JSON text is made only when the row is written
+        to SQLite (most never are: a range scan's boxes were a tenth of a scan's cost), so
+        `data` must not change after the call (every caller builds it for the call)."""
         self._write("INSERT INTO observations VALUES (?, ?, ?, ?)",
-                    (t, kind, task, _sorted_json(data)))
+                    (t, kind, task, _JsonLater(data) if self._memory else _sorted_json(data)))
 
     def observations(self, kind: str | None = None) -> list[tuple[float, str, str | None,
                                                                   dict[str, Any]]]:
@@ -830,7 +833,8 @@ class KnowledgeBase:
                 q += " WHERE kind = ?"
             self._observed_in_sql = True
             rows = self._reading("observations").execute(q, () if kind is None else (kind,))
-        return [(t, k, task, json.loads(d)) for t, k, task, d in rows]
+        return [(t, k, task, json.loads(d if d.__class__ is str else _sorted_json(d.value)))
+                for t, k, task, d in rows]
 
     def store_attempt(self, robot: str, task: str, started: float, ended: float,
                       success: bool, evidence: dict[str, Any]) -> None:
@@ -846,6 +850,19 @@ class KnowledgeBase:
             out.append({"robot": robot, "task": task, "started": started, "ended": ended,
                         "success": bool(outcome), "evidence": json.loads(ev)})
         return out
+
+
+class _JsonLater:
+    """A value written to SQLite as its sorted JSON text, made when the row is written
+    (`sqlite3` asks an object it cannot store for `__conform__`)."""
+
+    __slots__ = ("value",)
+
+    def __init__(self, value: Any) -> None:
+        self.value = value
+
+    def __conform__(self, protocol: object) -> str | None:
+        return _sorted_json(self.value) if protocol is sqlite3.PrepareProtocol else None
 
 
 #: the tables, and the one a writing statement writes
