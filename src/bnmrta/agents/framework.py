@@ -111,7 +111,7 @@ class Agent:
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
         """Begin: register handlers and timers (`setup`). A crucial agent's heartbeats are
-        its agency's (`Agency.start_heartbeats`): they name it while it runs."""
+        its node's (`RobotNode._heartbeat`): they name it while it runs."""
         if self.state is not AgentState.CREATED:
             raise RuntimeError(f"{self.endpoint} cannot start from state {self.state}")
         self._set_state(AgentState.RUNNING)
