@@ -44,3 +44,26 @@ def test_a_deeper_threshold_than_the_runs_is_kept() -> None:
             assert gc.get_threshold()[0] == 90_000
     finally:
         gc.set_threshold(*before)
+
+
+def test_runs_on_several_threads_restore_the_thresholds_when_the_last_ends() -> None:
+    import threading
+
+    before = gc.get_threshold()
+    inside = threading.Event()
+    leave = threading.Event()
+
+    def run() -> None:
+        with collected_after(20_000):
+            inside.set()
+            leave.wait(5.0)
+
+    other = threading.Thread(target=run)
+    with collected_after(30_000):
+        other.start()
+        assert inside.wait(5.0)
+        assert gc.get_threshold()[0] == 30_000
+    assert gc.get_threshold()[0] == 30_000      # the other run is still under way
+    leave.set()
+    other.join(5.0)
+    assert gc.get_threshold() == before

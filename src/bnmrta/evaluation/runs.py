@@ -20,6 +20,7 @@ from __future__ import annotations
 import gc
 import json
 import math
+import threading
 import time
 import traceback
 import warnings
@@ -162,13 +163,27 @@ def collected_after(threshold: int = RUN_GC_THRESHOLD) -> Iterator[None]:
     >>> gc.get_threshold() == before
     True
     """
-    old = gc.get_threshold()
-    gc.set_threshold(max(threshold, old[0]), *old[1:])
+    # a worker with several threads: the first run in sets them, the last one out restores
+    with _RUNS_LOCK:
+        if not _RUNS:
+            _RUNS.append(gc.get_threshold())
+        else:
+            _RUNS.append(_RUNS[0])
+        old = _RUNS[0]
+        gc.set_threshold(max(threshold, old[0], gc.get_threshold()[0]), *old[1:])
     try:
         yield
     finally:
-        gc.set_threshold(*old)
+        with _RUNS_LOCK:
+            _RUNS.pop()
+            if not _RUNS:
+                gc.set_threshold(*old)
         gc.collect(1)
+
+
+#: the thresholds before the first of the runs under way (one entry per run under way)
+_RUNS: list[tuple[int, ...]] = []
+_RUNS_LOCK = threading.Lock()
 
 
 def base_row(unit: Unit, policy: PolicySpec, campaign: str) -> dict[str, Any]:
