@@ -163,26 +163,34 @@ def collected_after(threshold: int = RUN_GC_THRESHOLD) -> Iterator[None]:
     >>> gc.get_threshold() == before
     True
     """
-    # a worker with several threads: the first run in sets them, the last one out restores
+    # a worker with several threads: the first run in raises the threshold, the last one out
+    # restores what was there before the first
     with _RUNS_LOCK:
-        if not _RUNS:
-            _RUNS.append(gc.get_threshold())
-        else:
-            _RUNS.append(_RUNS[0])
-        old = _RUNS[0]
-        gc.set_threshold(max(threshold, old[0], gc.get_threshold()[0]), *old[1:])
+        if _RUNS.under_way == 0:
+            _RUNS.before = gc.get_threshold()
+            gc.set_threshold(max(threshold, _RUNS.before[0]), *_RUNS.before[1:])
+        elif gc.get_threshold()[0] < threshold:
+            gc.set_threshold(threshold, *_RUNS.before[1:])
+        _RUNS.under_way += 1
     try:
         yield
     finally:
         with _RUNS_LOCK:
-            _RUNS.pop()
-            if not _RUNS:
-                gc.set_threshold(*old)
+            _RUNS.under_way -= 1
+            if _RUNS.under_way == 0:
+                gc.set_threshold(*_RUNS.before)
         gc.collect(1)
 
 
-#: the thresholds before the first of the runs under way (one entry per run under way)
-_RUNS: list[tuple[int, ...]] = []
+@dataclass
+class _RunsUnderWay:
+    """How many runs are under way in this process, and the thresholds before the first."""
+
+    under_way: int = 0
+    before: tuple[int, ...] = ()
+
+
+_RUNS = _RunsUnderWay()
 _RUNS_LOCK = threading.Lock()
 
 

@@ -113,8 +113,6 @@ def run_mission(mission: Mission, seed: int | None = None, *,
         kb_dir=base if kept else None)
 
 
-
-
 @contextlib.contextmanager
 def _kb_folder(kb_dir: str | Path | None) -> Iterator[tuple[Path, bool]]:
     """The folder of the robots' KBs and whether it is kept (a simulated fleet's temporary KBs

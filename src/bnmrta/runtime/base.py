@@ -56,6 +56,19 @@ class Message:
     msg_id: str = ""
     sent_at: float = 0.0
 
+    def stamped(self, msg_id: str, sent_at: float) -> Message:
+        """A copy with the runtime's id and send time (what every runtime does on publish):
+        the frozen dataclass's fields copied into a new instance at once (`__init__` sets them
+        one by one through `object.__setattr__`, and `dataclasses.replace` costs more again;
+        a simulated mission publishes thousands, a live robot a few dozen a second).
+
+        >>> Message(Performative.INFORM, "R1/a", "t").stamped("m7", 2.5).msg_id
+        'm7'
+        """
+        out: Message = object.__new__(Message)
+        out.__dict__.update(self.__dict__, msg_id=msg_id, sent_at=sent_at)
+        return out
+
     def to_json(self) -> str:
         """The wire form (what a live runtime sends)."""
         return json.dumps(asdict(self), separators=(",", ":"), sort_keys=True)

@@ -156,15 +156,6 @@ def _call_with_timeout(fn: Callable[[], T], timeout: float, what: str) -> T:
     return box[0]
 
 
-def _stamped(msg: Message, msg_id: str, sent_at: float) -> Message:
-    """A copy of `msg` with its id and send time: the frozen dataclass's fields copied at
-    once (`dataclasses.replace` inspects the fields and sets each through `__setattr__` on
-    every call; a robot publishes a few dozen messages a second)."""
-    out: Message = object.__new__(Message)
-    out.__dict__.update(msg.__dict__, msg_id=msg_id, sent_at=sent_at)
-    return out
-
-
 class LiveRuntime:
     """The `Runtime` protocol for one process of a live team.
 
@@ -353,7 +344,7 @@ class LiveRuntime:
         if msg.topic == LIVELINESS_TOPIC:
             raise ValueError(f"{LIVELINESS_TOPIC!r} is delivered by the runtime, not published")
         key = self._key(msg.topic, msg.receiver)
-        msg = _stamped(msg, f"m{next(self._msg_seq)}.{self.node}.{self.boot[:6]}", self.now())
+        msg = msg.stamped(f"m{next(self._msg_seq)}.{self.node}.{self.boot[:6]}", self.now())
         if msg.receiver is not None and node_of(msg.receiver) in self._nodes:
             self.local_published += 1
             self._post(lambda: self._dispatch(msg))

@@ -54,15 +54,6 @@ class SimTimer:
 _LIVE = SimTimer(0.0)
 
 
-def _stamped(msg: Message, msg_id: str, sent_at: float) -> Message:
-    """`msg` with the runtime's id and time: the frozen dataclass's fields copied straight
-    into a new instance (its `__init__` sets them one by one through `object.__setattr__`,
-    3 us, and a mission publishes thousands; `dataclasses.replace` costs 2.5 times more)."""
-    out: Message = object.__new__(Message)
-    out.__dict__.update(msg.__dict__, msg_id=msg_id, sent_at=sent_at)
-    return out
-
-
 @dataclass
 class NetworkStats:
     """What the simulated network did, for reports and tests."""
@@ -142,7 +133,7 @@ class SimRuntime:
             targets = [dst] if dst in by_node else []
         else:
             targets = list(by_node)
-        msg = _stamped(msg, f"m{self._msg_seq}", self._now)
+        msg = msg.stamped(f"m{self._msg_seq}", self._now)
         stats = self.stats
         for node in targets:
             if node == src:
