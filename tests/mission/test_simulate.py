@@ -11,6 +11,7 @@ import pytest
 
 from bnmrta.core.domain import NetworkSpec
 from bnmrta.errors import InputError
+from bnmrta.kb import MEMORY
 from bnmrta.mission.simulate import EventBudget, run_bounded, run_mission
 from bnmrta.runtime.sim import SimRuntime
 from tests.mission.conftest import mission
@@ -101,3 +102,20 @@ def test_a_storm_ends_the_mission_with_its_verdict() -> None:
     assert r.verdict.startswith("event storm: more than 150 events within one simulated "
                                 "second")
     assert r.end_time < 1.0
+
+
+def test_a_finished_run_is_freed_without_the_cyclic_collector() -> None:
+    """run_mission closes its runtime and world: what the run made is freed by reference
+    counting when dropped, so the cyclic collector finds (almost) nothing after it. Without
+    the close, a Chapter 8 run leaves thousands of objects in cycles."""
+    import gc
+
+    m = mission("ch8_distributed")
+    gc.collect()
+    gc.disable()
+    try:
+        run_mission(m, seed=0, kb_dir=MEMORY)
+        left = gc.collect()
+    finally:
+        gc.enable()
+    assert left == 0, left

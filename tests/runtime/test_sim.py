@@ -284,3 +284,17 @@ def test_queued_counts_cancelled_entries_until_they_are_popped() -> None:
     a.cancel()
     assert (rt.queued, rt.pending()) == (3, 2)
     assert rt.run(until=1.5) == 1.5 and (rt.queued, rt.pending(), rt.events_run) == (1, 1, 1)
+
+
+def test_close_drops_pending_events_and_subscriptions() -> None:
+    rt = SimRuntime()
+    got: list[str] = []
+    rt.subscribe("A/a", "t", lambda m: got.append(str(m.content["n"])))
+    rt.call_later(1.0, lambda: got.append("timer"))
+    rt.publish(_msg("B/b", n=1))
+    assert rt.queued == 2
+    rt.close()
+    assert rt.queued == 0 and rt.pending() == 0
+    rt.publish(_msg("B/b", n=2))          # nobody listens any more
+    assert rt.run(until=2.0) == 2.0
+    assert got == [] and rt.queued == 0

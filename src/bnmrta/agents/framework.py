@@ -266,17 +266,24 @@ class _Periodic:
         self.cancelled = False
 
     def __call__(self) -> None:
+        if self.cancelled:
+            return
         agent = self.agent
-        if self.cancelled or agent.state is not AgentState.RUNNING:
+        if agent.state is not AgentState.RUNNING:
             return
         self.handle = agent.ctx.runtime.call_later(self.period, self)
         self.callback()
 
     def cancel(self) -> None:
+        if self.cancelled:
+            return
         self.cancelled = True
         if self.handle is not None:
             self.handle.cancel()
         self.agent._timers.discard(self)
+        # it never runs again: let go of the agent and its method, as an agent that keeps
+        # this object (to cancel it) would otherwise make a cycle with it
+        del self.agent, self.callback
 
 
 AgentFactory = Callable[[RobotContext], Agent]

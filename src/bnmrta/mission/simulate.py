@@ -81,7 +81,7 @@ def run_mission(mission: Mission, seed: int | None = None, *,
     world = World(mission, runtime, seed)
     cfg = Settings.from_mission(mission, tables or mission_tables(mission), **(settings or {}))
     monitor = Monitor(mission, runtime, on_event)
-    with _kb_folder(kb_dir) as (base, kept):
+    with _closed_after(runtime, world), _kb_folder(kb_dir) as (base, kept):
         team = _assemble_team(mission, runtime, world, cfg, monitor, base)
         try:
             _start(team, runtime, monitor)
@@ -111,6 +111,18 @@ def run_mission(mission: Mission, seed: int | None = None, *,
                  "duplicated": st.duplicated, "local": st.local},
         wall_seconds=time.perf_counter() - wall0, events_run=runtime.events_run,
         kb_dir=base if kept else None)
+
+
+@contextlib.contextmanager
+def _closed_after(runtime: SimRuntime, world: World) -> Iterator[None]:
+    """Close the runtime and the world when the run ends, however it ends: a mission's objects
+    refer to each other through the pending events and the robots' hardware, so without this
+    only the cyclic collector frees them (`SimRuntime.close`)."""
+    try:
+        yield
+    finally:
+        runtime.close()
+        world.close()
 
 
 @contextlib.contextmanager

@@ -183,6 +183,16 @@ class SimRuntime:
                     eps.get(endpoint) is handler:
                 handler(msg)
 
+    def close(self) -> None:
+        """Drop every pending event and subscription (a run that ended). Why: the pending
+        timers and the handlers hold the agents, which hold the runtime, so a finished
+        mission is a web of cycles that only the cyclic collector frees, by visiting every
+        object the mission made. Without them reference counting frees it as soon as it is
+        dropped. Nothing runs after this, and `call_soon` only queues."""
+        self._heap.clear()
+        self._subs.clear()
+        self._by_endpoint.clear()
+
     def set_node_down(self, node: str, down: bool = True) -> None:
         """Cut a node off the network (its computer died): nothing in or out."""
         if down:

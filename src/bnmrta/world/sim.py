@@ -255,6 +255,11 @@ class World:
             self._hw[robot_id] = SimHardware(self, robot_id)
         return self._hw[robot_id]
 
+    def close(self) -> None:
+        """Forget the robots' hardware objects once the run ended: each refers back to the
+        world (a cycle, which only the cyclic collector would free; `SimRuntime.close`)."""
+        self._hw.clear()
+
     def pose(self, robot_id: str) -> Point:
         return self.robots[robot_id].position
 
