@@ -119,7 +119,8 @@ def bench_profile(repeat: int) -> None:
             (ws.World, "_apply_step", "world motion ticks"), (ex.SensorAgent, "_scan",
                                                               "range scans and map updates"),
             (ex.ConditionAgent, "check", "condition checks and estimates"),
-            (fw.RobotNode, "_heartbeat", "heartbeats"), (fw.BackupAgent, "_check", "backup checks")):
+            (fw.RobotNode, "_heartbeat", "heartbeats"),
+            (fw.BackupAgent, "_check", "backup checks")):
         wrap(obj, name, label)
     warnings.simplefilter("ignore")
     for label, m in (("Chapter 9", load_mission(ROOT / "missions" /
