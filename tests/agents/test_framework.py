@@ -226,3 +226,56 @@ def test_one_heartbeat_per_node_names_each_agencys_agents_for_its_own_backup(
     n = len(beats)
     rt.run(until=12.0)
     assert len(beats) == n              # a dead computer sends no heartbeat
+
+
+class Echo3(Echo):
+    name = "echo3"
+
+
+def test_a_backup_decides_as_if_every_beat_were_written_down(ctx: RobotContext) -> None:
+    """The backup keeps the latest beat's names unwritten while the node repeats them; its
+    takeovers are those of the plain rule (each beat stamps each name it has; a check takes
+    over every crucial agent silent for more than `heartbeat_timeout`, then counts it as just
+    heard), over 400 random beats and checks: repeated lists, new lists, partial and empty
+    beats, checks at random times."""
+    import dataclasses
+    import random
+
+    rt = ctx.runtime
+    assert isinstance(rt, SimRuntime)
+    ctx.settings = dataclasses.replace(ctx.settings, heartbeat_period=1e9)   # checks by hand
+    agency = Agency(AgencyKind.INFORMATION, ctx)
+    for cls in (Echo, Echo2, Echo3):
+        agency.add(cls)
+    agency.start()
+    from bnmrta.agents.framework import BackupAgent
+    backup = BackupAgent(ctx, agency)
+    backup.start()
+    crucial = agency.crucial()
+    timeout = ctx.settings.heartbeat_timeout
+    plain = {n: 0.0 for n in crucial}
+    rng = random.Random(7)
+    t, names = 0.0, list(crucial)
+    expected: list[tuple[float, str]] = []
+    for _ in range(400):
+        t += rng.choice((0.0, 0.5, 1.0, 1.0, 2.0, 4.0))
+        rt.run(until=t)
+        if rng.random() < 0.6:
+            r = rng.random()
+            if r < 0.15:
+                names = [n for n in crucial if rng.random() < 0.5]     # a new list
+            elif r < 0.25:
+                names = list(crucial)
+            content = {"information": names} if names or rng.random() < 0.5 else {}
+            backup._beat(Message(Performative.INFORM, "R1/heartbeat", "local/heartbeat",
+                                 content, "R1"))
+            for n in content.get("information", []):
+                plain[n] = t
+        else:
+            backup._check()
+            for n in crucial:
+                if t - plain.get(n, t) > timeout:
+                    expected.append((t, n))
+                    plain[n] = t
+    got = [(d["t"], d["of"]) for k, d in ctx.shared["events"] if k == "takeover"]
+    assert len(expected) > 20 and got == expected

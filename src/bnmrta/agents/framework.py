@@ -365,6 +365,12 @@ class BackupAgent(Agent):
         super().__init__(ctx)
         self.watched = agency
         self.last_beat: dict[str, float] = {}
+        # the names of the latest heartbeat and its time, not yet written into `last_beat`:
+        # the node sends the same list while the same agents run (almost every beat), so a
+        # beat is one assignment and a check whose latest beat named every crucial agent in
+        # time is two comparisons (heartbeats and checks are a mission's busiest events)
+        self._named: list[str] | None = None
+        self._named_at = 0.0
 
     @property
     def endpoint(self) -> str:
@@ -380,14 +386,27 @@ class BackupAgent(Agent):
     def _beat(self, msg: Message) -> None:
         names = msg.content.get(self.watched.kind.value)
         if names:
-            now = self.now()
-            for name in names:
-                self.last_beat[str(name)] = now
+            if names is not self._named:
+                self._settle()
+                self._named = names
+            self._named_at = self.now()
+
+    def _settle(self) -> None:
+        """Write the latest beat's time for each name it had (`last_beat` is then whole)."""
+        if self._named is not None:
+            at = self._named_at
+            for name in self._named:
+                self.last_beat[str(name)] = at
+            self._named = None
 
     def _check(self) -> None:
         now = self.now()
         timeout = self.settings.heartbeat_timeout
-        for n in self.watched.crucial():
+        crucial = self.watched.crucial()
+        if now - self._named_at <= timeout and self._named == crucial:
+            return              # every crucial agent was named by a beat in time
+        self._settle()
+        for n in crucial:
             if now - self.last_beat.get(n, now) > timeout:
                 agent = self.watched.agents[n]
                 self.emit("takeover", agency=self.watched.kind.value, of=n,
