@@ -39,7 +39,7 @@ def test_a_zero_delay_loop_is_stopped_by_the_rate_bound() -> None:
         rt.call_later(0.0, spin)
     rt.call_later(2.25, spin)
     verdict = run_bounded(rt, 3600.0, EventBudget(max_queued=10_000, max_rate=5_000),
-                          lambda: None)
+                          lambda now: None)
     assert verdict == ("event storm: more than 5000 events within one simulated second "
                        "(at t=2.25 s)")
     assert rt.now() == 2.25
@@ -58,7 +58,7 @@ def test_a_fan_out_storm_is_stopped_by_the_heap_bound_with_bounded_memory() -> N
     tracemalloc.start()
     try:
         verdict = run_bounded(rt, 3600.0, EventBudget(max_queued=20_000, max_rate=10**9),
-                              lambda: None)
+                              lambda now: None)
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
@@ -74,7 +74,7 @@ def test_the_time_limit_stops_a_run_and_ordinary_runs_stay_within_the_budget() -
     def tick() -> None:
         rt.call_later(0.01, tick)
     rt.call_later(0.0, tick)
-    assert run_bounded(rt, 30.0, EventBudget.for_team(6), lambda: None) is None
+    assert run_bounded(rt, 30.0, EventBudget.for_team(6), lambda now: None) is None
     assert rt.now() == 30.0
     assert 2_990 <= rt.events_run <= 3_002
 

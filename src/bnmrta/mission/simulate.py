@@ -16,7 +16,6 @@ same runtime, so the network loses and repeats them like every other message.
 from __future__ import annotations
 
 import contextlib
-import math
 import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -210,50 +209,21 @@ class EventBudget:
 
 
 def run_bounded(runtime: SimRuntime, limit: float, budget: EventBudget,
-                done: Callable[[], str | None],
+                done: Callable[[float], str | None],
                 run: Callable[[Callable[[], bool]], object] | None = None) -> str | None:
-    """Run the event loop until `done()` gives a verdict, the clock reaches `limit` (None is
+    """Run the event loop until `done(now)` gives a verdict, the clock reaches `limit` (None is
     returned) or the budget is exceeded (a verdict that says which bound and by how much).
     `run(stop)` runs the loop (default `runtime.run(until=limit, stop=stop)`; a paced one).
+    The checks are the runtime's (`SimRuntime.run_bounded`: they run before every event).
 
     >>> rt = SimRuntime()
     >>> def spin() -> None:               # an agent answering itself at zero delay
     ...     rt.call_later(0.0, spin)
     >>> _ = rt.call_later(1.5, spin)
-    >>> run_bounded(rt, 3600.0, EventBudget(max_queued=100, max_rate=1000), lambda: None)
+    >>> run_bounded(rt, 3600.0, EventBudget(max_queued=100, max_rate=1000), lambda now: None)
     'event storm: more than 1000 events within one simulated second (at t=1.50 s)'
     """
-    verdict: str | None = None
-    # the simulated second counted (its end: the clock never runs backwards, so the second
-    # changes exactly when the clock reaches its end) and the events run before it
-    second_ends, before = -math.inf, runtime.events_run
-    max_rate, max_queued = budget.max_rate, budget.max_queued
-
-    now_of = runtime.now
-
-    def stop() -> bool:         # asked before every event: kept to a few comparisons
-        nonlocal verdict, second_ends, before
-        verdict = done()
-        if verdict is not None:
-            return True
-        now = now_of()
-        if now >= second_ends:
-            second_ends, before = math.floor(now) + 1.0, runtime.events_run
-            return False
-        if runtime.events_run - before > max_rate:
-            verdict = (f"event storm: more than {max_rate} events within one simulated "
-                       f"second (at t={now:.2f} s)")
-            return True
-        if runtime.queued > max_queued:
-            verdict = (f"event storm: more than {max_queued} events queued "
-                       f"(at t={now:.2f} s)")
-            return True
-        return False
-    if run is None:
-        runtime.run(until=limit, stop=stop)
-    else:
-        run(stop)
-    return verdict
+    return runtime.run_bounded(limit, budget.max_rate, budget.max_queued, done, run)
 
 
 def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float | None,
@@ -265,16 +235,14 @@ def _run(mission: Mission, runtime: SimRuntime, monitor: Monitor, until: float |
 
     halt = pace.halt if pace is not None else None
 
-    now_of = runtime.now
-
-    def done() -> str | None:       # asked before every event
+    def done(now: float) -> str | None:       # asked before every event
         if monitor.done:
             return ""
         if monitor.hopeless and pace is None:
             verdict = monitor.nothing_more_can_happen()
             if verdict is not None:
                 return verdict
-        if now_of() - monitor.last_progress > stall_limit:
+        if now - monitor.last_progress > stall_limit:
             return "stalled"
         if halt is not None and halt():
             return "stopped"

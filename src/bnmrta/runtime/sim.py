@@ -256,6 +256,44 @@ class SimRuntime:
             self._now = until                       # nothing left: the clock runs on
         return self._now
 
+    def run_bounded(self, limit: float, max_rate: int, max_queued: int,
+                    done: Callable[[float], str | None],
+                    run: Callable[[Callable[[], bool]], object] | None = None) -> str | None:
+        """Run until `done(now)` gives a verdict, the clock reaches `limit` (None), more than
+        `max_rate` events run within one simulated second or more than `max_queued` are
+        queued (an "event storm" verdict saying which and when). `run(stop)` runs the loop
+        (default `run(until=limit, stop=stop)`; a paced one). The checks run before every
+        event, so they read the clock and the heap directly (one call an event, not four)."""
+        verdict: str | None = None
+        # the simulated second counted (its end: the clock never runs backwards, so the
+        # second changes exactly when the clock reaches its end) and the events run before it
+        second_ends, before = -math.inf, self.events_run
+        heap = self._heap
+
+        def stop() -> bool:
+            nonlocal verdict, second_ends, before
+            now = self._now
+            verdict = done(now)
+            if verdict is not None:
+                return True
+            if now >= second_ends:
+                second_ends, before = math.floor(now) + 1.0, self.events_run
+                return False
+            if self.events_run - before > max_rate:
+                verdict = (f"event storm: more than {max_rate} events within one simulated "
+                           f"second (at t={now:.2f} s)")
+                return True
+            if len(heap) > max_queued:
+                verdict = (f"event storm: more than {max_queued} events queued "
+                           f"(at t={now:.2f} s)")
+                return True
+            return False
+        if run is None:
+            self.run(until=limit, stop=stop)
+        else:
+            run(stop)
+        return verdict
+
     # ------------------------------------------------------------------ real time
     def call_soon(self, callback: Callable[[], None]) -> None:
         """Run `callback` on the loop's thread at the next step of `run_paced`, at the simulated
