@@ -141,6 +141,35 @@ def test_an_operators_request_supersedes_a_process_still_collecting_bids(solo: A
     assert first["process"] not in allocated and new["process"] in allocated
 
 
+def test_requests_faster_than_a_bid_window_do_not_drop_each_others_processes(
+        solo: Any) -> None:
+    """A process started for an operator's request is not superseded by the next request:
+    twelve requests 0.25 s apart (the bid window is 1 s) drop the process that was bidding
+    when the first came, and no other; the request processes each close their bidding and
+    allocate, and every requested task is offered. (Without the rule every request dropped
+    the one before and nothing was allocated until the flood ended.)"""
+    r1 = solo(mission("ch8_centralized"), "R1")
+    r1.run(30.0)
+    before = len(r1.kinds("announcement"))
+    r1.rt.call_later(0.0, lambda: r1.tell(NEED, {"reason": "task failure", "origin": "R2"},
+                                          sender="R2/exchange",
+                                          performative=Performative.REQUEST))
+    r1.run(30.2)
+    (first,) = r1.kinds("announcement")[before:]
+    for k in range(12):
+        r1.rt.call_later(0.25 * k, lambda k=k: _add_task(r1, f"T{20 + k}"))
+    r1.run(33.0)
+    flood_end = 30.2 + 0.25 * 11
+    aborted = [e["process"] for e in r1.kinds("process_aborted")]
+    assert aborted == [first["process"]]
+    allocated = [e for e in r1.kinds("allocation") if e["t"] <= flood_end]
+    assert len(allocated) >= 2             # the flood's processes award while it lasts
+    r1.run(45.0)
+    offered = {t for e in r1.kinds("announcement")[before:] for t in e["tasks"]}
+    assert {f"T{20 + k}" for k in range(12)} <= offered
+    assert r1.kinds("process_aborted") == r1.kinds("process_aborted")[:1]
+
+
 class Team:
     """The rest of a team as the test plays it for one auctioneer: every robot of `rates`
     bids on every CFP with those rates (saying what it holds), and acknowledges every award

@@ -390,7 +390,8 @@ class AuctioneerAgent(Agent):
             if r not in self.queue:
                 self.queue.append(r)
         self._prompt = self._prompt or prompt
-        if prompt and self.proc is not None and self.proc["phase"] == "bidding":
+        if prompt and self.proc is not None and self.proc["phase"] == "bidding" \
+                and not self.proc["prompted"]:
             self._supersede()
         if self.proc is not None or (self._starting and not prompt):
             return
@@ -412,7 +413,10 @@ class AuctioneerAgent(Agent):
         is dropped and the request's starts at once, offering every released task, the
         dropped one's too, with its reasons first (its bids did not price what the request
         changed; waiting for it to award and execute first held the request back by
-        most of a round). Late bids of the dropped process are ignored."""
+        most of a round). Late bids of the dropped process are ignored. A process started
+        for a request is not dropped for the next one, which waits for its award: requests
+        coming faster than a bid window would otherwise drop each other's processes, and
+        none would ever award."""
         p = self.proc
         assert p is not None
         self.cancel(p.get("deadline"))
@@ -436,7 +440,7 @@ class AuctioneerAgent(Agent):
     # ------------------------------------------------------------------ announcement
     def _begin(self) -> None:
         self._starting = False
-        self._prompt = False
+        prompted, self._prompt = self._prompt, False
         if self.proc is not None or not self.queue:
             return
         if self.kb.get_meta("coordinator") != self.robot_id:
@@ -457,7 +461,7 @@ class AuctioneerAgent(Agent):
         self.proc = {"pid": pid, "round": rnd, "reasons": reasons, "offered": offered,
                      "bids": {}, "replied": set(), "acks": set(), "exec_acks": set(),
                      "adopted": set(),
-                     "tries": 0, "phase": "bidding", "t": self.now(),
+                     "tries": 0, "phase": "bidding", "t": self.now(), "prompted": prompted,
                      "expected": set(self._leaders() if self.decentralized else everyone)}
         self.kb.set_meta("open_process", {"pid": pid, "reasons": reasons})
         cfp = {"process": pid, "round": rnd, "auctioneer": self.robot_id, "tasks": offered,
