@@ -177,3 +177,41 @@ def test_unknown_parameter_names_the_field_it_came_from() -> None:
     with pytest.raises(InputError) as e:
         FAMILIES["warehouse"].resolve({"orders": "many"}, "c.yaml", "families[0].params")
     assert str(e.value) == "c.yaml: families[0].params.orders: must be an integer, not 'many'"
+
+
+def test_reachability_from_components_is_that_of_finite_travel_costs() -> None:
+    """`_reachable` tells from the grid's components what every travel cost being finite
+    tells (a field per goal): over 240 layouts of both families with random walls added to the
+    known map and some robots moved anywhere (in obstacles, beside them, off the map); both
+    answers occur."""
+    import random
+
+    from bnmrta.core.domain import Box
+    from bnmrta.evaluation.families import _reachable
+
+    rng = random.Random(11)
+    seen = {True: 0, False: 0}
+    for k in range(240):
+        m = generate(("search_rescue", "warehouse")[k % 2], k // 2)
+        assert m.map is not None
+        (x0, y0), (x1, y1) = m.map.bounds
+        walls = []
+        for _ in range(rng.randrange(0, 6)):
+            if rng.random() < 0.5:       # a wall across x at a random x, with or without a gap
+                x = rng.uniform(x0, x1)
+                walls.append(Box(min=(x, y0 - 1.0), max=(x + rng.uniform(0.5, 3.0),
+                                                       rng.uniform(y0, y1 + 1.0))))
+            else:
+                y = rng.uniform(y0, y1)
+                walls.append(Box(min=(rng.uniform(x0 - 1.0, x1), y),
+                                 max=(x1 + 1.0, y + rng.uniform(0.5, 3.0))))
+        robots = [r.model_copy(update={"position": (rng.uniform(x0 - 2.0, x1 + 2.0),
+                                                    rng.uniform(y0 - 2.0, y1 + 2.0))})
+                  if rng.random() < 0.2 else r for r in m.robots]
+        varied = m.model_copy(update={"robots": robots, "map": m.map.model_copy(
+            update={"obstacles": (*m.map.obstacles, *walls)})})
+        costs = travel_seconds(varied, mission_grid(varied), varied.robots, varied.tasks)
+        expected = bool(np.all(np.isfinite(costs)))
+        assert _reachable(varied) is expected, k
+        seen[expected] += 1
+    assert seen[True] > 40 and seen[False] > 40, seen

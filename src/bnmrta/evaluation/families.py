@@ -39,8 +39,8 @@ import yaml
 
 from bnmrta.core.domain import Box, Mission, Point
 from bnmrta.errors import InputError
-from bnmrta.world.grid import mission_grid
-from bnmrta.world.travel import travel_seconds
+from bnmrta.world.grid import PlanningError, mission_grid
+from bnmrta.world.travel import corners, travel_seconds
 
 Rng = np.random.Generator
 
@@ -195,10 +195,36 @@ def _system(values: Mapping[str, Any], robots: list[dict[str, Any]]) -> Any:
 
 
 def _reachable(mission: Mission) -> bool:
-    """Every task (and its delivery) reachable from every robot's start on the known map."""
+    """Every task (and its delivery) reachable from every robot's start on the known map:
+    every travel cost finite (`travel_seconds`), told from the grid's components."""
     grid = mission_grid(mission)
-    return bool(np.all(np.isfinite(travel_seconds(mission, grid, mission.robots,
-                                                  mission.tasks))))
+    if mission.costs or not all(r.speed > 0.0 for r in mission.robots):
+        # given costs replace the travel costs, and a robot that cannot move reaches nothing
+        return bool(np.all(np.isfinite(travel_seconds(mission, grid, mission.robots,
+                                                      mission.tasks))))
+    labels = grid.components()
+
+    def label(p: Point) -> int | None:
+        """The component of the lattice point a search from `p` starts at (None: there is
+        no such search, `p` being off the map or blocked)."""
+        try:
+            i, j = grid.cell(p)
+        except PlanningError:
+            return None
+        return None if grid.blocked[i, j] else int(labels[i, j])
+
+    # the components a robot's position reaches: those of its cell's corners (a blocked one
+    # is alone in its component, so it matches no goal)
+    ii, jj, _ = corners(grid, [r.position for r in mission.robots])
+    starts = [{int(labels[i, j]) for i, j in zip(ii[k], jj[k], strict=True)}
+              for k in range(len(mission.robots))]
+    for t in mission.tasks:
+        goal = label(t.target)
+        if goal is None or not all(goal in reach for reach in starts):
+            return False
+        if t.deliver_to is not None and label(t.deliver_to) != goal:
+            return False
+    return True
 
 
 def _finish(doc: dict[str, Any], build: Callable[[], dict[str, Any]]) -> Mission:

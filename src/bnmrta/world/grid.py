@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
+from scipy.sparse.csgraph import connected_components, dijkstra
 
 from bnmrta.core.domain import Box, MapSpec, Mission, Point
 
@@ -211,6 +211,23 @@ class Grid:
         field_ = self.distance_field(goal)
         cells = [self.cell(p) for p in starts]
         return np.array([field_[c] for c in cells], dtype=np.float64)
+
+    def components(self) -> NDArray[np.int32]:
+        """Each lattice point's connected component, as labels (nx x ny): two points are at a
+        finite distance from each other exactly when they share a label (a blocked point,
+        having no steps, is alone in its own). One pass over the graph instead of a field
+        per goal, for a question of reachability only.
+
+        >>> from bnmrta.core.domain import Box, MapSpec
+        >>> g = Grid(MapSpec(bounds=((0.0, 0.0), (4.0, 4.0))))
+        >>> _ = g.add_obstacles([Box(min=(1.5, -1.0), max=(2.5, 5.0))])    # a wall across
+        >>> labels = g.components()
+        >>> bool(labels[0, 0] == labels[1, 4]), bool(labels[0, 0] == labels[3, 0])
+        (True, False)
+        """
+        # the graph is symmetric (`_build`), so its strong components are its components
+        _, labels = connected_components(self._build(), directed=True, connection="strong")
+        return np.asarray(labels, dtype=np.int32).reshape(self.nx, self.ny)
 
     def path(self, start: Point, goal: Point) -> list[Point]:
         """The lattice points of a shortest path from `start` to `goal` (inclusive)."""
