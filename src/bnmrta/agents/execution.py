@@ -249,30 +249,36 @@ class ConditionAgent(Agent):
         if moved:       # kept in memory: a fresh agent re-reads the counters since the save
             self._seen = {"uses": dict(uses), "faults": dict(faults), "odometer": odometer}
 
-    def _estimated(self, conditions: dict[str, float]) -> dict[str, float]:
-        """The estimates that moved `report_step` away from what the KB holds."""
-        est = self.estimate
-        assert est is not None
-        step, priors = self._report_step, est.priors
-        return {s: p for s, p in est.p.items()
-                if abs(p - conditions.get(s, priors[s])) >= step}
-
     def check(self) -> None:
+        """File the robot's failure and conditions when they differ from what the KB holds.
+
+        Most checks change nothing (every `condition_period`, mostly while no counter moved),
+        so the new conditions are gathered as changes to the KB's row first and the row's
+        copy is made only when there is one (the same dict, in the same key order)."""
         hw = _hw(self)
         rec = self.kb.robot_record(self.robot_id)
         failed = not hw.alive()
         probe = getattr(hw, "skill_condition", None)
-        conditions = dict(rec.conditions)
-        if self.estimate is not None and not failed:
+        held = rec.conditions
+        changes: dict[str, float] = {}
+        est = self.estimate
+        if est is not None and not failed:
             self._observe(hw)
-            conditions.update(self._estimated(conditions))
+            step, priors = self._report_step, est.priors
+            for s, p in est.p.items():      # `_estimated`, against the row itself
+                if abs(p - held.get(s, priors[s])) >= step:
+                    changes[s] = p
         if callable(probe) and not failed:
             for s in rec.spec.skills:
                 c = probe(s)
-                if c is not None and conditions.get(s) != float(c):
-                    conditions[s] = float(c)
-        if failed != rec.failed or conditions != rec.conditions:
-            if self.estimate is not None:
+                if c is not None and (changes[s] if s in changes else held.get(s)) != float(c):
+                    changes[s] = float(c)
+        if failed == rec.failed and not changes:
+            return
+        conditions = dict(held)
+        conditions.update(changes)
+        if failed != rec.failed or conditions != held:
+            if est is not None:
                 self._save()
             self.kb.update_robot(self.robot_id, failed=failed, conditions=conditions)
             self.kb.store_observation(self.now(), "condition", None,
