@@ -321,7 +321,7 @@ def scenario(seed: int) -> tuple[list[Any], list[Any]]:
     c.drive([(10, 0)], look)
     a.move_target((5, 0), (10, 5), lambda ok: None)
     lp.run(until=60.0)
-    return [p.__dict__ for p in w.trajectory], [e.as_dict() for e in w.events]
+    return [p._asdict() for p in w.trajectory], [e.as_dict() for e in w.events]
 
 
 def test_a_seed_determines_the_run() -> None:

@@ -26,7 +26,7 @@ import itertools
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -36,7 +36,7 @@ from bnmrta.errors import InputError
 from bnmrta.io.tables_file import load_tables
 from bnmrta.runtime.base import Clock, TimerHandle
 from bnmrta.world import faults as _faults
-from bnmrta.world.geometry import contains, segment_hits_box, sensed_bounds
+from bnmrta.world.geometry import contains, segment_hits_box, sensed_bounds, sensed_box
 from bnmrta.world.grid import Grid, PlanningError, mission_grid
 from bnmrta.world.streams import Streams
 from bnmrta.world.truth import TruthModel
@@ -57,9 +57,9 @@ DRIVING, CAMERA, ARM, SENSOR = "driving", "camera", "arm", "sensor"
 Done = Callable[[bool], None]
 
 
-@dataclass(frozen=True)
-class TrajectoryPoint:
-    """One sample of a robot's true pose: at the start and after every motion tick."""
+class TrajectoryPoint(NamedTuple):
+    """One sample of a robot's true pose: at the start and after every motion tick (a named
+    tuple, immutable as ever, made at a third of a frozen dataclass's cost: one a tick)."""
 
     t: float
     robot: str
@@ -224,7 +224,8 @@ class World:
         self._sensed: set[tuple[str, int]] = set()
         #: per robot, its last scan: (x, y, range, obstacle epoch) and the parts it saw
         self._last_scan: dict[str, tuple[tuple[float, float, float, int], tuple[Box, ...]]] = {}
-        self._parts: dict[tuple[Point, Point], Box] = {}    # the sensed parts, by corners
+        #: the sensed parts, by corners (and the signs of their zeros, `_part`)
+        self._parts: dict[tuple[Any, ...], Box] = {}
         self._marked: dict[str, set[tuple[Point, Point]]] = {}  # parts on a robot's map
         self._maps: dict[str, Grid] = {}
         self._travelled: set[str] = set()
@@ -749,13 +750,15 @@ class World:
     def _part(self, bounds: tuple[Point, Point]) -> Box:
         """The sensed part with these corners: one `Box` per distinct part of a run (a Box is
         immutable; a robot that sees a whole box, or the same end of a wall, sees it again).
-        Corners with a zero are built afresh: 0.0 and -0.0 are one key but print apart."""
-        part = self._parts.get(bounds)
+        0.0 and -0.0 are one key but print apart, so corners with a zero are kept by their
+        signs too."""
+        (a, b), (c, d) = bounds
+        key: tuple[Any, ...] = bounds
+        if 0.0 in (a, b, c, d):
+            key = (a, b, c, d, *(math.copysign(1.0, v) for v in (a, b, c, d)))
+        part = self._parts.get(key)
         if part is None:
-            (a, b), (c, d) = bounds
-            part = Box(min=bounds[0], max=bounds[1], known=False)
-            if 0.0 not in (a, b, c, d):
-                self._parts[bounds] = part
+            part = self._parts[key] = sensed_box(bounds[0], bounds[1])
         return part
 
     def _robot_map(self, robot_id: str) -> Grid:
