@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -63,6 +64,9 @@ class Grid:
     #: bounded fields (`field_within`) by goal cell, with their bound
     _near: dict[tuple[int, int], tuple[float, NDArray[np.float64]]] = field(
         init=False, default_factory=dict, repr=False)
+    #: what callers derived from the blocked points (`bnmrta.world.travel.one_corners`),
+    #: cleared with the searches whenever a point is blocked
+    derived: dict[Any, Any] = field(init=False, default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         (x0, y0), (x1, y1) = self.spec.bounds
@@ -104,6 +108,7 @@ class Grid:
             self._graph = None
             self._cache.clear()
             self._near.clear()
+            self.derived.clear()
         return changed
 
     def cell(self, p: Point) -> tuple[int, int]:
@@ -147,12 +152,12 @@ class Grid:
                 ok[k] &= pad[1 + dx:nx + 1 + dx, 1:ny + 1]
                 ok[k] &= pad[1:nx + 1, 1 + dy:ny + 1 + dy]
         by_node = np.ascontiguousarray(ok.transpose(1, 2, 0))     # (nx, ny, steps)
-        open_ = np.flatnonzero(by_node)                            # node * 8 + step
+        open_ = by_node.reshape(-1)                                # by node * 8 + step
         target, cost = _layout(nx, ny, self.spec.resolution)
         indptr = np.zeros(n + 1, dtype=target.dtype)
         # a node's eight flags are eight bytes of 0 or 1: their bits counted, its degree
         np.cumsum(np.bitwise_count(by_node.view(np.uint64).reshape(n)), out=indptr[1:])
-        self._graph = csr_matrix((cost.take(open_), target.take(open_), indptr), shape=(n, n))
+        self._graph = csr_matrix((cost[open_], target[open_], indptr), shape=(n, n))
         return self._graph
 
     def distance_field(self, goal: Point) -> NDArray[np.float64]:
@@ -220,18 +225,26 @@ class Grid:
             raise PlanningError(f"no collision-free path from {tuple(start)} to {tuple(goal)}")
         out = [self.point(cur)]
         goal_c = self.cell(goal)
-        free = ~self.blocked
+        blocked, nx, ny, res = self.blocked, self.nx, self.ny, self.spec.resolution
         while cur != goal_c:
+            i, j = cur
+            # the 3 x 3 window around `cur` as plain numbers (off the map left out): the same
+            # doubles, summed and compared as the arrays' scalars would be, without an array
+            # look-up per neighbour (tests/world/test_grid.py compares it with the plain walk)
+            i0, j0 = max(i - 1, 0), max(j - 1, 0)
+            fw = field_[i0:i + 2, j0:j + 2].tolist()
+            bw = blocked[i0:i + 2, j0:j + 2].tolist()
+            ci, cj = i - i0, j - j0
             best, best_v = cur, math.inf
             for dx, dy, cost in _STEPS:
-                nxt = (cur[0] + dx, cur[1] + dy)
-                if not (0 <= nxt[0] < self.nx and 0 <= nxt[1] < self.ny) or not free[nxt]:
+                a, b = i + dx, j + dy
+                if not (0 <= a < nx and 0 <= b < ny) or bw[ci + dx][cj + dy]:
                     continue
-                if dx and dy and not (free[cur[0] + dx, cur[1]] and free[cur[0], cur[1] + dy]):
+                if dx and dy and (bw[ci + dx][cj] or bw[ci][cj + dy]):
                     continue
-                v = field_[nxt] + cost * self.spec.resolution
+                v = fw[ci + dx][cj + dy] + cost * res
                 if v < best_v:
-                    best, best_v = nxt, v
+                    best, best_v = (a, b), v
             if best == cur or not field_[best] < field_[cur]:  # pragma: no cover - exact field
                 raise PlanningError("path extraction stalled")
             cur = best
@@ -253,25 +266,30 @@ def path_still_open(old: Grid, new: Grid, field_: NDArray[np.float64], start: tu
     one is still among them."""
     res = old.spec.resolution
     nx, ny = old.nx, old.ny
-    ob, nb = old.blocked, new.blocked
     cur = start
-    if nb[cur]:
+    if new.blocked[cur]:
         return False
     while cur != goal:
-        here = field_[cur]
         i, j = cur
+        # the 3 x 3 windows around `cur` as plain numbers (see `Grid.path`)
+        i0, j0 = max(i - 1, 0), max(j - 1, 0)
+        fw = field_[i0:i + 2, j0:j + 2].tolist()
+        ob = old.blocked[i0:i + 2, j0:j + 2].tolist()
+        ci, cj = i - i0, j - j0
+        here = fw[ci][cj]
         for dx, dy, cost in _STEPS:
-            a, b = i + dx, j + dy
-            if not (0 <= a < nx and 0 <= b < ny) or ob[a, b] or (
-                    dx and dy and (ob[a, j] or ob[i, b])):
+            a, b = ci + dx, cj + dy
+            if not (0 <= i + dx < nx and 0 <= j + dy < ny) or ob[a][b] or (
+                    dx and dy and (ob[a][cj] or ob[ci][b])):
                 continue
-            if field_[a, b] + cost * res == here:      # a step of a shortest path
+            if fw[a][b] + cost * res == here:      # a step of a shortest path
                 break
         else:
             return False
-        if nb[a, b] or (dx and dy and (nb[a, j] or nb[i, b])):
+        nb = new.blocked[i0:i + 2, j0:j + 2].tolist()
+        if nb[a][b] or (dx and dy and (nb[a][cj] or nb[ci][b])):
             return False
-        cur = (a, b)
+        cur = (i + dx, j + dy)
     return True
 
 

@@ -54,6 +54,8 @@ AT_START = 1e-6
 #: whole field
 NEAR_FACTOR = 1.25
 NEAR_MARGIN = 3.0
+#: the most positions a grid keeps the corners of (`one_corners`)
+MAX_DERIVED = 256
 
 
 def start_costs(mission: Mission, robot: Robot) -> dict[str, float]:
@@ -94,7 +96,21 @@ def one_corners(grid: Grid, position: Point) -> list[tuple[int, int, float]]:
     distinct corner that is on the map and free. The same floats as `corners` (the same
     operations on the same doubles, `np.hypot` on the same four values; tests/world/
     test_travel.py compares them over many random positions), without a dozen array calls
-    on a 1 x 4 array for every bid of a robot."""
+    on a 1 x 4 array for every bid of a robot.
+
+    Kept on the grid by position (`Grid.derived`, cleared when a point is blocked): a robot
+    that stands still bids from the same corners again. The list is shared: read it only."""
+    key = ("corners", position[0], position[1])
+    got: list[tuple[int, int, float]] | None = grid.derived.get(key)
+    if got is None:
+        if len(grid.derived) >= MAX_DERIVED:
+            grid.derived.clear()
+        got = grid.derived[key] = _one_corners(grid, position)
+    return got
+
+
+def _one_corners(grid: Grid, position: Point) -> list[tuple[int, int, float]]:
+    """`one_corners`, computed."""
     (x0, y0), (x1, y1) = grid.spec.bounds
     res = grid.spec.resolution
     fx = (min(max(float(position[0]), x0), x1) - x0) / res
