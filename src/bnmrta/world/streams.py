@@ -18,14 +18,43 @@ True
 from __future__ import annotations
 
 import hashlib
+from typing import Any, cast
 
 import numpy as np
+from numpy.random.bit_generator import ISeedSequence
+
+#: The most streams' seed sequences `Streams.get` keeps for the process (`_SEEDS`).
+MAX_SEEDS = 4096
 
 
 def _words(part: str) -> tuple[int, int]:
     """Two 32-bit words of a name part's SHA-256 (a stable hash: Python's own is salted)."""
     digest = hashlib.sha256(part.encode("utf-8")).digest()
     return int.from_bytes(digest[:4], "little"), int.from_bytes(digest[4:8], "little")
+
+
+class _Seed(ISeedSequence):
+    """A stream's `SeedSequence` with the states it generated kept: the same words for the
+    same request, as the sequence itself gives (its pool never changes), without mixing
+    them again. Why: a campaign worker runs one mission and seed under several policies,
+    each run making the same few dozen streams, and deriving a stream's state costs ten
+    times what making its generator from the state does."""
+
+    def __init__(self, seq: np.random.SeedSequence) -> None:
+        self.seq = seq
+        self._states: dict[tuple[int, Any], np.ndarray[Any, Any]] = {}
+
+    def generate_state(self, n_words: int, dtype: Any = np.uint32) -> np.ndarray[Any, Any]:
+        key = (n_words, np.dtype(dtype))
+        state = self._states.get(key)
+        if state is None:
+            state = self._states[key] = self.seq.generate_state(n_words, dtype)
+            state.flags.writeable = False
+        return state.copy()
+
+
+#: every stream's seed by seed and name, for the process (`_Seed`)
+_SEEDS: dict[tuple[int, tuple[str, ...]], _Seed] = {}
 
 
 class Streams:
@@ -41,7 +70,16 @@ class Streams:
         """The stream called `name` (created on first use, then the same object)."""
         g = self._gens.get(name)
         if g is None:
-            key = tuple(w for part in name for w in _words(part))
-            seq = np.random.SeedSequence(self.seed, spawn_key=key)
-            g = self._gens[name] = np.random.Generator(np.random.PCG64(seq))
+            seed = _SEEDS.get((self.seed, name))
+            if seed is None:
+                if len(_SEEDS) >= MAX_SEEDS:
+                    _SEEDS.clear()
+                key = tuple(w for part in name for w in _words(part))
+                seed = _SEEDS[(self.seed, name)] = _Seed(
+                    np.random.SeedSequence(self.seed, spawn_key=key))
+            # numpy's bit generators take any `ISeedSequence` ("BitGenerator implementations
+            # should treat any object that adheres to this interface as a seed sequence"),
+            # though its stubs name `SeedSequence` only
+            g = self._gens[name] = np.random.Generator(
+                np.random.PCG64(cast(np.random.SeedSequence, seed)))
         return g
