@@ -17,7 +17,7 @@ from typing import Any
 import pytest
 
 from bnmrta.agents.estimation import ConditionEstimate, prior_conditions, skill_models
-from bnmrta.agents.execution import ESTIMATE_KEY
+from bnmrta.agents.execution import ESTIMATE_KEY, ConditionAgent
 from bnmrta.core.domain import Mission
 from bnmrta.core.tables import expert_tables
 from bnmrta.kb import KnowledgeBase
@@ -25,7 +25,7 @@ from bnmrta.mission import run_mission
 from bnmrta.mission.result import MissionResult
 
 
-def ring(**world: Any) -> Mission:
+def ring(faults: list[dict[str, Any]] | None = None, **world: Any) -> Mission:
     """Two robots and eight tasks at the corners of a 60 x 60 map, two at a time."""
     pts = [(-25, -25), (25, -25), (25, 25), (-25, 25)] * 2
     tasks = [{"id": f"T{i}", "skills": ["driving"], "target": list(p),
@@ -36,7 +36,7 @@ def ring(**world: Any) -> Mission:
                     "position": [0, -5]},
                    {"id": "B", "skills": ["driving", "sensor"], "battery": 4.5,
                     "position": [0, 5]}],
-        "tasks": tasks, "cpts": "expert",
+        "tasks": tasks, "cpts": "expert", "faults": faults or [],
         "map": {"bounds": [[-30, -30], [30, 30]]},
         "world": {"model": "uncertain",
                   "fault_rates": {"robot_failure": 0.0, "skill_degradation": 0.0},
@@ -110,3 +110,64 @@ def test_the_nominal_world_keeps_the_self_test_and_estimates_nothing(tmp_path: P
         conditions, state = saved(tmp_path, rid)
         assert state is None and conditions == {}
     assert all(a["evidence"]["conditions"] == {"driving": 0.8} for a in r.attempts)
+
+
+def _plain_check(self: ConditionAgent) -> None:
+    """`ConditionAgent.check` computed plainly: the KB's row copied, updated and compared on
+    every check (what the agent's own check, gathering changes first, must do to the bit)."""
+    hw = self.ctx.hardware
+    assert hw is not None
+    rec = self.kb.robot_record(self.robot_id)
+    failed = not hw.alive()
+    probe = getattr(hw, "skill_condition", None)
+    conditions = dict(rec.conditions)
+    est = self.estimate
+    if est is not None and not failed:
+        self._observe(hw)
+        conditions.update({s: p for s, p in est.p.items()
+                           if abs(p - conditions.get(s, est.priors[s])) >= self._report_step})
+    if callable(probe) and not failed:
+        for s in rec.spec.skills:
+            c = probe(s)
+            if c is not None and conditions.get(s) != float(c):
+                conditions[s] = float(c)
+    if failed != rec.failed or conditions != rec.conditions:
+        if est is not None:
+            self._save()
+        self.kb.update_robot(self.robot_id, failed=failed, conditions=conditions)
+        self.kb.store_observation(self.now(), "condition", None,
+                                  {"failed": failed, "conditions": conditions})
+        self.local("condition/changed", {"failed": failed, "conditions": conditions,
+                                         "was_failed": rec.failed})
+
+
+def _conditions_filed(kb_dir: Path) -> dict[str, list[Any]]:
+    out = {}
+    for rid in ("A", "B"):
+        with KnowledgeBase(kb_dir / f"{rid}.sqlite", rid) as kb:
+            out[rid] = [(t, d) for t, _, _, d in kb.observations("condition")]
+    return out
+
+
+@pytest.mark.parametrize("model", ["uncertain", "nominal"])
+def test_the_condition_check_files_what_the_plain_check_files(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, model: str) -> None:
+    """A degraded sensor, then a failed robot: estimates (uncertain world) or self-tests
+    (nominal) move, and the robot's failure is filed; the check gathering changes first files
+    the same rows at the same times, and the runs are the same, as the plain check's."""
+    faults = [{"at": 8.0, "kind": "skill_degradation", "robot": "B", "skill": "sensor",
+               "condition": 0.0},
+              {"at": 12.0, "kind": "skill_degradation", "robot": "A", "skill": "driving",
+               "condition": 0.5},
+              {"at": 30.0, "kind": "robot_failure", "robot": "A"}]
+    m = ring(faults, model=model)
+    fast = run_mission(m, seed=3, kb_dir=tmp_path / "fast")
+    monkeypatch.setattr(ConditionAgent, "check", _plain_check)
+    plain = run_mission(m, seed=3, kb_dir=tmp_path / "plain")
+    filed = _conditions_filed(tmp_path / "fast")
+    assert filed == _conditions_filed(tmp_path / "plain")
+    assert len(filed["A"]) >= 2 and filed["A"][-1][1]["failed"] is True
+    def done(r: MissionResult) -> list[Any]:      # (a solver's wall-clock seconds apart)
+        return [{k: v for k, v in e.items() if k != "seconds"} for e in r.events]
+    assert (done(fast), fast.attempts, fast.trajectory) == (
+        done(plain), plain.attempts, plain.trajectory)

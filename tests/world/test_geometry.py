@@ -6,7 +6,7 @@ import math
 import random
 
 from bnmrta.core.domain import Box
-from bnmrta.world.geometry import distance_to_box, sensed_bounds, sensed_part
+from bnmrta.world.geometry import distance_to_box, sensed_bounds, sensed_box, sensed_part
 
 
 def test_a_sensed_part_is_the_part_of_the_box_within_reach() -> None:
@@ -73,3 +73,32 @@ def test_sensed_bounds_give_the_very_floats_of_the_box_clipping() -> None:
         assert [math.copysign(1.0, c) for c in (*got[0], *got[1])] == \
             [math.copysign(1.0, c) for c in (*want.min, *want.max)]
     assert seen > 1500 and grazed > 0
+
+
+def _same_model(a: Box, b: Box) -> bool:
+    """Two boxes alike in everything pydantic keeps and shows, signs of zeros included."""
+    return (a == b and a.__dict__ == b.__dict__ and repr(a) == repr(b) and hash(a) == hash(b)
+            and a.model_fields_set == b.model_fields_set and a.model_dump() == b.model_dump()
+            and a.model_dump_json() == b.model_dump_json()
+            and a.__pydantic_extra__ == b.__pydantic_extra__
+            and a.__pydantic_private__ == b.__pydantic_private__
+            and a.model_copy(update={"known": True}) == b.model_copy(update={"known": True}))
+
+
+def test_a_sensed_box_is_the_validated_box_field_for_field() -> None:
+    """`sensed_box` skips validation: over random corners (zeros of either sign among them)
+    it is the model `Box(min=..., max=..., known=False)` validates, in every respect."""
+    rng = random.Random(5)
+    for _ in range(2000):
+        x0, y0 = rng.choice([0.0, -0.0, rng.uniform(-500, 500)]), rng.uniform(-500, 500)
+        lo = (x0, y0)
+        hi = (x0 + rng.uniform(1e-6, 80), rng.choice([0.0, -0.0]) if y0 < 0 else
+              y0 + rng.uniform(1e-6, 80))
+        want = Box(min=lo, max=hi, known=False)
+        got = sensed_box(lo, hi)
+        assert _same_model(got, want)
+        assert [math.copysign(1.0, c) for c in (*got.min, *got.max)] == \
+            [math.copysign(1.0, c) for c in (*want.min, *want.max)]
+    # each box its own fields-set: one box's is not another's
+    a, b = sensed_box((0.5, 0.5), (1.5, 1.5)), sensed_box((2.0, 2.0), (3.0, 3.0))
+    assert a.model_fields_set is not b.model_fields_set

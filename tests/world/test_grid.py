@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import Any
 
 import numpy as np
 import pytest
 from scipy.sparse.csgraph import dijkstra
 
 from bnmrta.core.domain import Box, MapSpec
-from bnmrta.world.grid import Grid, PlanningError
+from bnmrta.world.grid import _STEPS, Grid, PlanningError, path_still_open
 
 OPEN = MapSpec(bounds=((-30, -30), (30, 30)))
 
@@ -180,3 +181,80 @@ def test_grids_of_one_shape_share_edges_not_costs_or_obstacles() -> None:
         assert sorted(zip(graph.row.tolist(), graph.col.tolist(), graph.data.tolist(),
                           strict=True)) == _reference_graph(g)
     assert walled._build().nnz < fine._build().nnz
+
+
+def _plain_path(g: Grid, start: tuple[float, float], goal: tuple[float, float]
+                ) -> list[tuple[float, float]]:
+    """`Grid.path` as a walk over the arrays themselves, a look-up per neighbour."""
+    field_ = g.distance_field(goal)
+    cur, goal_c, free = g.cell(start), g.cell(goal), ~g.blocked
+    out = [g.point(cur)]
+    while cur != goal_c:
+        best, best_v = cur, math.inf
+        for dx, dy, cost in _STEPS:
+            nxt = (cur[0] + dx, cur[1] + dy)
+            if not (0 <= nxt[0] < g.nx and 0 <= nxt[1] < g.ny) or not free[nxt]:
+                continue
+            if dx and dy and not (free[cur[0] + dx, cur[1]] and free[cur[0], cur[1] + dy]):
+                continue
+            v = field_[nxt] + cost * g.spec.resolution
+            if v < best_v:
+                best, best_v = nxt, v
+        cur = best
+        out.append(g.point(cur))
+    return out
+
+
+def _plain_still_open(old: Grid, new: Grid, field_: np.ndarray[Any, Any],
+                      start: tuple[int, int], goal: tuple[int, int]) -> bool:
+    """`path_still_open` as a walk over the arrays themselves."""
+    res, ob, nb, cur = old.spec.resolution, old.blocked, new.blocked, start
+    if nb[cur]:
+        return False
+    while cur != goal:
+        i, j = cur
+        for dx, dy, cost in _STEPS:
+            a, b = i + dx, j + dy
+            if not (0 <= a < old.nx and 0 <= b < old.ny) or ob[a, b] or (
+                    dx and dy and (ob[a, j] or ob[i, b])):
+                continue
+            if field_[a, b] + cost * res == field_[cur]:
+                break
+        else:
+            return False
+        if nb[a, b] or (dx and dy and (nb[a, j] or nb[i, b])):
+            return False
+        cur = (a, b)
+    return True
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_paths_and_open_paths_walk_as_the_plain_walks(seed: int) -> None:
+    """Random maps (half-inch and 2-inch lattices too), the paths to a few goals from many
+    starts, and whether each is still open on a grid blocking more:
+    the windowed walks give the very points and answers of walks over the arrays."""
+    rng = np.random.default_rng(300 + seed)
+    res = float(rng.choice([0.5, 1.0, 2.0]))
+    spec = MapSpec(bounds=((0.0, 0.0), (24.0 * res, 18.0 * res)), resolution=res)
+    boxes = [Box(min=(float(x), float(y)), max=(float(x + w), float(y + h)))
+             for x, y, w, h in rng.uniform(0, 14 * res, (14, 4))]
+    old, new = Grid(spec), Grid(spec)
+    old.add_obstacles(boxes[:10])
+    new.add_obstacles(boxes)        # four more: some shortest paths cut
+    free = list(zip(*np.nonzero(~old.blocked), strict=True))
+    opened = shut = 0
+    for g_i in rng.choice(len(free), 4, replace=False):
+        goal_c = (int(free[g_i][0]), int(free[g_i][1]))
+        goal = old.point(goal_c)
+        field_ = old.distance_field(goal)
+        for s_i in rng.choice(len(free), 60, replace=False):
+            start_c = (int(free[s_i][0]), int(free[s_i][1]))
+            if not math.isfinite(field_[start_c]):
+                continue
+            assert old.path(old.point(start_c), goal) == _plain_path(old, old.point(start_c),
+                                                                    goal)
+            want = _plain_still_open(old, new, field_, start_c, goal_c)
+            assert path_still_open(old, new, field_, start_c, goal_c) is want
+            opened += want
+            shut += not want
+    assert opened > 10 and shut > 10

@@ -7,6 +7,7 @@ one pose) and compare with the straightforward loop the fast path replaced.
 
 from __future__ import annotations
 
+import math
 import random
 from typing import Any
 
@@ -129,3 +130,34 @@ def test_a_scan_sees_what_a_scan_from_scratch_sees(loop: Loop) -> None:
             assert (fast._maps[rid].blocked == slow._robot_map(rid).blocked).all()
     assert repeats > 2000 and parts > 2000
     assert any(e.kind == "skill_malfunction" for e in fast.events)
+
+
+def _signs(b: Box) -> list[float]:
+    return [math.copysign(1.0, c) for c in (*b.min, *b.max)]
+
+
+def test_parts_with_a_zero_keep_their_signs_and_are_kept(loop: Loop) -> None:
+    """Boxes alike but for the sign of a zero corner (0.0 and -0.0 are one key of a dict but
+    print apart): each scan's parts carry the signs the plain clipping gives, and a scan from
+    another pose that sees the same parts returns the parts kept."""
+    corners = [((0.0, 1.0), (2.0, 3.0)), ((-0.0, 1.0), (2.0, 3.0)),
+               ((3.0, -0.0), (4.0, 2.0)), ((3.0, 0.0), (4.0, 2.0))]
+    m = Mission.model_validate({
+        "robots": [{"id": "A", "skills": ["driving", "sensor"], "battery": 3.3,
+                    "position": [1.0, 2.0], "sensor_range": 6.0}],
+        "tasks": [{"id": "T1", "skills": ["driving"], "target": [8, 8]}],
+        "map": {"bounds": [[-10, -10], [10, 10]],
+                "obstacles": [{"min": list(lo), "max": list(hi), "known": False}
+                              for lo, hi in corners]}})
+    w = World(m, loop)
+    assert [_signs(ob.box) for ob in w.obstacles] == [
+        [math.copysign(1.0, c) for c in (*lo, *hi)] for lo, hi in corners]
+    first = w.scan("A")
+    want = [sensed_part((1.0, 2.0), ob.box, 6.0) for ob in w.obstacles]
+    assert first == want and [_signs(b) for b in first] == [_signs(b) for b in want if b]
+    w.robots["A"].position = (1.5, 2.0)     # another pose: scanned again, the same parts
+    second = w.scan("A")
+    assert all(a is b for a, b in zip(first, second, strict=True))
+    logged = [e.data["part"] for e in w.events if e.kind == "obstacle_sensed"]
+    assert [[math.copysign(1.0, c) for c in (*lo, *hi)] for lo, hi in logged] == \
+        [_signs(b) for b in first]

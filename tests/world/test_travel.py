@@ -318,6 +318,30 @@ def test_one_corners_are_the_open_corners_of_corners_to_the_last_bit() -> None:
             assert len(got) == len(set(got)) and set(got) == want
 
 
+def test_corners_kept_on_a_grid_are_dropped_when_a_point_is_blocked() -> None:
+    """Positions asked twice, and again after an obstacle blocked points around some of them:
+    the corners kept on the grid are what `corners` gives at that moment, every time."""
+    rng = np.random.default_rng(22)
+    dropped = 0
+    for _ in range(100):
+        grid = _random_grid(rng)
+        ps = [_random_position(rng, grid) for _ in range(20)]
+        for p in ps + ps:
+            one_corners(grid, p)
+        for p in ps[:3]:        # boxes over three of them, a cell or two wide
+            w = float(rng.uniform(0.2, 2.5)) * grid.spec.resolution
+            grid.add_obstacles([Box(min=(p[0] - w, p[1] - w), max=(p[0] + w, p[1] + w))])
+        for p in ps:
+            ii, jj, step = corners(grid, [p])
+            want = {(int(i), int(j), float(s).hex()) for i, j, s in
+                    zip(ii[0].tolist(), jj[0].tolist(), step[0].tolist(), strict=True)
+                    if math.isfinite(s)}
+            got = {(i, j, s.hex()) for i, j, s in one_corners(grid, p)}
+            assert got == want
+            dropped += len(want) < 4
+    assert dropped > 100
+
+
 def _random_mission(rng: np.random.Generator) -> tuple[Grid, Mission, list[Robot]]:
     """A random map, 2-5 robots (the first with a start cost) and 1-6 tasks (some delivering,
     targets anywhere), and the robots' state: half of them moved from their start."""

@@ -9,14 +9,16 @@ checks with probability about 6e-5 each.
 from __future__ import annotations
 
 import math
+import random
 from typing import Any
 
+import numpy as np
 import pytest
 
 from bnmrta.core.domain import Fault, Mission
 from bnmrta.world import faults as _faults
 from bnmrta.world.sim import World
-from bnmrta.world.streams import Streams
+from bnmrta.world.streams import Streams, _words
 from bnmrta.world.uncertainty import Uncertainty
 
 from .conftest import Loop
@@ -340,6 +342,24 @@ def test_streams_do_not_depend_on_each_other() -> None:
     assert Streams(6).get("use", "R1", "camera").random() != first[0]
     with pytest.raises(ValueError):
         Streams(-1)
+
+
+def test_streams_are_their_seed_sequences_generators_whatever_was_made_before() -> None:
+    """Streams of many seeds and names, made in a shuffled order and made again (their seeds
+    kept for the process by then): each gives the numbers of a generator made plainly from
+    `SeedSequence(seed, spawn_key=the name's words)`."""
+    rng = random.Random(4)
+    names = [("use", f"R{i}", s) for i in range(4) for s in ("camera", "driving")] + [
+        ("look", "R1"), ("fault", "obstacle")]
+    jobs = [(seed, name) for seed in (0, 1, 7, 2**40) for name in names] * 2
+    rng.shuffle(jobs)
+    for seed, name in jobs:
+        key = tuple(w for part in name for w in _words(part))
+        plain = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=key)))
+        g = Streams(seed).get(*name)
+        assert g.random(5).tolist() == plain.random(5).tolist()
+        assert g.bit_generator.state == plain.bit_generator.state
+        assert float(g.exponential()) == float(plain.exponential())
 
 
 def failing_uses(events: list[dict[str, Any]]) -> dict[tuple[str, str], list[int]]:
