@@ -27,9 +27,10 @@ from bnmrta.kb import KnowledgeBase
 from bnmrta.rates import mission_rates
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.runtime.sim import SimRuntime
-from bnmrta.world.grid import Grid, mission_grid
+from bnmrta.world.grid import Grid, PlanningError, mission_grid, path_still_open
 from bnmrta.world.travel import (
     GridCache,
+    best_corner,
     corners,
     cost_below,
     delivery_leg,
@@ -164,6 +165,31 @@ def test_the_delivery_leg_is_added() -> None:
     np.testing.assert_array_equal(travel_seconds(m, mission_grid(m), [], [t]), np.zeros((0, 1)))
 
 
+def _plain_same_cost(old: Grid, new: Grid, position: tuple[float, float], task: Task) -> bool:
+    """`same_cost` with the best corner picked from `corners`' arrays (its argmin)."""
+    if bool((old.blocked & ~new.blocked).any()):
+        return False
+    goal = (float(task.target[0]), float(task.target[1]))
+    try:
+        f = old.distance_field(goal)
+    except PlanningError:
+        return False
+    ii, jj, step = corners(old, [position])
+    k = int(np.argmin(f[ii[0], jj[0]] + step[0]))
+    if not math.isfinite(float(f[ii[0, k], jj[0, k]] + step[0, k])):
+        return False
+    target = old.cell(goal)
+    if not path_still_open(old, new, f, (int(ii[0, k]), int(jj[0, k])), target):
+        return False
+    if task.deliver_to is None:
+        return True
+    try:
+        leg = old.distance_field(task.deliver_to)
+    except PlanningError:
+        return False
+    return path_still_open(old, new, leg, target, old.cell(task.deliver_to))
+
+
 @settings(max_examples=150, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(scenes(), st.data())
@@ -186,7 +212,9 @@ def test_same_cost_only_when_the_cost_is_the_same(scene: tuple[Mission, list[Rob
         new.add_obstacles([Box(min=(cx - half, cy - half), max=(cx + half, cy + half))])
         before = travel_seconds(mission.model_copy(update={"costs": {}}), old, [robot], [task])
         after = travel_seconds(mission.model_copy(update={"costs": {}}), new, [robot], [task])
-        if math.isfinite(float(before[0, 0])) and same_cost(old, new, robot.position, task):
+        same = same_cost(old, new, robot.position, task)
+        assert same is _plain_same_cost(old, new, robot.position, task)
+        if math.isfinite(float(before[0, 0])) and same:
             assert after.tobytes() == before.tobytes()
 
 
@@ -316,6 +344,34 @@ def test_one_corners_are_the_open_corners_of_corners_to_the_last_bit() -> None:
                     if math.isfinite(s)}
             got = [(i, j, s.hex()) for i, j, s in one_corners(grid, p)]
             assert len(got) == len(set(got)) and set(got) == want
+
+
+def test_the_best_corner_is_the_argmin_of_the_corners_sums() -> None:
+    """Random maps and goals, positions anywhere and at cell centres (where corners tie in
+    open space): the best corner is the one `corners`' argmin picks, the first of a tie."""
+    rng = np.random.default_rng(23)
+    ties = 0
+    for _ in range(150):
+        grid = _random_grid(rng)
+        (x0, y0), (x1, y1) = grid.spec.bounds
+        try:
+            f = grid.distance_field((float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1))))
+        except PlanningError:       # a goal in an obstacle
+            continue
+        res = grid.spec.resolution
+        for k in range(60):
+            p = _random_position(rng, grid) if k % 2 else (
+                x0 + (float(rng.integers(0, grid.nx - 1)) + 0.5) * res,
+                y0 + (float(rng.integers(0, grid.ny - 1)) + 0.5) * res)
+            ii, jj, step = corners(grid, [p])
+            sums = f[ii[0], jj[0]] + step[0]
+            k_min = int(np.argmin(sums))
+            want = (int(ii[0, k_min]), int(jj[0, k_min])) if math.isfinite(sums[k_min]) \
+                else None
+            assert best_corner(grid, f, p) == want
+            distinct = len(set(zip(ii[0].tolist(), jj[0].tolist(), strict=True))) == 4
+            ties += distinct and int(np.sum(sums == sums[k_min])) > 1
+    assert ties > 100
 
 
 def test_corners_kept_on_a_grid_are_dropped_when_a_point_is_blocked() -> None:

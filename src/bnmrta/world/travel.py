@@ -353,12 +353,11 @@ def same_cost(old: Grid, new: Grid, position: Point, task: Task) -> bool:
     f = _field(old, _goal(task))
     if f is None:
         return False
-    ii, jj, step = corners(old, [position])
-    k = int(np.argmin(f[ii[0], jj[0]] + step[0]))
-    if not math.isfinite(float(f[ii[0, k], jj[0, k]] + step[0, k])):
+    best = best_corner(old, f, position)
+    if best is None:
         return False
     target = old.cell(_goal(task))
-    if not path_still_open(old, new, f, (int(ii[0, k]), int(jj[0, k])), target):
+    if not path_still_open(old, new, f, best, target):
         return False
     if task.deliver_to is None:
         return True
@@ -367,6 +366,18 @@ def same_cost(old: Grid, new: Grid, position: Point, task: Task) -> bool:
     except PlanningError:
         return False
     return path_still_open(old, new, leg, target, old.cell(task.deliver_to))
+
+
+def best_corner(grid: Grid, field_: FloatArray, position: Point) -> tuple[int, int] | None:
+    """The corner of the position's cell with the least field value plus step, the first of
+    them as `corners`' argmin picks it (a blocked corner's sum is infinite there; `one_corners`
+    leaves it out, with the same floats), or None when no sum is finite."""
+    best, least = None, math.inf
+    for i, j, step in one_corners(grid, position):
+        v = float(field_[i, j]) + step
+        if v < least:
+            best, least = (i, j), v
+    return best
 
 
 def _goal(task: Task) -> Point:
