@@ -448,18 +448,21 @@ class World:
         # the two calls (a tick checks one short step against every obstacle of the map)
         ax, ay = a
         bx, by = b
-        lo_x, hi_x = (ax, bx) if ax <= bx else (bx, ax)
-        lo_y, hi_y = (ay, by) if ay <= by else (by, ay)
         slack = 1e-6 * (1.0 + abs(bx - ax) + abs(by - ay))
         active = self._active()
         index = (self._bucket_index if self._bucket_epoch == self._active_epoch
                  else self._buckets())
-        i0, j0 = math.floor(lo_x / BUCKET), math.floor(lo_y / BUCKET)
-        near: Sequence[int]
-        if (index is not None and slack < 0.5 * BUCKET and i0 == math.floor(hi_x / BUCKET)
-                and j0 == math.floor(hi_y / BUCKET)):
+        # both ends in one bucket (the bounding box's corners are the ends' coordinates)
+        i0, j0 = math.floor(ax / BUCKET), math.floor(ay / BUCKET)
+        near: Sequence[int] | None = None
+        if (index is not None and slack < 0.5 * BUCKET and i0 == math.floor(bx / BUCKET)
+                and j0 == math.floor(by / BUCKET)):
             near = index.get((i0, j0), ())     # the common case: within one bucket
-        else:
+            if not near:
+                return None                     # (mostly with no obstacle near it)
+        lo_x, hi_x = (ax, bx) if ax <= bx else (bx, ax)
+        lo_y, hi_y = (ay, by) if ay <= by else (by, ay)
+        if near is None:
             near = self._near(lo_x, lo_y, hi_x, hi_y, slack)
         for k in near:
             x0, y0, x1, y1, ob = active[k]
