@@ -362,6 +362,26 @@ def test_streams_are_their_seed_sequences_generators_whatever_was_made_before() 
         assert float(g.exponential()) == float(plain.exponential())
 
 
+def test_uses_drawn_ahead_answer_as_one_draw_a_use() -> None:
+    """Uses of three robots' skills interleaved at random, past several batches of draws,
+    with conditions degraded on the way: each answer is the plain one, one draw of the use
+    stream per use against the failure probability of the condition at the time."""
+    m = fleet(3, world={"conditions": {"p_bad": {"*": 0.5},
+                                       "use_failure": {"good": {"*": 0.3},
+                                                       "bad": {"*": 0.6}}}})
+    u, plain = Uncertainty(m, Streams(8)), Streams(8)
+    rng = random.Random(3)
+    worked = 0
+    for k in range(3000):
+        robot, skill = f"R{rng.randrange(3)}", rng.choice(["driving", "camera"])
+        if k % 500 == 499:
+            u.degrade(robot, skill, 0.5)
+        want = float(plain.get("use", robot, skill).random()) >= u.use_failure(robot, skill)
+        assert u.use(robot, skill) is want
+        worked += want
+    assert 1000 < worked < 2500
+
+
 def failing_uses(events: list[dict[str, Any]]) -> dict[tuple[str, str], list[int]]:
     out: dict[tuple[str, str], list[int]] = {}
     for e in events:

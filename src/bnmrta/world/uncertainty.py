@@ -36,6 +36,8 @@ from bnmrta.world.streams import Streams
 FALLBACK_P_BAD = 0.1
 FALLBACK_USE_FAILURE = {"good": 0.02, "bad": 0.3}
 DRIVING, CAMERA = "driving", "camera"
+#: how many numbers of a use stream `Uncertainty.use` draws at once
+USE_DRAWS = 64
 
 
 @dataclass
@@ -72,6 +74,8 @@ class Uncertainty:
         self.broken: set[tuple[str, str]] = set()
         self._stall: dict[str, HazardClock] = {}
         self._brownout: dict[str, _Brownout] = {}
+        #: each use stream's next draws, the next one last (`use`)
+        self._ahead: dict[tuple[str, str], list[float]] = {}
         p_bad = self.spec.conditions.p_bad
         for r in mission.robots:
             for s in r.skills:
@@ -106,9 +110,17 @@ class Uncertainty:
         return skill_value(uf.bad, skill, FALLBACK_USE_FAILURE["bad"])
 
     def use(self, robot: str, skill: str) -> bool:
-        """One use of the skill: True when it works (one draw of its own stream)."""
-        u = float(self.streams.get("use", robot, skill).random())
-        return u >= self.use_failure(robot, skill)
+        """One use of the skill: True when it works (one draw of its own stream).
+
+        The stream's numbers are drawn `USE_DRAWS` at a time: the same doubles, in the same
+        order, as one draw a use (a generator fills an array with the draws it would give one
+        by one), and nothing else draws from a use stream."""
+        key = (robot, skill)
+        ahead = self._ahead.get(key)
+        if not ahead:
+            ahead = self._ahead[key] = self.streams.get("use", robot, skill).random(
+                USE_DRAWS).tolist()[::-1]
+        return ahead.pop() >= self.use_failure(robot, skill)
 
     def use_drain(self, skill: str) -> float:
         """Volts one use of the skill takes."""
