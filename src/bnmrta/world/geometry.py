@@ -62,7 +62,7 @@ def sensed_part(p: Point, box: Box, reach: float) -> Box | None:
     not the whole wall. Occlusion is not modelled (the IR sensor of Sec. 9.2.1 is short-ranged).
     """
     part = sensed_bounds(p[0], p[1], reach, box.min[0], box.min[1], box.max[0], box.max[1])
-    return None if part is None else sensed_box(part[0], part[1])
+    return None if part is None else Box(min=part[0], max=part[1], known=False)
 
 
 #: what validating `Box(min=..., max=..., known=False)` records as set (`sensed_box`)
@@ -71,11 +71,13 @@ _new, _set = object.__new__, object.__setattr__
 
 
 def sensed_box(lo: Point, hi: Point) -> Box:
-    """`Box(min=lo, max=hi, known=False)` for corners `sensed_bounds` gave, without validating
-    them again: they are plain floats within a validated box, lo below hi (what validation
-    checks), so the model is the one validation makes, field for field (tests/world/
-    test_geometry.py compares the two). Why: a scan makes one for every new part it sees, and
-    pydantic's validation (or its `model_construct`) costs twice this."""
+    """`Box(min=lo, max=hi, known=False)` for corners `sensed_bounds` gave from plain floats
+    (a validated box's, a robot's pose and range in the world), without validating them
+    again: they are floats within the validated box, lo below hi (what validation checks), so
+    the model is the one validation makes, field for field (tests/world/test_geometry.py
+    compares the two). Not for corners of any other kind: validation would turn an int or a
+    numpy float into a float. Why: a scan makes one for every new part it sees, and pydantic's
+    validation costs twice this (its `model_construct` more still)."""
     box: Box = _new(Box)
     _set(box, "__dict__", {"min": lo, "max": hi, "known": False, "appears_at": 0.0})
     _set(box, "__pydantic_fields_set__", set(_SENSED_FIELDS))
