@@ -65,6 +65,27 @@ def sensed_part(p: Point, box: Box, reach: float) -> Box | None:
     return None if part is None else Box(min=part[0], max=part[1], known=False)
 
 
+#: what validating `Box(min=..., max=..., known=False)` records as set (`sensed_box`)
+_SENSED_FIELDS = frozenset({"min", "max", "known"})
+_new, _set = object.__new__, object.__setattr__
+
+
+def sensed_box(lo: Point, hi: Point) -> Box:
+    """`Box(min=lo, max=hi, known=False)` for corners `sensed_bounds` gave from plain floats
+    (a validated box's, a robot's pose and range in the world), without validating them
+    again: they are floats within the validated box, lo below hi (what validation checks), so
+    the model is the one validation makes, field for field (tests/world/test_geometry.py
+    compares the two). Not for corners of any other kind: validation would turn an int or a
+    numpy float into a float. Why: a scan makes one for every new part it sees, and pydantic's
+    validation costs twice this (its `model_construct` more still)."""
+    box: Box = _new(Box)
+    _set(box, "__dict__", {"min": lo, "max": hi, "known": False, "appears_at": 0.0})
+    _set(box, "__pydantic_fields_set__", set(_SENSED_FIELDS))
+    _set(box, "__pydantic_extra__", None)
+    _set(box, "__pydantic_private__", None)
+    return box
+
+
 def sensed_bounds(x: float, y: float, reach: float, x0: float, y0: float, x1: float,
                   y1: float) -> tuple[Point, Point] | None:
     """`sensed_part` in plain numbers: the corners of the part of the box (x0, y0)-(x1, y1) a

@@ -54,6 +54,8 @@ AT_START = 1e-6
 #: whole field
 NEAR_FACTOR = 1.25
 NEAR_MARGIN = 3.0
+#: the most positions a grid keeps the corners of (`one_corners`)
+MAX_DERIVED = 256
 
 
 def start_costs(mission: Mission, robot: Robot) -> dict[str, float]:
@@ -94,7 +96,21 @@ def one_corners(grid: Grid, position: Point) -> list[tuple[int, int, float]]:
     distinct corner that is on the map and free. The same floats as `corners` (the same
     operations on the same doubles, `np.hypot` on the same four values; tests/world/
     test_travel.py compares them over many random positions), without a dozen array calls
-    on a 1 x 4 array for every bid of a robot."""
+    on a 1 x 4 array for every bid of a robot.
+
+    Kept on the grid by position (`Grid.derived`, cleared when a point is blocked): a robot
+    that stands still bids from the same corners again. The list is shared: read it only."""
+    key = ("corners", position[0], position[1])
+    got: list[tuple[int, int, float]] | None = grid.derived.get(key)
+    if got is None:
+        if len(grid.derived) >= MAX_DERIVED:
+            grid.derived.clear()
+        got = grid.derived[key] = _one_corners(grid, position)
+    return got
+
+
+def _one_corners(grid: Grid, position: Point) -> list[tuple[int, int, float]]:
+    """`one_corners`, computed."""
     (x0, y0), (x1, y1) = grid.spec.bounds
     res = grid.spec.resolution
     fx = (min(max(float(position[0]), x0), x1) - x0) / res
@@ -337,12 +353,11 @@ def same_cost(old: Grid, new: Grid, position: Point, task: Task) -> bool:
     f = _field(old, _goal(task))
     if f is None:
         return False
-    ii, jj, step = corners(old, [position])
-    k = int(np.argmin(f[ii[0], jj[0]] + step[0]))
-    if not math.isfinite(float(f[ii[0, k], jj[0, k]] + step[0, k])):
+    best = best_corner(old, f, position)
+    if best is None:
         return False
     target = old.cell(_goal(task))
-    if not path_still_open(old, new, f, (int(ii[0, k]), int(jj[0, k])), target):
+    if not path_still_open(old, new, f, best, target):
         return False
     if task.deliver_to is None:
         return True
@@ -351,6 +366,18 @@ def same_cost(old: Grid, new: Grid, position: Point, task: Task) -> bool:
     except PlanningError:
         return False
     return path_still_open(old, new, leg, target, old.cell(task.deliver_to))
+
+
+def best_corner(grid: Grid, field_: FloatArray, position: Point) -> tuple[int, int] | None:
+    """The corner of the position's cell with the least field value plus step, the first of
+    them as `corners`' argmin picks it (a blocked corner's sum is infinite there; `one_corners`
+    leaves it out, with the same floats), or None when no sum is finite."""
+    best, least = None, math.inf
+    for i, j, step in one_corners(grid, position):
+        v = float(field_[i, j]) + step
+        if v < least:
+            best, least = (i, j), v
+    return best
 
 
 def _goal(task: Task) -> Point:
