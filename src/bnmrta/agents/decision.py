@@ -36,6 +36,22 @@ def grids(agent: Agent) -> GridCache:
     return g
 
 
+#: how many of a robot's latest known maps `known_map` remembers
+SEEN_GRIDS = 8
+
+
+def known_map(agent: Agent) -> Grid:
+    """The grid of the map the robot's KB knows now (`knowledge.known_grid`), remembered
+    among the robot's last few (`SEEN_GRIDS`): a map change looks there for an earlier map
+    whose held task's field was searched already (`ReallocationAgent._map`)."""
+    grid = known_grid(agent.kb, grids(agent))
+    seen: list[Grid] = agent.ctx.shared.setdefault("known_grids", [])
+    if not seen or seen[-1] is not grid:
+        seen[:] = [g for g in seen if g is not grid][-(SEEN_GRIDS - 1):]
+        seen.append(grid)
+    return grid
+
+
 def rate_memo(agent: Agent) -> RateMemo:
     """The robot's remembered rates (`core.inference.RateMemo`) of the mission's table set."""
     m = agent.ctx.shared.get("rate_memo")
@@ -219,7 +235,7 @@ class PlanningAgent(Agent):
         if not resumed or self.attempt is None:
             task = self.kb.task(tid)
             robot = self.kb.robot(self.robot_id)
-            d = task_cost(self.settings.mission, known_grid(self.kb, grids(self)), robot, task)
+            d = task_cost(self.settings.mission, known_map(self), robot, task)
             self.attempt = {"task": tid, "started": self.now(), "evidence": attempt_evidence(
                 self.kb, robot, task, d, self.settings.tables, success_memo(self))}
             self.kb.set_meta("attempt", self.attempt)
@@ -272,7 +288,7 @@ class PlanningAgent(Agent):
         if task is None or msg.content.get("goal") != self.goal:
             return
         rec = self.kb.robot_record(self.robot_id)
-        grid = known_grid(self.kb, grids(self))
+        grid = known_map(self)
         try:
             self.path = plan_path(grid, rec.position, task.target)
         except PlanningError as e:
@@ -289,7 +305,7 @@ class PlanningAgent(Agent):
     def _map_changed(self, msg: Message) -> None:
         if self.phase != "to_target" or not self.path:
             return
-        grid = known_grid(self.kb, grids(self))
+        grid = known_map(self)
         if any(not grid.is_free(p) for p in self.path):
             self._request_go()
 
@@ -604,6 +620,7 @@ class SuccessRateAgent(Agent):
         mission = self.settings.mission
         tids = [str(t) for t in cfp["tasks"]]
         tasks = [self.kb.task(t) for t in tids]
+        known_map(self)     # the grid own_rates prices on, remembered
         robot, rates, travel = own_rates(self.kb, self.robot_id, tasks, mission,
                                          self.settings.tables, grids(self), rate_memo(self))
         gave_up = withheld(self, tids)
@@ -691,7 +708,10 @@ class ReallocationAgent(Agent):
         robot = self.kb.robot(self.robot_id)
         mission = self.settings.mission
         cache = grids(self)
-        was, is_ = cache.grid_of(old), cache.grid_at(self.kb, self.kb.map_version, lambda: known)
+        was, is_ = cache.grid_of(old), known_map(self)
+        if earlier_route_open(self.ctx.shared.get("known_grids", []), was, is_,
+                              robot.position, task):
+            return      # the cost before and now are one: no bin to move into
         before = task_cost(mission, was, robot, task)
         if not math.isfinite(before) or same_cost(was, is_, robot.position, task):
             return      # no cost to push up, or its route is open: the same cost
@@ -739,10 +759,40 @@ class ReallocationAgent(Agent):
         last = self._last_check
         if last is not None and last[0] == key and mission.rates in RATE_MODELS:
             return last[1]
+        known_map(self)
         _, rates, _ = own_rates(self.kb, self.robot_id, [task], mission, tables, grids(self),
                                 rate_memo(self))
         self._last_check = (key, float(rates[0]))
         return float(rates[0])
+
+
+def earlier_route_open(seen: list[Grid], was: Grid, is_: Grid, position: Point,
+                       task: Task) -> bool:
+    """Whether the task's cost D from `position` is the same on `was` and on `is_` (a map
+    before and after newly sensed obstacles, `is_` blocking all `was` does), shown without a
+    new search when `was`'s fields to the task are not searched yet: an earlier grid of
+    `seen` blocking no point `was` does, with those fields searched, whose route is still open
+    on `is_` (`travel.same_cost`). False: not shown (`was`'s own fields decide).
+
+    Why exact: the earlier grid's cost is at most `was`'s and `was`'s at most `is_`'s (a
+    field is the least, over the paths the grid leaves open, of the steps' sums in floating
+    point, and each cost step is monotonic), and `same_cost` shows the first equals the
+    last. Why: a map change seldom leaves a field of `was`, the map just before it, that the
+    planner or a bid searched; the map the robot planned on, a few obstacles earlier, has
+    them (13 of search_rescue 4's 40 changes; docs/benchmarks.md, the decfast2 branch)."""
+    try:
+        if was.known_field(task.target) is not None:
+            return False        # `was`'s own route decides, as cheaply
+        for g in reversed(seen):
+            if g is was or g.known_field(task.target) is None or (
+                    task.deliver_to is not None and g.known_field(task.deliver_to) is None):
+                continue
+            if bool((g.blocked & ~was.blocked).any()):
+                continue
+            return same_cost(g, is_, position, task)
+    except PlanningError:       # a point off the map: the plain computation says what it costs
+        return False
+    return False
 
 
 __all__ = ["CoordinationAgent", "DrivingCPTAgent", "PlanningAgent",
