@@ -24,6 +24,7 @@ import dataclasses
 import functools
 import itertools
 import json
+import math
 import operator
 import re
 import sqlite3
@@ -168,6 +169,7 @@ class KnowledgeBase:
         self._map_version = 0
         # a new in-memory database is empty: its mirrors start complete
         self._obstacles: list[Box] | None = [] if self._memory else None
+        self._obstacles_found = -math.inf      # the mirror's latest found_at
         self._map_keys: set[tuple[float, ...]] | None = set() if self._memory else None
         # this object is the KB's only writer: it mirrors (status, found) of every task, and
         # every task's spec
@@ -755,6 +757,7 @@ class KnowledgeBase:
         if self._map_keys is None:
             self._map_keys = {tuple(r) for r in self._reading("map_obstacles").execute(
                 "SELECT xmin, ymin, xmax, ymax FROM map_obstacles")}
+        added: list[tuple[Any, ...]] = []
         for b in boxes:
             key = (b.min[0], b.min[1], b.max[0], b.max[1])
             if key in self._map_keys:    # the row's key: the insert would be ignored
@@ -763,10 +766,20 @@ class KnowledgeBase:
             self._write("INSERT OR IGNORE INTO map_obstacles VALUES (?, ?, ?, ?, ?, ?)",
                         (*key, source, t))
             self._map_keys.add(key)
+            added.append(key)
             new.append(Box(min=b.min, max=b.max, known=True))
         if new:
             self._map_version += 1
-            self._obstacles = None
+            if self._obstacles is not None and t >= self._obstacles_found:
+                # the rows come last in `obstacles`' order (found_at, then rowid): the mirror
+                # takes them as SQLite gives them back (REAL columns, -0.0 read as 0.0),
+                # instead of every row read again and made a Box again at each new obstacle
+                self._obstacles.extend(Box(min=(float(k[0]) + 0.0, float(k[1]) + 0.0),
+                                           max=(float(k[2]) + 0.0, float(k[3]) + 0.0))
+                                       for k in added)
+                self._obstacles_found = t
+            else:
+                self._obstacles = None
         return new
 
     @property
@@ -777,8 +790,11 @@ class KnowledgeBase:
     def obstacles(self) -> list[Box]:
         if self._obstacles is None:
             rows = self._reading("map_obstacles").execute(
-                "SELECT xmin, ymin, xmax, ymax FROM map_obstacles ORDER BY found_at, rowid")
+                "SELECT xmin, ymin, xmax, ymax, found_at FROM map_obstacles "
+                "ORDER BY found_at, rowid").fetchall()
             self._obstacles = [Box(min=(r[0], r[1]), max=(r[2], r[3])) for r in rows]
+            self._obstacles_found = -math.inf if not rows or rows[-1][4] is None \
+                else float(rows[-1][4])
         return list(self._obstacles)
 
     def map_key(self) -> tuple[tuple[float, float, float, float], ...]:
