@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import random
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
@@ -83,6 +84,40 @@ def test_map_adds_only_new_obstacles_and_changes_its_key(tmp_path: Path) -> None
         assert kb.add_obstacles([box], "R1", 1.0) == [box]
         assert kb.add_obstacles([box], "R2", 2.0) == []
         assert kb.map_key() == ((0.0, 0.0, 2.0, 1.0),)
+
+
+@pytest.mark.parametrize("where", ["memory", "file"])
+def test_the_obstacle_mirror_lists_what_sqlite_gives_back(tmp_path: Path, where: str) -> None:
+    # The obstacles the KB keeps, against its own rows read from SQLite: the same boxes in
+    # the same order (found_at, then insertion) with the same doubles, after random additions
+    # (repeats, -0.0 and integer coordinates, times that sometimes go back, transactions
+    # undone), each read right after the change.
+    rng = random.Random(7)
+    path = ":memory:" if where == "memory" else tmp_path / "kb.sqlite"
+
+    def plain(kb: KnowledgeBase) -> list[tuple[str, ...]]:
+        return [tuple(float(v).hex() for v in r) for r in kb.db.execute(
+            "SELECT xmin, ymin, xmax, ymax FROM map_obstacles ORDER BY found_at, rowid")]
+
+    def kept(kb: KnowledgeBase) -> list[tuple[str, ...]]:
+        return [tuple(float(v).hex() for v in (*b.min, *b.max)) for b in kb.obstacles()]
+
+    with KnowledgeBase(path, durable=False) as kb:
+        t = 0.0
+        for _ in range(300):
+            boxes = []
+            for _ in range(rng.randint(1, 3)):
+                x, y = rng.choice([-0.0, 0.0, 1, rng.uniform(-5, 5)]), rng.randint(-3, 3) * 0.5
+                boxes.append(Box(min=(x, y), max=(x + rng.choice([1, 0.5]), y + 1.0)))
+            t = t + rng.choice([0.0, 0.5, 1.0]) if rng.random() < 0.9 else t - 1.0
+            if rng.random() < 0.1:
+                with contextlib.suppress(RuntimeError), kb.transaction():
+                    kb.add_obstacles(boxes, "R1", t)
+                    raise RuntimeError("undone")
+            else:
+                kb.add_obstacles(boxes, "R1", t)
+            assert kept(kb) == plain(kb)
+        assert len(kb.obstacles()) > 20
 
 
 def test_rates_allocations_and_attempts_round_trip(tmp_path: Path) -> None:

@@ -3,11 +3,21 @@
 
 from __future__ import annotations
 
+import contextlib
+import math
 from typing import Any
 
 import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
-from bnmrta.agents.decision import ReallocationAgent, point_ahead, rate_memo
+from bnmrta.agents.decision import (
+    ReallocationAgent,
+    point_ahead,
+    priced_before,
+    rate_memo,
+    route_open,
+)
 from bnmrta.agents.framework import RobotContext
 from bnmrta.agents.knowledge import own_rates
 from bnmrta.agents.settings import Settings
@@ -19,8 +29,10 @@ from bnmrta.mission import run_mission
 from bnmrta.runtime.base import Performative
 from bnmrta.runtime.sim import SimRuntime
 from bnmrta.topics import AWARD, COOP, EXECUTE
-from bnmrta.world.travel import GridCache
+from bnmrta.world.grid import Grid, PlanningError
+from bnmrta.world.travel import GridCache, travel_seconds
 from tests.mission.conftest import mission
+from tests.world.test_travel import scenes
 
 from .conftest import award
 
@@ -183,3 +195,85 @@ def test_a_recheck_computes_again_only_when_what_the_rate_depends_on_changed() -
             fresh = own_rates(kb, "R1", [kb.task("T1")], m, tables, GridCache(m))[1]
             assert rate.hex() == float(fresh[0]).hex()
         assert 50 < computed < 300
+
+
+def _box_between(data: Any, a: tuple[float, float], b: tuple[float, float]) -> Box:
+    """A square obstacle centred between two points: it often cuts the route, often not."""
+    cx = data.draw(st.floats(min(a[0], b[0]), max(a[0], b[0])))
+    cy = data.draw(st.floats(min(a[1], b[1]), max(a[1], b[1])))
+    half = data.draw(st.floats(0.2, 3.0))
+    return Box(min=(cx - half, cy - half), max=(cx + half, cy + half))
+
+
+@settings(max_examples=200, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(scenes(), st.data())
+def test_an_earlier_maps_open_route_shows_the_cost_of_the_map_before_the_change(
+        scene: tuple[Mission, list[Robot]], data: Any) -> None:
+    # `_map`'s shortcut against the plain computation: a robot's earlier map `seen` (its
+    # fields searched), the map before a message's obstacles `was` (not searched) and the map
+    # after them `is_`. Whenever `priced_before` picks a grid and `route_open` says its route
+    # is open on `is_`, the cost on `was` and on `is_` are one finite float, so the plain
+    # computation triggers nothing either; `seen` sometimes blocks what `was` does not (then
+    # it must not be picked).
+    m, state = scene
+    assert m.map is not None
+    plain = m.model_copy(update={"costs": {}})
+    for robot, task in zip(state, m.tasks, strict=False):
+        seen, was = Grid(m.map), Grid(m.map)
+        first = _box_between(data, robot.position, task.target)
+        was.add_obstacles([first])
+        if data.draw(st.booleans()):
+            seen.add_obstacles([first])
+        if data.draw(st.booleans()):        # an obstacle `was` does not know
+            seen.add_obstacles([_box_between(data, robot.position, task.target)])
+        is_ = Grid(m.map)
+        end = task.deliver_to if task.deliver_to is not None and data.draw(st.booleans()) \
+            else robot.position         # the second obstacle on the way or on the delivery leg
+        is_.add_obstacles([first, _box_between(data, end, task.target)])
+        for goal in (task.target, task.deliver_to):   # the earlier map's fields searched
+            if goal is not None:
+                with contextlib.suppress(PlanningError):
+                    seen.distance_field(goal)
+        priced = priced_before([seen], was, task)
+        if priced is not None:
+            assert not (priced.blocked & ~was.blocked).any()
+        if priced is None or not route_open(priced, is_, robot.position, task):
+            continue
+        before = travel_seconds(plain, was, [robot], [task])
+        after = travel_seconds(plain, is_, [robot], [task])
+        assert math.isfinite(float(before[0, 0]))
+        assert after.tobytes() == before.tobytes()
+
+
+def test_route_open_sees_a_route_cut_and_one_left_open_across_maps() -> None:
+    m = Mission(robots=[Robot(id="R1", skills=["driving"], battery=3.5, position=(0.3, 0.0))],
+                tasks=[Task(id="T1", skills=["driving"], target=(10.0, 0.0),
+                            deliver_to=(10.0, 8.0))],
+                map=MapSpec(bounds=((-2.0, -6.0), (14.0, 12.0))))
+    assert m.map is not None
+    r, t = m.robots[0], m.tasks[0]
+    earlier, was = Grid(m.map), Grid(m.map)
+    was.add_obstacles([Box(min=(3.0, -5.0), max=(5.0, -3.0))])       # off the route
+    assert priced_before([earlier], was, t) is None                     # nothing searched
+    earlier.distance_field(t.target)
+    assert priced_before([earlier], was, t) is None                     # the leg's missing
+    earlier.distance_field(t.deliver_to)                                # type: ignore[arg-type]
+    assert priced_before([earlier], was, t) is earlier
+    assert priced_before([earlier, was], Grid(m.map), t) is earlier     # the latest searched
+    more = Grid(m.map)
+    more.add_obstacles([Box(min=(3.0, 3.0), max=(5.0, 5.0))])
+    more.distance_field(t.target)
+    more.distance_field(t.deliver_to)                                   # type: ignore[arg-type]
+    assert priced_before([earlier, more], was, t) is earlier    # `more` blocks what `was` not
+    aside, across, on_leg = Grid(m.map), Grid(m.map), Grid(m.map)
+    for g, box in ((aside, Box(min=(3.0, 3.0), max=(5.0, 5.0))),
+                   (across, Box(min=(4.5, -1.0), max=(5.5, 1.0))),
+                   (on_leg, Box(min=(9.0, 3.5), max=(11.0, 4.5)))):
+        g.add_obstacles([Box(min=(3.0, -5.0), max=(5.0, -3.0)), box])
+    assert route_open(earlier, aside, r.position, t)
+    assert not route_open(earlier, across, r.position, t)
+    assert not route_open(earlier, on_leg, r.position, t)
+    assert not route_open(aside, earlier, r.position, t)    # `new` must block all `old` does
+    was.distance_field(t.target)
+    assert priced_before([earlier], was, t) is was          # `was`'s own field first
