@@ -120,6 +120,29 @@ def test_the_obstacle_mirror_lists_what_sqlite_gives_back(tmp_path: Path, where:
         assert len(kb.obstacles()) > 20
 
 
+@pytest.mark.parametrize("where", ["memory", "file"])
+def test_robot_holdings_are_the_robot_records_ids_and_tasks(tmp_path: Path, where: str) -> None:
+    # What the auctioneer's looks over the robot list read, against the records themselves,
+    # after random awards, single writes and a robot put again.
+    rng = random.Random(3)
+    path = ":memory:" if where == "memory" else tmp_path / "kb.sqlite"
+    robots = [Robot(id=f"R{i}", skills=("driving",), battery=3.3, position=(i, 0.0))
+              for i in (3, 1, 2, 5)]
+    with KnowledgeBase(path, durable=False) as kb:
+        kb.seed(robots, [Task(id=f"T{j}", skills=("driving",), target=(0.0, j))
+                         for j in range(3)])
+        for step in range(60):
+            tid = rng.choice([None, "T0", "T1", "T2"])
+            if step % 3 == 0:
+                kb.set_robot_tasks({r.id: rng.choice([None, "T0", "T1"]) for r in robots})
+            elif step == 40:
+                kb.put_robot(robots[1])
+            else:
+                kb.update_robot(rng.choice(robots).id, task=tid, set_task=True)
+            assert kb.robot_holdings() == [(r.spec.id, r.task) for r in kb.robot_records()]
+        assert any(t for _, t in kb.robot_holdings())
+
+
 def test_rates_allocations_and_attempts_round_trip(tmp_path: Path) -> None:
     with KnowledgeBase(tmp_path / "kb.sqlite") as kb:
         kb.store_rates("1:R1", 0.1, "R3", ["T1", "T3"], [0.662591, 0.028283])

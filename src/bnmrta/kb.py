@@ -516,6 +516,14 @@ class KnowledgeBase:
         return {str(r): str(t) for r, t in self._reading("robots").execute(
             "SELECT id, task FROM robots WHERE task IS NOT NULL ORDER BY ord")}
 
+    def robot_holdings(self) -> list[tuple[str, str | None]]:
+        """Every robot with the task it holds (None: none), in the robot order: what a look
+        over the robot list for who holds what reads, without a fresh record per robot."""
+        if self._memory:
+            return [(rid, r.task) for rid, r in self._robot_mirror().items()]
+        return [(str(r), None if t is None else str(t)) for r, t in self._reading(
+            "robots").execute("SELECT id, task FROM robots ORDER BY ord")]
+
     def robot_ids(self) -> list[str]:
         if self._memory:
             return list(self._robot_mirror())

@@ -351,13 +351,12 @@ class AuctioneerAgent(Agent):
             return
         now = self.now()
         silent = []
-        for rec in self.kb.robot_records():
-            rid = rec.spec.id
+        for rid, task in self.kb.robot_holdings():
             if rid == self.robot_id or not self._silent(rid, now):
                 if rid in self.reported_silent:     # heard again: it may fall silent again
                     self.reported_silent.discard(rid)
                     self.heard_again[rid] = now
-            elif rec.task and rid not in self.reported_silent:
+            elif task and rid not in self.reported_silent:
                 silent.append(rid)
         if silent:
             self.reported_silent.update(silent)
@@ -849,7 +848,7 @@ class AuctioneerAgent(Agent):
 
 def unheld_released(kb: KnowledgeBase) -> list[str]:
     """The released tasks no robot holds, as far as this KB's robot list knows."""
-    held = {r.task for r in kb.robot_records() if r.task}
+    held = {t for _, t in kb.robot_holdings() if t}
     return [r.task.id for r in kb.task_records() if r.status == "released" and
             r.task.id not in held]
 
@@ -880,9 +879,8 @@ def releasers(kb: KnowledgeBase, assignments: dict[str, list[str]],
     (what a bidder says it holds, else what the auctioneer's KB says): they must let it go
     before the new team starts."""
     out: dict[str, list[str]] = {}
-    for rec in kb.robot_records():
-        rid = rec.spec.id
-        t = bids[rid].get("holding") if rid in bids else rec.task
+    for rid, task in kb.robot_holdings():
+        t = bids[rid].get("holding") if rid in bids else task
         if t in assignments and rid not in assignments[t]:
             out.setdefault(t, []).append(rid)
     return out
