@@ -301,8 +301,9 @@ class RateMemo:
     skills (`_skill_good`), the task's skills and its G, H and F tables, and the bin of its cost
     D (infinite: 0), nothing else; and `_rates` computes each pair from its own column alone,
     so a task's rate does not depend on the tasks computed with it. A new (robot evidence,
-    task) is computed for every cost bin at once (a robot driving into the next bin still
-    hits) by `_bin_rates`, the query's operations on plain floats, so the memo returns the very
+    task) keeps what all its cost bins share, and each bin's rate once it is asked for (a
+    robot driving into the next bin still hits), by `_bin_rates`' split (`_bin_terms`,
+    `_one_bin`), the query's operations on plain floats, so the memo returns the very
     floats `success_rate_matrix` gives (tests/core/test_inference.py compares the two bit for
     bit over many random states).
 
@@ -323,8 +324,11 @@ class RateMemo:
         self.max_entries = max_entries
         self.hits = 0
         self.misses = 0
-        #: the rates of each cost bin by (robot's A, B, battery bin; task; P(K=Good) of its skills)
-        self._rows: dict[tuple[object, ...], list[float]] = {}
+        #: by (robot's A, B, battery bin; task; P(K=Good) of its skills): what every cost bin's
+        #: rate shares (`_bin_terms`) and the rates of the bins asked for so far (None: not yet)
+        self._rows: dict[tuple[object, ...], tuple[_BinTerms, list[float | None]]] = {}
+        #: C's and D's tables as plain floats (what every new row reads of them)
+        self._consts = _table_consts(tables)
         self._tasks: dict[tuple[str, tuple[str, ...]], tuple[object, ...]] = {}
         self._k: dict[str, tuple[float, float, float, float]] = {}     # `_k_rows` by skill
         self._plain: dict[tuple[str, tuple[str, ...]], _PlainTables] = {}
@@ -364,16 +368,29 @@ class RateMemo:
         if missing:
             self._fill(who, good, missing)
         width, n_bins = ts.cost_bin_width, ts.n_cost_bins
-        out = [0.0 if math.isinf(c) else self._rows[k][cost_bin_of(c, width, n_bins)]
-               for k, c in zip(keys, costs, strict=True)]
+        out: list[float] = []
+        for k, c in zip(keys, costs, strict=True):
+            if math.isinf(c):
+                out.append(0.0)
+                continue
+            terms, bins = self._rows[k]
+            d = cost_bin_of(c, width, n_bins)
+            v = bins[d]
+            if v is None:
+                v = bins[d] = _one_bin(terms, d)
+            out.append(v)
         return np.array(out, dtype=np.float64)
 
     def _fill(self, who: tuple[int, int, int], good: dict[str, float],
               missing: dict[tuple[object, ...], Task]) -> None:
-        """The rates of every cost bin of the missing (evidence, task) pairs (`_bin_rates`)."""
+        """What every cost bin's rate shares, of the missing (evidence, task) pairs
+        (`_bin_terms`); each bin's rate is computed when first asked for (`_one_bin`: a check
+        or a bid asks for one bin of a pair, and the next few mostly for the same one)."""
+        n_bins = self.tables.n_cost_bins
         for k, t in missing.items():
-            self._rows[k] = _bin_rates(self.tables, who, tuple(good[s] for s in t.skills),
-                                       self._plain_tables(t))
+            self._rows[k] = (_bin_terms(self.tables, who, tuple(good[s] for s in t.skills),
+                                        self._plain_tables(t), self._consts),
+                             [None] * n_bins)
 
     def _plain_tables(self, task: Task) -> _PlainTables:
         """The task's G, H and F tables as nested lists of floats (`_bin_rates`' input)."""
@@ -403,6 +420,20 @@ class RateMemo:
 _PlainTables = tuple[list[list[list[float]]], list[list[list[list[float]]]], list[list[float]]]
 
 
+#: C's table ([A][B][C]), D's ([C][D]) and whether D's is one constant, as plain floats
+_TableConsts = tuple[list[list[list[float]]], list[list[float]], bool]
+#: what every cost bin's rate of one (robot evidence, task) shares: F's rows, the two sums
+#: over F's states (`ay`, `aa`), P(C | A, B), D's table and whether it is constant, and the
+#: battery bin with the number of them
+_BinTerms = tuple[list[list[float]], list[float], list[list[float]], list[float],
+                  list[list[float]], bool, int, int]
+
+
+def _table_consts(ts: TableSet) -> _TableConsts:
+    """C's and D's tables of `ts` as plain floats (the same doubles as `tolist` of a row)."""
+    return ts.c.tolist(), ts.d.tolist(), bool(np.all(ts.d == ts.d[0, 0]))
+
+
 def _bin_rates(ts: TableSet, who: tuple[int, int, int], pg: tuple[float, ...],
                tables: _PlainTables) -> list[float]:
     """One robot's rate for one task in every cost bin, in plain floats: `_gbar`,
@@ -410,6 +441,13 @@ def _bin_rates(ts: TableSet, who: tuple[int, int, int], pg: tuple[float, ...],
     the same order (numpy's elementwise operations round like Python's; its products over
     the skills and its sums in `_gbar`, over a strided product, run left to right from 1 and
     from 0), so the very floats `_rates` gives (tests/core/test_inference.py, bit for bit)."""
+    terms = _bin_terms(ts, who, pg, tables, _table_consts(ts))
+    return [_one_bin(terms, d) for d in range(ts.n_cost_bins)]
+
+
+def _bin_terms(ts: TableSet, who: tuple[int, int, int], pg: tuple[float, ...],
+               tables: _PlainTables, consts: _TableConsts) -> _BinTerms:
+    """What `_bin_rates` computes once for every cost bin (`_one_bin` does the rest)."""
     g, h, f = tables
     a, b, e = who
     conf = []
@@ -429,21 +467,21 @@ def _bin_rates(ts: TableSet, who: tuple[int, int, int], pg: tuple[float, ...],
     aa = [[gbar[cc][0] * (h[cc][fi][0][0] + h[cc][fi][0][1])
            + gbar[cc][1] * (h[cc][fi][1][0] + h[cc][fi][1][1]) for fi in (0, 1)]
           for cc in (0, 1)]
-    pc = ts.c[a, b].tolist()
-    d_tab = ts.d.tolist()
-    d_const = bool(np.all(ts.d == ts.d[0, 0]))
-    n_e = ts.n_battery_bins
-    out = []
-    for d in range(ts.n_cost_bins):
-        f_yes, f_no = f[d * n_e + e]
-        if d_const:
-            w_yes, w_no = pc[0] * d_tab[0][0], pc[1] * d_tab[0][0]
-        else:
-            w_yes, w_no = pc[0] * d_tab[0][d], pc[1] * d_tab[1][d]
-        inner_yes = f_yes * ay[0] + f_no * ay[1]
-        all_yes = f_yes * aa[0][0] + f_no * aa[0][1]
-        all_no = f_yes * aa[1][0] + f_no * aa[1][1]
-        num = w_yes * inner_yes
-        den = w_yes * all_yes + w_no * all_no
-        out.append(num / den if den > 0 else 0.0)
-    return out
+    c_tab, d_tab, d_const = consts
+    return f, ay, aa, c_tab[a][b], d_tab, d_const, ts.n_battery_bins, e
+
+
+def _one_bin(terms: _BinTerms, d: int) -> float:
+    """The rate in cost bin `d` from what its (evidence, task) shares (`_bin_terms`)."""
+    f, ay, aa, pc, d_tab, d_const, n_e, e = terms
+    f_yes, f_no = f[d * n_e + e]
+    if d_const:
+        w_yes, w_no = pc[0] * d_tab[0][0], pc[1] * d_tab[0][0]
+    else:
+        w_yes, w_no = pc[0] * d_tab[0][d], pc[1] * d_tab[1][d]
+    inner_yes = f_yes * ay[0] + f_no * ay[1]
+    all_yes = f_yes * aa[0][0] + f_no * aa[0][1]
+    all_no = f_yes * aa[1][0] + f_no * aa[1][1]
+    num = w_yes * inner_yes
+    den = w_yes * all_yes + w_no * all_no
+    return num / den if den > 0 else 0.0
