@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from bnmrta.agents.decision import (
     ReallocationAgent,
+    path_cells,
     point_ahead,
     priced_before,
     rate_memo,
@@ -277,3 +278,29 @@ def test_route_open_sees_a_route_cut_and_one_left_open_across_maps() -> None:
     assert not route_open(aside, earlier, r.position, t)    # `new` must block all `old` does
     was.distance_field(t.target)
     assert priced_before([earlier], was, t) is was          # `was`'s own field first
+
+
+@settings(max_examples=150, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(scenes(), st.data())
+def test_a_paths_cells_see_a_new_obstacle_as_is_free_does(scene: tuple[Mission, list[Robot]],
+                                                          data: Any) -> None:
+    # `_map_changed`'s look-up against a `Grid.is_free` per point: planned on the robot's map,
+    # then obstacles added (often across the path, often beside it).
+    m, state = scene
+    assert m.map is not None
+    grid = Grid(m.map)
+    for robot, task in zip(state, m.tasks, strict=False):
+        try:
+            path = grid.path(robot.position, task.target)
+        except PlanningError:
+            continue
+        cells = path_cells(path, grid)
+        new = Grid(m.map)
+        new.add_obstacles([_box_between(data, robot.position, task.target)
+                           for _ in range(data.draw(st.integers(0, 2)))])
+        if data.draw(st.booleans()):        # one point of the path alone, any of them
+            x, y = path[data.draw(st.integers(0, len(path) - 1))]
+            new.add_obstacles([Box(min=(x - 0.1, y - 0.1), max=(x + 0.1, y + 0.1))])
+        assert bool(new.blocked[cells].any()) == any(not new.is_free(p) for p in path)
+    assert path_cells([], grid)[0].shape == (0,)

@@ -14,6 +14,9 @@ import json
 import math
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from bnmrta.agents.evidence import attempt_evidence, given_c
 from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.agents.information import send_via_exchange
@@ -26,6 +29,8 @@ from bnmrta.runtime.base import Message, Performative
 from bnmrta.topics import BID, COOP
 from bnmrta.world.grid import Grid, PlanningError, path_still_open
 from bnmrta.world.travel import GridCache, corners, cost_below, one_corners
+
+IntArray = NDArray[np.intp]
 
 
 def grids(agent: Agent) -> GridCache:
@@ -88,6 +93,7 @@ class PlanningAgent(Agent):
         self.phase = "idle"
         self.goal = ""
         self.path: list[Point] = []
+        self._cells = path_cells([])
         self.replans = 0
         self.found: bool | None = None
         self.attempt: dict[str, Any] | None = None
@@ -291,6 +297,7 @@ class PlanningAgent(Agent):
         grid = known_map(self)
         try:
             self.path = plan_path(grid, rec.position, task.target)
+            self._cells = path_cells(self.path, grid)
         except PlanningError as e:
             self._fail(f"no path: {e}")
             return
@@ -306,7 +313,7 @@ class PlanningAgent(Agent):
         if self.phase != "to_target" or not self.path:
             return
         grid = known_map(self)
-        if any(not grid.is_free(p) for p in self.path):
+        if bool(grid.blocked[self._cells].any()):     # a point of the path is blocked now
             self._request_go()
 
     def _drive_done(self, msg: Message) -> None:
@@ -433,6 +440,18 @@ class PlanningAgent(Agent):
                 failed[tid] = own_state(self)
                 self.kb.set_meta("failed_tasks", failed)
             trigger(self, "task failure", task=tid)
+
+
+def path_cells(path: list[Point], grid: Grid | None = None) -> tuple[IntArray, IntArray]:
+    """The lattice cells of a path's points (`Grid.cell` of `grid`, whose bounds and
+    resolution every grid of the robot's `GridCache` shares), as two index arrays. Why:
+    whether a newly sensed obstacle blocks the path (`PlanningAgent._map_changed`, on every
+    map change while driving) is then one look-up instead of a `Grid.is_free` per point."""
+    if grid is None or not path:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+    cells = [grid.cell(p) for p in path]
+    return (np.array([c[0] for c in cells], dtype=np.intp),
+            np.array([c[1] for c in cells], dtype=np.intp))
 
 
 def plan_path(grid: Grid, start: Point, goal: Point) -> list[Point]:
