@@ -14,6 +14,9 @@ import json
 import math
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from bnmrta.agents.evidence import attempt_evidence, given_c
 from bnmrta.agents.framework import AgencyKind, Agent
 from bnmrta.agents.information import send_via_exchange
@@ -24,8 +27,10 @@ from bnmrta.core.tables import battery_bin_of, cost_bin_of
 from bnmrta.kb import FINAL_STATUSES
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.topics import BID, COOP
-from bnmrta.world.grid import Grid, PlanningError
-from bnmrta.world.travel import GridCache, corners, cost_below, same_cost
+from bnmrta.world.grid import Grid, PlanningError, path_still_open
+from bnmrta.world.travel import GridCache, corners, cost_below, one_corners
+
+IntArray = NDArray[np.intp]
 
 
 def grids(agent: Agent) -> GridCache:
@@ -34,6 +39,22 @@ def grids(agent: Agent) -> GridCache:
         g = GridCache(agent.settings.mission)
         agent.ctx.shared["grids"] = g
     return g
+
+
+#: how many of a robot's latest known maps `known_map` remembers
+SEEN_GRIDS = 8
+
+
+def known_map(agent: Agent) -> Grid:
+    """The grid of the map the robot's KB knows now (`knowledge.known_grid`), remembered
+    among the robot's last few (`SEEN_GRIDS`): a map change looks there for an earlier map
+    whose held task's field was searched already (`ReallocationAgent._map`)."""
+    grid = known_grid(agent.kb, grids(agent))
+    seen: list[Grid] = agent.ctx.shared.setdefault("known_grids", [])
+    if not seen or seen[-1] is not grid:
+        seen[:] = [g for g in seen if g is not grid][-(SEEN_GRIDS - 1):]
+        seen.append(grid)
+    return grid
 
 
 def rate_memo(agent: Agent) -> RateMemo:
@@ -72,6 +93,7 @@ class PlanningAgent(Agent):
         self.phase = "idle"
         self.goal = ""
         self.path: list[Point] = []
+        self._cells = path_cells([])
         self.replans = 0
         self.found: bool | None = None
         self.attempt: dict[str, Any] | None = None
@@ -219,7 +241,7 @@ class PlanningAgent(Agent):
         if not resumed or self.attempt is None:
             task = self.kb.task(tid)
             robot = self.kb.robot(self.robot_id)
-            d = task_cost(self.settings.mission, known_grid(self.kb, grids(self)), robot, task)
+            d = task_cost(self.settings.mission, known_map(self), robot, task)
             self.attempt = {"task": tid, "started": self.now(), "evidence": attempt_evidence(
                 self.kb, robot, task, d, self.settings.tables, success_memo(self))}
             self.kb.set_meta("attempt", self.attempt)
@@ -272,9 +294,10 @@ class PlanningAgent(Agent):
         if task is None or msg.content.get("goal") != self.goal:
             return
         rec = self.kb.robot_record(self.robot_id)
-        grid = known_grid(self.kb, grids(self))
+        grid = known_map(self)
         try:
             self.path = plan_path(grid, rec.position, task.target)
+            self._cells = path_cells(self.path, grid)
         except PlanningError as e:
             self._fail(f"no path: {e}")
             return
@@ -289,8 +312,8 @@ class PlanningAgent(Agent):
     def _map_changed(self, msg: Message) -> None:
         if self.phase != "to_target" or not self.path:
             return
-        grid = known_grid(self.kb, grids(self))
-        if any(not grid.is_free(p) for p in self.path):
+        grid = known_map(self)
+        if bool(grid.blocked[self._cells].any()):     # a point of the path is blocked now
             self._request_go()
 
     def _drive_done(self, msg: Message) -> None:
@@ -417,6 +440,18 @@ class PlanningAgent(Agent):
                 failed[tid] = own_state(self)
                 self.kb.set_meta("failed_tasks", failed)
             trigger(self, "task failure", task=tid)
+
+
+def path_cells(path: list[Point], grid: Grid | None = None) -> tuple[IntArray, IntArray]:
+    """The lattice cells of a path's points (`Grid.cell` of `grid`, whose bounds and
+    resolution every grid of the robot's `GridCache` shares), as two index arrays. Why:
+    whether a newly sensed obstacle blocks the path (`PlanningAgent._map_changed`, on every
+    map change while driving) is then one look-up instead of a `Grid.is_free` per point."""
+    if grid is None or not path:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+    cells = [grid.cell(p) for p in path]
+    return (np.array([c[0] for c in cells], dtype=np.intp),
+            np.array([c[1] for c in cells], dtype=np.intp))
 
 
 def plan_path(grid: Grid, start: Point, goal: Point) -> list[Point]:
@@ -604,6 +639,7 @@ class SuccessRateAgent(Agent):
         mission = self.settings.mission
         tids = [str(t) for t in cfp["tasks"]]
         tasks = [self.kb.task(t) for t in tids]
+        known_map(self)     # the grid own_rates prices on, remembered
         robot, rates, travel = own_rates(self.kb, self.robot_id, tasks, mission,
                                          self.settings.tables, grids(self), rate_memo(self))
         gave_up = withheld(self, tids)
@@ -691,9 +727,13 @@ class ReallocationAgent(Agent):
         robot = self.kb.robot(self.robot_id)
         mission = self.settings.mission
         cache = grids(self)
-        was, is_ = cache.grid_of(old), cache.grid_at(self.kb, self.kb.map_version, lambda: known)
+        was, is_ = cache.grid_of(old), known_map(self)
+        priced = priced_before(self.ctx.shared.get("known_grids", []), was, task)
+        if priced is not None and route_open(priced, is_, robot.position, task):
+            return      # the cost before and now are one: no bin to move into
         before = task_cost(mission, was, robot, task)
-        if not math.isfinite(before) or same_cost(was, is_, robot.position, task):
+        if not math.isfinite(before) or (priced is not was
+                                         and route_open(was, is_, robot.position, task)):
             return      # no cost to push up, or its route is open: the same cost
         tables = self.settings.tables
 
@@ -739,10 +779,72 @@ class ReallocationAgent(Agent):
         last = self._last_check
         if last is not None and last[0] == key and mission.rates in RATE_MODELS:
             return last[1]
+        known_map(self)
         _, rates, _ = own_rates(self.kb, self.robot_id, [task], mission, tables, grids(self),
                                 rate_memo(self))
         self._last_check = (key, float(rates[0]))
         return float(rates[0])
+
+
+def priced_before(seen: list[Grid], was: Grid, task: Task) -> Grid | None:
+    """A grid that blocks no point `was` does, on which the task's cost is priced already:
+    `was` itself when its field to the target was searched, else the latest of `seen` (the
+    robot's earlier maps, `known_map`) with the fields to the target and the delivery point
+    searched; None without one.
+
+    Why: a map change seldom finds a field of `was`, the map just before the change, that
+    the planner or a bid searched; the map the robot planned on, a few obstacles earlier, has
+    them (13 of search_rescue 4's 40 changes, docs/benchmarks.md, the decfast2 branch), and
+    its route, still open, shows the cost unchanged without `was`'s search (`route_open`)."""
+    try:
+        if was.known_field(task.target) is not None:
+            return was
+        for g in reversed(seen):
+            if g is was or g.known_field(task.target) is None or (
+                    task.deliver_to is not None and g.known_field(task.deliver_to) is None):
+                continue
+            if not bool((g.blocked & ~was.blocked).any()):
+                return g
+    except PlanningError:       # a point off the map: the plain computation says what it costs
+        return None
+    return None
+
+
+def route_open(old: Grid, new: Grid, position: Point, task: Task) -> bool:
+    """Whether the task's cost D from `position` is shown to be the same on `new`, a grid
+    blocking every point `old` does and more, as on `old`, and on every grid between the two:
+    the route the cost measures on `old` (the best open corner, its shortest path to the
+    target, the delivery leg's path) is open on `new` (`grid.path_still_open`). False: not
+    shown (compute it). The proof of `travel.same_cost`, on one robot's corners in plain
+    floats (`travel.one_corners`).
+
+    Why exact: a field value is the least, over the paths its grid leaves open, of the steps'
+    sums in floating point, so a grid blocking more never has a smaller one, nor a smaller
+    cost (each step of the cost is monotonic); the open route gives `new` `old`'s very sums.
+    A cost shown unchanged decides no re-allocation; one not shown is computed, as before."""
+    if bool((old.blocked & ~new.blocked).any()):
+        return False
+    try:
+        target = old.cell(task.target)
+        field_ = old.distance_field(task.target)
+    except PlanningError:
+        return False
+    best: tuple[int, int] | None = None
+    least = math.inf
+    for i, j, step in one_corners(old, position):
+        v = float(field_[i, j]) + step
+        if v < least:
+            best, least = (i, j), v
+    if best is None or not path_still_open(old, new, field_, best, target):
+        return False
+    if task.deliver_to is None:
+        return True
+    try:
+        leg = old.distance_field(task.deliver_to)
+        goal = old.cell(task.deliver_to)
+    except PlanningError:
+        return False
+    return path_still_open(old, new, leg, target, goal)
 
 
 __all__ = ["CoordinationAgent", "DrivingCPTAgent", "PlanningAgent",
