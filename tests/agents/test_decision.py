@@ -17,7 +17,6 @@ from bnmrta.agents.decision import (
     point_ahead,
     priced_before,
     rate_memo,
-    route_open,
 )
 from bnmrta.agents.framework import RobotContext
 from bnmrta.agents.knowledge import own_rates
@@ -31,7 +30,7 @@ from bnmrta.runtime.base import Performative
 from bnmrta.runtime.sim import SimRuntime
 from bnmrta.topics import AWARD, COOP, EXECUTE
 from bnmrta.world.grid import Grid, PlanningError
-from bnmrta.world.travel import GridCache, travel_seconds
+from bnmrta.world.travel import GridCache, same_cost, travel_seconds
 from tests.mission.conftest import mission
 from tests.world.test_travel import scenes
 
@@ -213,7 +212,7 @@ def test_an_earlier_maps_open_route_shows_the_cost_of_the_map_before_the_change(
         scene: tuple[Mission, list[Robot]], data: Any) -> None:
     # `_map`'s shortcut against the plain computation: a robot's earlier map `seen` (its
     # fields searched), the map before a message's obstacles `was` (not searched) and the map
-    # after them `is_`. Whenever `priced_before` picks a grid and `route_open` says its route
+    # after them `is_`. Whenever `priced_before` picks a grid and `same_cost` says its route
     # is open on `is_`, the cost on `was` and on `is_` are one finite float, so the plain
     # computation triggers nothing either; `seen` sometimes blocks what `was` does not (then
     # it must not be picked).
@@ -239,7 +238,7 @@ def test_an_earlier_maps_open_route_shows_the_cost_of_the_map_before_the_change(
         priced = priced_before([seen], was, task)
         if priced is not None:
             assert not (priced.blocked & ~was.blocked).any()
-        if priced is None or not route_open(priced, is_, robot.position, task):
+        if priced is None or not same_cost(priced, is_, robot.position, task):
             continue
         before = travel_seconds(plain, was, [robot], [task])
         after = travel_seconds(plain, is_, [robot], [task])
@@ -247,7 +246,7 @@ def test_an_earlier_maps_open_route_shows_the_cost_of_the_map_before_the_change(
         assert after.tobytes() == before.tobytes()
 
 
-def test_route_open_sees_a_route_cut_and_one_left_open_across_maps() -> None:
+def test_same_cost_sees_a_route_cut_and_one_left_open_across_maps() -> None:
     m = Mission(robots=[Robot(id="R1", skills=["driving"], battery=3.5, position=(0.3, 0.0))],
                 tasks=[Task(id="T1", skills=["driving"], target=(10.0, 0.0),
                             deliver_to=(10.0, 8.0))],
@@ -272,10 +271,10 @@ def test_route_open_sees_a_route_cut_and_one_left_open_across_maps() -> None:
                    (across, Box(min=(4.5, -1.0), max=(5.5, 1.0))),
                    (on_leg, Box(min=(9.0, 3.5), max=(11.0, 4.5)))):
         g.add_obstacles([Box(min=(3.0, -5.0), max=(5.0, -3.0)), box])
-    assert route_open(earlier, aside, r.position, t)
-    assert not route_open(earlier, across, r.position, t)
-    assert not route_open(earlier, on_leg, r.position, t)
-    assert not route_open(aside, earlier, r.position, t)    # `new` must block all `old` does
+    assert same_cost(earlier, aside, r.position, t)
+    assert not same_cost(earlier, across, r.position, t)
+    assert not same_cost(earlier, on_leg, r.position, t)
+    assert not same_cost(aside, earlier, r.position, t)    # `new` must block all `old` does
     was.distance_field(t.target)
     assert priced_before([earlier], was, t) is was          # `was`'s own field first
 

@@ -27,8 +27,8 @@ from bnmrta.core.tables import battery_bin_of, cost_bin_of
 from bnmrta.kb import FINAL_STATUSES
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.topics import BID, COOP
-from bnmrta.world.grid import Grid, PlanningError, path_still_open
-from bnmrta.world.travel import GridCache, corners, cost_below, one_corners
+from bnmrta.world.grid import Grid, PlanningError
+from bnmrta.world.travel import GridCache, corners, cost_below, same_cost
 
 IntArray = NDArray[np.intp]
 
@@ -729,11 +729,11 @@ class ReallocationAgent(Agent):
         cache = grids(self)
         was, is_ = cache.grid_of(old), known_map(self)
         priced = priced_before(self.ctx.shared.get("known_grids", []), was, task)
-        if priced is not None and route_open(priced, is_, robot.position, task):
+        if priced is not None and same_cost(priced, is_, robot.position, task):
             return      # the cost before and now are one: no bin to move into
         before = task_cost(mission, was, robot, task)
         if not math.isfinite(before) or (priced is not was
-                                         and route_open(was, is_, robot.position, task)):
+                                         and same_cost(was, is_, robot.position, task)):
             return      # no cost to push up, or its route is open: the same cost
         tables = self.settings.tables
 
@@ -795,7 +795,8 @@ def priced_before(seen: list[Grid], was: Grid, task: Task) -> Grid | None:
     Why: a map change seldom finds a field of `was`, the map just before the change, that
     the planner or a bid searched; the map the robot planned on, a few obstacles earlier, has
     them (13 of search_rescue 4's 40 changes, docs/benchmarks.md, the decfast2 branch), and
-    its route, still open, shows the cost unchanged without `was`'s search (`route_open`)."""
+    its route, still open, shows the cost unchanged without `was`'s search
+    (`travel.same_cost`)."""
     try:
         if was.known_field(task.target) is not None:
             return was
@@ -808,43 +809,6 @@ def priced_before(seen: list[Grid], was: Grid, task: Task) -> Grid | None:
     except PlanningError:       # a point off the map: the plain computation says what it costs
         return None
     return None
-
-
-def route_open(old: Grid, new: Grid, position: Point, task: Task) -> bool:
-    """Whether the task's cost D from `position` is shown to be the same on `new`, a grid
-    blocking every point `old` does and more, as on `old`, and on every grid between the two:
-    the route the cost measures on `old` (the best open corner, its shortest path to the
-    target, the delivery leg's path) is open on `new` (`grid.path_still_open`). False: not
-    shown (compute it). The proof of `travel.same_cost`, on one robot's corners in plain
-    floats (`travel.one_corners`).
-
-    Why exact: a field value is the least, over the paths its grid leaves open, of the steps'
-    sums in floating point, so a grid blocking more never has a smaller one, nor a smaller
-    cost (each step of the cost is monotonic); the open route gives `new` `old`'s very sums.
-    A cost shown unchanged decides no re-allocation; one not shown is computed, as before."""
-    if bool((old.blocked & ~new.blocked).any()):
-        return False
-    try:
-        target = old.cell(task.target)
-        field_ = old.distance_field(task.target)
-    except PlanningError:
-        return False
-    best: tuple[int, int] | None = None
-    least = math.inf
-    for i, j, step in one_corners(old, position):
-        v = float(field_[i, j]) + step
-        if v < least:
-            best, least = (i, j), v
-    if best is None or not path_still_open(old, new, field_, best, target):
-        return False
-    if task.deliver_to is None:
-        return True
-    try:
-        leg = old.distance_field(task.deliver_to)
-        goal = old.cell(task.deliver_to)
-    except PlanningError:
-        return False
-    return path_still_open(old, new, leg, target, goal)
 
 
 __all__ = ["CoordinationAgent", "DrivingCPTAgent", "PlanningAgent",
