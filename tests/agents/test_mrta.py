@@ -116,11 +116,9 @@ def test_an_operators_request_is_not_held_back_by_the_burst_limit(solo: Any) -> 
     assert later and later[0] >= starts[-4] + 10.0 - 1e-9
 
 
-def test_an_operators_request_supersedes_a_process_still_collecting_bids(solo: Any) -> None:
-    """Issue 12: a request that comes while the open process collects bids does not wait for
-    it to award and execute: that process is dropped (`process_aborted`) and the request's
-    starts when the auctioneer takes it in, offering the dropped one's tasks too, its reasons
-    first. Nobody bids here: the request's process closes its bidding after the window."""
+def _bidding(solo: Any) -> tuple[Any, int, dict[str, Any]]:
+    """A Chapter 8 auctioneer at t = 30.2 s with a process collecting bids (a task failure's):
+    the auctioneer, how many announcements came before, and the process's announcement."""
     r1 = solo(mission("ch8_centralized"), "R1")
     r1.run(30.0)
     before = len(r1.kinds("announcement"))
@@ -129,6 +127,15 @@ def test_an_operators_request_supersedes_a_process_still_collecting_bids(solo: A
                                           performative=Performative.REQUEST))
     r1.run(30.2)
     (first,) = r1.kinds("announcement")[before:]
+    return r1, before, first
+
+
+def test_an_operators_request_supersedes_a_process_still_collecting_bids(solo: Any) -> None:
+    """Issue 12: a request that comes while the open process collects bids does not wait for
+    it to award and execute: that process is dropped (`process_aborted`) and the request's
+    starts when the auctioneer takes it in, offering the dropped one's tasks too, its reasons
+    first. Nobody bids here: the request's process closes its bidding after the window."""
+    r1, before, first = _bidding(solo)
     r1.rt.call_later(0.0, lambda: _add_task(r1, "T9"))
     r1.run(33.0)
     (got,) = r1.kinds("request_received", request="add-T9")
@@ -148,14 +155,7 @@ def test_requests_faster_than_a_bid_window_do_not_drop_each_others_processes(
     when the first came, and no other; the request processes each close their bidding and
     allocate, and every requested task is offered. (Without the rule every request dropped
     the one before and nothing was allocated until the flood ended.)"""
-    r1 = solo(mission("ch8_centralized"), "R1")
-    r1.run(30.0)
-    before = len(r1.kinds("announcement"))
-    r1.rt.call_later(0.0, lambda: r1.tell(NEED, {"reason": "task failure", "origin": "R2"},
-                                          sender="R2/exchange",
-                                          performative=Performative.REQUEST))
-    r1.run(30.2)
-    (first,) = r1.kinds("announcement")[before:]
+    r1, before, first = _bidding(solo)
     for k in range(12):
         r1.rt.call_later(0.25 * k, lambda k=k: _add_task(r1, f"T{20 + k}"))
     r1.run(33.0)
