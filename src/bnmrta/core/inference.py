@@ -302,10 +302,10 @@ class RateMemo:
     D (infinite: 0), nothing else; and `_rates` computes each pair from its own column alone,
     so a task's rate does not depend on the tasks computed with it. A new (robot evidence,
     task) keeps what all its cost bins share, and each bin's rate once it is asked for (a
-    robot driving into the next bin still hits), by `_bin_rates`' split (`_bin_terms`,
-    `_one_bin`), the query's operations on plain floats, so the memo returns the very
-    floats `success_rate_matrix` gives (tests/core/test_inference.py compares the two bit for
-    bit over many random states).
+    robot driving into the next bin still hits), by `_bin_terms` and `_one_bin`, the query's
+    operations on plain floats, so the memo returns the very floats `success_rate_matrix`
+    gives (tests/core/test_inference.py compares the two bit for bit over many random
+    states).
 
     >>> from bnmrta.core.tables import expert_tables
     >>> memo = RateMemo(expert_tables())
@@ -393,7 +393,7 @@ class RateMemo:
                              [None] * n_bins)
 
     def _plain_tables(self, task: Task) -> _PlainTables:
-        """The task's G, H and F tables as nested lists of floats (`_bin_rates`' input)."""
+        """The task's G, H and F tables as nested lists of floats (`_bin_terms`' input)."""
         tk = (task.id, task.skills)
         got = self._plain.get(tk)
         if got is None:
@@ -434,20 +434,14 @@ def _table_consts(ts: TableSet) -> _TableConsts:
     return ts.c.tolist(), ts.d.tolist(), bool(np.all(ts.d == ts.d[0, 0]))
 
 
-def _bin_rates(ts: TableSet, who: tuple[int, int, int], pg: tuple[float, ...],
-               tables: _PlainTables) -> list[float]:
-    """One robot's rate for one task in every cost bin, in plain floats: `_gbar`,
-    `_robot_terms`, `_c_weights` and `_ratio` operation for operation on the same doubles in
-    the same order (numpy's elementwise operations round like Python's; its products over
-    the skills and its sums in `_gbar`, over a strided product, run left to right from 1 and
-    from 0), so the very floats `_rates` gives (tests/core/test_inference.py, bit for bit)."""
-    terms = _bin_terms(ts, who, pg, tables, _table_consts(ts))
-    return [_one_bin(terms, d) for d in range(ts.n_cost_bins)]
-
-
 def _bin_terms(ts: TableSet, who: tuple[int, int, int], pg: tuple[float, ...],
                tables: _PlainTables, consts: _TableConsts) -> _BinTerms:
-    """What `_bin_rates` computes once for every cost bin (`_one_bin` does the rest)."""
+    """What one robot's rate for one task shares across the cost bins, in plain floats
+    (`_one_bin` gives a bin's rate from it): `_gbar`, `_robot_terms`, `_c_weights` and
+    `_ratio` operation for operation on the same doubles in the same order (numpy's
+    elementwise operations round like Python's; its products over the skills and its sums in
+    `_gbar`, over a strided product, run left to right from 1 and from 0), so the very floats
+    `_rates` gives (tests/core/test_inference.py, bit for bit)."""
     g, h, f = tables
     a, b, e = who
     conf = []
