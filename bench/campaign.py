@@ -15,6 +15,12 @@
 * against (only with --only against --ref REF): the same missions in a campaign worker with
   this tree's code and with git REF's (`git archive`, e.g. main), in alternating child
   processes, CPU median of each; the ratio is REF's time over this tree's.
+* builds (only with --only builds): the same, the plain build (this interpreter) against the
+  compiled one (`--compiled-python`, default `.venv-compiled`, which
+  `python3 scripts/dev.py compiled -c pass` makes; `docs/compiled.md`).
+
+Run under the compiled build (`python3 scripts/dev.py compiled bench/campaign.py ...`), every
+figure is the compiled build's; the last line says which build ran.
 
 Every figure is measured in the same run as its baseline; the machine's load average is printed
 with them (the build machine is shared).
@@ -183,6 +189,38 @@ def bench_against(ref: str, rounds: int, repeat: int) -> None:
         print(f"| {case} | {a:.0f} ms | {b:.0f} ms | {a / b:.2f} |")
 
 
+def bench_builds(compiled_python: Path, rounds: int, repeat: int) -> None:
+    """The plain build (this interpreter) against the compiled one, alternating child
+    processes the way `bench_against` does, CPU medians of the rounds."""
+    import json
+    import subprocess
+
+    import bnmrta
+
+    if bnmrta.compiled():
+        sys.exit("--only builds: run it with the plain build's python (.venv), not the compiled")
+    if not compiled_python.exists():
+        sys.exit(f"--only builds: {compiled_python} is missing; make it with "
+                 "`python3 scripts/dev.py compiled -c pass`")
+    pythons = {"plain": Path(sys.executable), "compiled": compiled_python}
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["OPENBLAS_NUM_THREADS"] = "1"
+    got: dict[str, list[dict[str, float]]] = {k: [] for k in pythons}
+    for i in range(rounds):
+        order = list(pythons.items())
+        for name, python in (order if i % 2 == 0 else order[::-1]):
+            done = subprocess.run([str(python), __file__, "--only", "worker-cpu", "--repeat",
+                                   str(repeat)], env=env, check=True, capture_output=True,
+                                  text=True, cwd=ROOT)
+            got[name].append(json.loads(done.stdout.strip().splitlines()[-1]))
+    print(f"| mission (CPU median of {rounds} runs of {repeat}) | plain | compiled | ratio |")
+    print("|---|---:|---:|---:|")
+    for case in got["plain"][0]:
+        a = statistics.median(r[case] for r in got["plain"])
+        b = statistics.median(r[case] for r in got["compiled"])
+        print(f"| {case} | {a:.0f} ms | {b:.0f} ms | {a / b:.2f} |")
+
+
 def _units(n: int, start: int = 0) -> list[Unit]:
     cells = (SAR, WAREHOUSE)
     return [Unit(cells[i % 2], start + i // 2) for i in range(n)]
@@ -224,9 +262,12 @@ def bench_throughput(n: int) -> None:
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", choices=("mission", "scaling", "throughput", "profile",
-                                       "against", "worker-cpu"))
+                                       "against", "builds", "worker-cpu"))
     ap.add_argument("--ref", default="main", help="git revision for --only against")
     ap.add_argument("--rounds", type=int, default=5, help="alternations for --only against")
+    ap.add_argument("--compiled-python", type=Path,
+                    default=ROOT / ".venv-compiled" / "bin" / "python",
+                    help="the compiled build's interpreter for --only builds")
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--scaling", type=int, default=80, help="missions for the scaling test")
     ap.add_argument("--throughput", type=int, default=200, help="missions for throughput")
@@ -246,9 +287,15 @@ def main(argv: list[str]) -> int:
         return 0
     if args.only == "against":
         bench_against(args.ref, args.rounds, args.repeat)
+    if args.only == "builds":
+        bench_builds(args.compiled_python, args.rounds, args.repeat)
+    import bnmrta
+
+    build = "compiled" if bnmrta.compiled() else "plain"
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"\nMachine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-          f"load average {load:.1f} at the end, Python {platform.python_version()}")
+          f"load average {load:.1f} at the end, Python {platform.python_version()}, "
+          f"{build} build")
     return 0
 
 

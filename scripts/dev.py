@@ -1,12 +1,17 @@
 #!/usr/bin/env python3
 """Developer entry point that needs nothing but Python: it makes `.venv`, installs the pinned
-project into it, then runs the tests (`test`), the main mission (`run`) or the checks (`check`)."""
+project into it, then runs the tests (`test`), the main mission (`run`) or the checks (`check`).
+`compiled PROGRAM [ARGS]` runs a Python program with the compiled build instead (`setup.py`), in
+`.venv-compiled`, rebuilt whenever a source file changed (it needs a C compiler)."""
 
 from __future__ import annotations
 
+import hashlib
 import os
+import shutil
 import subprocess
 import sys
+import tomllib
 import venv
 from pathlib import Path
 
@@ -34,6 +39,45 @@ def ensure_env(extras: str) -> None:
     STAMP.write_text(want)
 
 
+COMPILED_VENV = ROOT / ".venv-compiled"
+COMPILED_BIN = COMPILED_VENV / ("Scripts" if os.name == "nt" else "bin")
+
+
+def _sources_digest() -> str:
+    """What the compiled build was made from: the pins, the build script and every module."""
+    h = hashlib.sha256()
+    for path in [ROOT / "pyproject.toml", ROOT / "setup.py",
+                 *sorted((ROOT / "src").rglob("*.py"))]:
+        h.update(str(path.relative_to(ROOT)).encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()
+
+
+def ensure_compiled() -> None:
+    """Install the compiled build (non-editable, so the checkout's plain modules never shadow
+    it) into `.venv-compiled`, with the mypy that `pyproject.toml` pins as the compiler."""
+    if not (COMPILED_BIN / "python").exists():
+        venv.EnvBuilder(with_pip=True).create(COMPILED_VENV)
+    stamp = COMPILED_VENV / ".installed"
+    want = _sources_digest()
+    if stamp.exists() and stamp.read_text() == want:
+        return
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    tools = [r for r in project["project"]["optional-dependencies"]["test"]
+             if r.startswith(("mypy==", "types-"))] + project["build-system"]["requires"]
+    pip = [COMPILED_BIN / "python", "-m", "pip", "install", "-q", "--disable-pip-version-check"]
+    if _run(*pip, *tools, *project["project"]["dependencies"]) != 0:
+        sys.exit("dev.py: installing the compiler (mypy) and the dependencies failed")
+    # setuptools packs whatever its build folder holds: an earlier build's extension modules
+    # (another module list) would be installed beside this one's
+    shutil.rmtree(ROOT / "build", ignore_errors=True)
+    os.environ["BNMRTA_COMPILE"] = "1"
+    code = _run(*pip, "--no-build-isolation", "--no-deps", "--force-reinstall", ".")
+    del os.environ["BNMRTA_COMPILE"]
+    if code != 0:
+        sys.exit("dev.py: building the compiled package failed")
+    stamp.write_text(want)
+
+
 def main(argv: list[str]) -> int:
     what = argv[0] if argv else "test"
     rest = argv[1:]
@@ -53,10 +97,14 @@ def main(argv: list[str]) -> int:
         mission = rest or ["missions/ch9_search_and_rescue.yaml", "--report", "report",
                            "--overwrite"]
         return _run(BIN / "bnmrta", "run", *mission)
+    if what == "compiled":
+        ensure_compiled()
+        return _run(COMPILED_BIN / "python", *rest)
     if what == "bnmrta":
         ensure_env("test")
         return _run(BIN / "bnmrta", *rest)
-    print("usage: python3 scripts/dev.py test|check|run|bench|bnmrta [args...]", file=sys.stderr)
+    print("usage: python3 scripts/dev.py test|check|run|bench|compiled|bnmrta [args...]",
+          file=sys.stderr)
     return 2
 
 

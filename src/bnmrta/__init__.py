@@ -5,3 +5,11 @@ network; the allocator returns the proven-optimal allocation under the thesis's 
 """
 
 __version__ = "0.1.0"
+
+
+def compiled() -> bool:
+    """Whether this install is the compiled build (`setup.py`, `docs/compiled.md`): its
+    simulation runtime is then a C extension module instead of plain Python."""
+    from bnmrta.runtime import sim
+
+    return not sim.__file__.endswith(".py")

@@ -35,6 +35,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mypy_extensions import mypyc_attr
+
 from bnmrta.core.domain import Box, Point, Priority, Robot, Task
 
 SCHEMA = """
@@ -106,6 +108,7 @@ class TaskRecord:
     rev: tuple[float, str] | None = None
 
 
+@mypyc_attr(native_class=False)       # (compiled: `as_robot` keeps its robot in `__dict__`)
 @dataclass(frozen=True)
 class RobotRecord:
     """One row of the robot list: the static spec and what is known of the robot now."""

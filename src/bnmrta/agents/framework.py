@@ -19,14 +19,14 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar
 
+from mypy_extensions import mypyc_attr
+
+from bnmrta.agents.settings import Settings
 from bnmrta.kb import KnowledgeBase
 from bnmrta.runtime.base import Handler, Message, Performative, Runtime, TimerHandle
 from bnmrta.world.hardware import Hardware
-
-if TYPE_CHECKING:
-    from bnmrta.agents.settings import Settings
 
 
 class AgencyKind(StrEnum):
@@ -64,8 +64,10 @@ class RobotContext:
     shared: dict[str, Any] = field(default_factory=dict)
 
 
+@mypyc_attr(allow_interpreted_subclasses=True)
 class Agent:
-    """Base class: lifecycle, handlers, timers, sending. Subclasses override `setup`."""
+    """Base class: lifecycle, handlers, timers, sending. Subclasses override `setup`.
+    (Subclasses may be plain Python when this module is compiled: `docs/compiled.md`.)"""
 
     name: ClassVar[str] = "agent"
     agency: ClassVar[AgencyKind] = AgencyKind.DECISION
@@ -213,22 +215,25 @@ class Agent:
             self._timers.discard(handle)
 
 
-_MESSAGE_DEFAULTS = Message(Performative.INFORM, "", "").__dict__
-
 #: how many times any agent's lifecycle state changed (in this process): an agency's
 #: heartbeat names the same agents until it moves
 _STATE_CHANGES = [0]
+
+_new, _set = object.__new__, object.__setattr__
 
 
 def _message(performative: Performative, sender: str, topic: str, content: dict[str, Any],
              receiver: str | None, conversation_id: str, in_reply_to: str) -> Message:
     """`Message(...)` for the agents' sends: the frozen dataclass's `__init__` sets each field
-    through `object.__setattr__` (a simulated mission sends thousands of messages); this fills
-    the new instance's fields at once, starting from the defaults of every other field."""
-    msg: Message = object.__new__(Message)
-    msg.__dict__.update(_MESSAGE_DEFAULTS, performative=performative, sender=sender,
-                        topic=topic, content=content, receiver=receiver,
-                        conversation_id=conversation_id, in_reply_to=in_reply_to)
+    through `object.__setattr__` (a simulated mission sends thousands of messages); this gives
+    the new instance its whole field dict at once, every field in `Message`'s order, the
+    runtime's stamp (`msg_id`, `sent_at`) at its defaults (tests/agents/test_framework.py
+    compares it with `Message(...)`)."""
+    msg: Message = _new(Message)
+    _set(msg, "__dict__", {"performative": performative, "sender": sender, "topic": topic,
+                           "content": content, "receiver": receiver,
+                           "conversation_id": conversation_id, "in_reply_to": in_reply_to,
+                           "msg_id": "", "sent_at": 0.0})
     return msg
 
 
@@ -257,6 +262,7 @@ class _Periodic:
     handle, among its timers: stopping the agent cancels the firing due."""
 
     __slots__ = ("agent", "callback", "cancelled", "handle", "period")
+    __deletable__ = ("agent", "callback")       # (`cancel` deletes them; for mypyc)
 
     def __init__(self, agent: Agent, period: float, callback: Callable[[], None]) -> None:
         self.agent = agent

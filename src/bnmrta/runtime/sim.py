@@ -16,8 +16,9 @@ neither loses nor delays (it still goes through the heap, so a handler never run
 take `delay + U(0, jitter)` seconds; with probability `duplicate` a second copy follows.
 
 A mission runs thousands of events a simulated minute, most of them periodic timers and local
-messages, so the loop is kept lean: a delivery is a partial of `_deliver` on a timer shared by
-all deliveries (none is cancelled), a cancelled entry is dropped as it is popped.
+messages, so the loop is kept lean: a delivery is an entry of its own on the heap, on a timer
+shared by all deliveries (none is cancelled), which the loop hands to `_deliver` without a
+callback object per message; a cancelled entry is dropped as it is popped.
 """
 
 from __future__ import annotations
@@ -31,7 +32,9 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import partial
+from typing import Any
+
+from mypy_extensions import mypyc_attr
 
 from bnmrta.core.domain import NetworkSpec
 from bnmrta.runtime.base import Handler, Message, node_of
@@ -50,7 +53,8 @@ class SimTimer:
         self.cancelled = True
 
 
-#: the timer of every message delivery (none is ever cancelled)
+#: the timer of every message delivery (none is ever cancelled): a heap entry on it is
+#: `(when, seq, _LIVE, node, message)`; every other is `(when, seq, timer, callback)`
 _LIVE = SimTimer(0.0)
 
 
@@ -65,6 +69,7 @@ class NetworkStats:
     local: int = 0
 
 
+@mypyc_attr(allow_interpreted_subclasses=True)
 class SimRuntime:
     """The `Runtime` of a simulated mission (see the module docstring)."""
 
@@ -73,7 +78,8 @@ class SimRuntime:
         self.rng = random.Random(seed)
         self._now = 0.0
         self._seq = 0
-        self._heap: list[tuple[float, int, SimTimer, Callable[[], None]]] = []
+        # timers' and deliveries' entries (see `_LIVE`)
+        self._heap: list[tuple[Any, ...]] = []
         # topic -> node -> endpoint -> handler (insertion-ordered, so delivery order is fixed)
         self._subs: dict[str, dict[str, dict[str, Handler]]] = {}
         self._by_endpoint: dict[str, set[str]] = {}
@@ -156,12 +162,11 @@ class SimRuntime:
         return net.delay + (self.rng.uniform(0.0, net.jitter) if net.jitter > 0.0 else 0.0)
 
     def _schedule_delivery(self, delay: float, node: str, msg: Message) -> None:
-        # a delivery is never cancelled: it shares one timer that never is, and its callback
-        # is a partial of `_deliver` (no timer object or closure per message)
-        deliver: Callable[[], None] = partial(self._deliver, node, msg)
+        # a delivery is never cancelled: it shares one timer that never is, and its entry
+        # carries what `_deliver` needs (no timer object or callback per message)
         self._seq += 1
         heapq.heappush(self._heap, (self._now + (delay if delay > 0.0 else 0.0), self._seq,
-                                    _LIVE, deliver))
+                                    _LIVE, node, msg))
 
     def _deliver(self, node: str, msg: Message) -> None:
         if node in self._down:
@@ -211,12 +216,16 @@ class SimRuntime:
     def step(self) -> bool:
         """Run the next event; False when none is left."""
         while self._heap:
-            when, _, timer, cb = heapq.heappop(self._heap)
+            entry = heapq.heappop(self._heap)
+            timer = entry[2]
             if timer.cancelled:
                 continue
-            self._now = when
+            self._now = entry[0]
             self.events_run += 1
-            cb()
+            if timer is _LIVE:
+                self._deliver(entry[3], entry[4])
+            else:
+                entry[3]()
             return True
         return False
 
@@ -249,7 +258,10 @@ class SimRuntime:
                 self._now = when
                 self.events_run += 1
                 n += 1
-                entry[3]()
+                if entry[2] is _LIVE:
+                    self._deliver(entry[3], entry[4])
+                else:
+                    entry[3]()
                 continue
             break                                   # only cancelled entries were left
         if not heap and until is not None and self._now < until:

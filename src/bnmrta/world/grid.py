@@ -69,6 +69,11 @@ class Grid:
     derived: dict[Any, Any] = field(init=False, default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
+        # (set here as well: a mypyc-compiled dataclass leaves `init=False` fields unset)
+        self._graph = None
+        self._cache = {}
+        self._near = {}
+        self.derived = {}
         (x0, y0), (x1, y1) = self.spec.bounds
         res = self.spec.resolution
         self.nx = round((x1 - x0) / res) + 1

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import weakref
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -404,8 +403,10 @@ class GridCache:
         self._stacks: dict[tuple[int, tuple[Point, ...]], NDArray[Any]] = {}
         self._asked: set[tuple[int, tuple[Point, ...]]] = set()
         self._legs: dict[tuple[int, str], float] = {}
-        self._versions: weakref.WeakKeyDictionary[object, tuple[int, Grid]] = (
-            weakref.WeakKeyDictionary())
+        # by source (a knowledge base): held, not weakly, as a cache lives no longer than the
+        # team or robot whose knowledge bases it serves (and a compiled one takes no weak
+        # references: docs/compiled.md)
+        self._versions: dict[object, tuple[int, Grid]] = {}
 
     def grid_of(self, obstacles: Sequence[Box]) -> Grid:
         """The grid of the base map plus these obstacles."""
