@@ -2,7 +2,7 @@
 """Developer entry point that needs nothing but Python: it makes `.venv`, installs the pinned
 project into it, then runs the tests (`test`), the main mission (`run`) or the checks (`check`).
 `compiled PROGRAM [ARGS]` runs a Python program with the compiled build instead (`setup.py`), in
-`.venv-compiled`, rebuilt whenever a source file changed (it needs a C compiler)."""
+`.venv-compiled`, rebuilt whenever a file of the package changed (it needs a C compiler)."""
 
 from __future__ import annotations
 
@@ -44,10 +44,12 @@ COMPILED_BIN = COMPILED_VENV / ("Scripts" if os.name == "nt" else "bin")
 
 
 def _sources_digest() -> str:
-    """What the compiled build was made from: the pins, the build script and every module."""
+    """What the compiled build was made from: the pins, the build script and every file of
+    the package (its modules and its data: the build is installed, not linked)."""
     h = hashlib.sha256()
-    for path in [ROOT / "pyproject.toml", ROOT / "setup.py",
-                 *sorted((ROOT / "src").rglob("*.py"))]:
+    package = [p for p in sorted((ROOT / "src").rglob("*"))
+               if p.is_file() and "__pycache__" not in p.parts and ".egg-info" not in str(p)]
+    for path in [ROOT / "pyproject.toml", ROOT / "setup.py", *package]:
         h.update(str(path.relative_to(ROOT)).encode() + b"\0" + path.read_bytes())
     return h.hexdigest()
 
