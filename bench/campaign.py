@@ -181,11 +181,17 @@ def bench_against(ref: str, rounds: int, repeat: int) -> None:
     from revision import THIS_TREE, alternate
 
     got, _ = alternate(ref, [__file__, "--only", "worker-cpu", "--repeat", str(repeat)], rounds)
-    print(f"| mission (CPU median of {rounds} runs of {repeat}) | {ref} | this tree | ratio |")
+    _print_ratios(got, ref, THIS_TREE, rounds, repeat)
+
+
+def _print_ratios(got: dict[str, list[dict[str, float]]], base: str, new: str, rounds: int,
+                  repeat: int) -> None:
+    """The table of `bench_worker_cpu` children's medians, `base` against `new`."""
+    print(f"| mission (CPU median of {rounds} runs of {repeat}) | {base} | {new} | ratio |")
     print("|---|---:|---:|---:|")
-    for case in got[ref][0]:
-        a = statistics.median(r[case] for r in got[ref])
-        b = statistics.median(r[case] for r in got[THIS_TREE])
+    for case in got[base][0]:
+        a = statistics.median(r[case] for r in got[base])
+        b = statistics.median(r[case] for r in got[new])
         print(f"| {case} | {a:.0f} ms | {b:.0f} ms | {a / b:.2f} |")
 
 
@@ -213,12 +219,7 @@ def bench_builds(compiled_python: Path, rounds: int, repeat: int) -> None:
                                    str(repeat)], env=env, check=True, capture_output=True,
                                   text=True, cwd=ROOT)
             got[name].append(json.loads(done.stdout.strip().splitlines()[-1]))
-    print(f"| mission (CPU median of {rounds} runs of {repeat}) | plain | compiled | ratio |")
-    print("|---|---:|---:|---:|")
-    for case in got["plain"][0]:
-        a = statistics.median(r[case] for r in got["plain"])
-        b = statistics.median(r[case] for r in got["compiled"])
-        print(f"| {case} | {a:.0f} ms | {b:.0f} ms | {a / b:.2f} |")
+    _print_ratios(got, "plain", "compiled", rounds, repeat)
 
 
 def _units(n: int, start: int = 0) -> list[Unit]:

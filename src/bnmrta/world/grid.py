@@ -58,18 +58,18 @@ class Grid:
 
     spec: MapSpec
     blocked: NDArray[np.bool_] = field(init=False)
-    _graph: csr_matrix | None = field(init=False, default=None, repr=False)
-    _cache: dict[tuple[int, int], NDArray[np.float64]] = field(init=False, default_factory=dict,
-                                                               repr=False)
+    # (the fields below are set in `__post_init__`, not by defaults, which a mypyc-compiled
+    # dataclass leaves unset for `init=False` fields)
+    _graph: csr_matrix | None = field(init=False, repr=False)
+    _cache: dict[tuple[int, int], NDArray[np.float64]] = field(init=False, repr=False)
     #: bounded fields (`field_within`) by goal cell, with their bound
-    _near: dict[tuple[int, int], tuple[float, NDArray[np.float64]]] = field(
-        init=False, default_factory=dict, repr=False)
+    _near: dict[tuple[int, int], tuple[float, NDArray[np.float64]]] = field(init=False,
+                                                                           repr=False)
     #: what callers derived from the blocked points (`bnmrta.world.travel.one_corners`),
     #: cleared with the searches whenever a point is blocked
-    derived: dict[Any, Any] = field(init=False, default_factory=dict, repr=False)
+    derived: dict[Any, Any] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        # (set here as well: a mypyc-compiled dataclass leaves `init=False` fields unset)
         self._graph = None
         self._cache = {}
         self._near = {}
