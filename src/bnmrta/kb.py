@@ -31,11 +31,9 @@ import sqlite3
 import tempfile
 import threading
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-
-from mypy_extensions import mypyc_attr
 
 from bnmrta.core.domain import Box, Point, Priority, Robot, Task
 
@@ -108,7 +106,6 @@ class TaskRecord:
     rev: tuple[float, str] | None = None
 
 
-@mypyc_attr(native_class=False)       # (compiled: `as_robot` keeps its robot in `__dict__`)
 @dataclass(frozen=True)
 class RobotRecord:
     """One row of the robot list: the static spec and what is known of the robot now."""
@@ -121,17 +118,24 @@ class RobotRecord:
     task: str | None
     seen_at: float | None
     out_of_service: bool = False
+    #: `as_robot`'s answer, once asked (set in `__post_init__`: a mypyc-compiled dataclass
+    #: leaves an `init=False` field's default unset)
+    _robot: Robot | None = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_robot", None)
 
     def as_robot(self) -> Robot:
         """The robot as the task networks see it now (pose, battery, conditions, failure),
         made once per record (a record and a `Robot` are immutable, and the KB returns the
         same record until the row is written: every bid and check reads it)."""
-        robot: Robot | None = self.__dict__.get("_robot")
+        robot = self._robot
         if robot is None:
             cond = {**self.spec.skill_condition, **self.conditions}
-            robot = self.__dict__["_robot"] = self.spec.model_copy(update={
+            robot = self.spec.model_copy(update={
                 "position": self.position, "battery": self.battery, "failed": self.failed,
                 "skill_condition": cond})
+            object.__setattr__(self, "_robot", robot)
         return robot
 
 

@@ -370,6 +370,7 @@ class BackupAgent(Agent):
     def __init__(self, ctx: RobotContext, agency: Agency) -> None:
         super().__init__(ctx)
         self.watched = agency
+        self._kind = agency.kind.value       # (the heartbeat's key of this agency's names)
         self.last_beat: dict[str, float] = {}
         # the names of the latest heartbeat and its time, not yet written into `last_beat`:
         # the node sends the same list while the same agents run (almost every beat), so a
@@ -380,7 +381,7 @@ class BackupAgent(Agent):
 
     @property
     def endpoint(self) -> str:
-        return f"{self.ctx.robot_id}/backup-{self.watched.kind.value}"
+        return f"{self.ctx.robot_id}/backup-{self._kind}"
 
     def setup(self) -> None:
         now = self.now()
@@ -390,7 +391,7 @@ class BackupAgent(Agent):
         self.every(self.settings.heartbeat_period, self._check)
 
     def _beat(self, msg: Message) -> None:
-        names = msg.content.get(self.watched.kind.value)
+        names = msg.content.get(self._kind)
         if names:
             if names is not self._named:
                 self._settle()
@@ -415,7 +416,7 @@ class BackupAgent(Agent):
         for n in crucial:
             if now - self.last_beat.get(n, now) > timeout:
                 agent = self.watched.agents[n]
-                self.emit("takeover", agency=self.watched.kind.value, of=n,
+                self.emit("takeover", agency=self._kind, of=n,
                           state=agent.state.value, incarnation=agent.incarnation + 1)
                 self.watched.take_over(n)
                 self.last_beat[n] = now

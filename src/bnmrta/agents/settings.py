@@ -55,6 +55,14 @@ class Settings:
     coop_period: float = 1.0
     max_replans: int = 5
     order: tuple[str, ...] = field(default=())
+    #: the mission's system (how the team coordinates)
+    system: SystemSpec = field(init=False, repr=False, compare=False)
+    _task_index: dict[str, Task] = field(init=False, repr=False, compare=False)
+    _release_index: dict[str, tuple[tuple[str, str, float], ...]] = field(
+        init=False, repr=False, compare=False)
+    _dependents: dict[str, tuple[str, ...]] = field(init=False, repr=False, compare=False)
+    _rank: dict[str, int] = field(init=False, repr=False, compare=False)
+    _candidates: tuple[str, ...] = field(init=False, repr=False, compare=False)
 
     @classmethod
     def from_mission(cls, mission: Mission, tables: TableSet, **overrides: float) -> Settings:
@@ -67,53 +75,43 @@ class Settings:
         return cls(mission=mission, tables=tables,
                    order=tuple(r.id for r in mission.robots), **base)  # type: ignore[arg-type]
 
+    def __post_init__(self) -> None:
+        # what agents look up again and again, made once (the mission never changes): set
+        # here, not by defaults, which a mypyc-compiled dataclass leaves unset
+        tasks = self.mission.tasks
+        deps: dict[str, list[str]] = {}
+        for t in tasks:
+            for dep in t.release_dependencies():
+                deps.setdefault(dep, []).append(t.id)
+        init = object.__setattr__
+        init(self, "_task_index", {t.id: t for t in tasks})
+        init(self, "_release_index", {t.id: release_conditions_of(t) for t in tasks})
+        init(self, "_dependents", {k: tuple(dict.fromkeys(v)) for k, v in deps.items()})
+        init(self, "system", self.mission.system)
+        init(self, "_rank", {r: i for i, r in reversed(list(enumerate(self.order)))})
+        init(self, "_candidates", self._find_candidates())
+
     def task(self, tid: str) -> Task:
         """A task of the mission by id (a dict lookup; `Mission.task` scans)."""
-        return self._tasks()[tid]
-
-    def _tasks(self) -> dict[str, Task]:
-        cache: dict[str, Task] | None = self.__dict__.get("_task_index")
-        if cache is None:
-            cache = {t.id: t for t in self.mission.tasks}
-            object.__setattr__(self, "_task_index", cache)
-        return cache
+        return self._task_index[tid]
 
     def release_conditions(self, tid: str) -> tuple[tuple[str, str, float], ...]:
         """A task's release conditions parsed once: (kind, task, seconds) with kind "t",
         "found", "completed" or "released" ("start" needs nothing and is left out)."""
-        cache: dict[str, tuple[tuple[str, str, float], ...]] | None = \
-            self.__dict__.get("_release_index")
-        if cache is None:
-            cache = {t.id: release_conditions_of(t) for t in self.mission.tasks}
-            object.__setattr__(self, "_release_index", cache)
-        return cache[tid]
+        return self._release_index[tid]
 
     def dependents(self, tid: str) -> tuple[str, ...]:
         """Tasks whose release waits on `tid` (found:, completed: or released:)."""
-        cache: dict[str, tuple[str, ...]] | None = self.__dict__.get("_dependents")
-        if cache is None:
-            acc: dict[str, list[str]] = {}
-            for t in self.mission.tasks:
-                for dep in t.release_dependencies():
-                    acc.setdefault(dep, []).append(t.id)
-            cache = {k: tuple(dict.fromkeys(v)) for k, v in acc.items()}
-            object.__setattr__(self, "_dependents", cache)
-        return cache.get(tid, ())
-
-    @property
-    def system(self) -> SystemSpec:
-        return self.mission.system
+        return self._dependents.get(tid, ())
 
     @property
     def threshold(self) -> float:
         return self.mission.threshold
 
     def rank(self, robot_id: str) -> int:
-        """Election priority: the robot's place in the mission's robot list (0 is first)."""
-        try:
-            return self.order.index(robot_id)
-        except ValueError:
-            return len(self.order)
+        """Election priority: the robot's place in the mission's robot list (0 is first;
+        a robot not in it after all)."""
+        return self._rank.get(robot_id, len(self.order))
 
     def team_of(self, robot_id: str) -> str | None:
         for team, members in self.system.teams.items():
@@ -127,6 +125,9 @@ class Settings:
 
     def candidates(self) -> tuple[str, ...]:
         """Robots that may run the auction, best first (Figs. 7.2-7.8)."""
+        return self._candidates
+
+    def _find_candidates(self) -> tuple[str, ...]:
         sysk = self.system
         if sysk.kind == "centralized":
             return (sysk.controller,) if sysk.controller else ()

@@ -76,6 +76,10 @@ class Uncertainty:
         self._brownout: dict[str, _Brownout] = {}
         #: each use stream's next draws, the next one last (`use`)
         self._ahead: dict[tuple[str, str], list[float]] = {}
+        #: P(a use fails) by (skill, Good?) and volts a use takes by skill, looked up once in
+        #: the spec (every use asks)
+        self._use_failure: dict[tuple[str, bool], float] = {}
+        self._use_drain: dict[str, float] = {}
         p_bad = self.spec.conditions.p_bad
         for r in mission.robots:
             for s in r.skills:
@@ -104,10 +108,14 @@ class Uncertainty:
         """P(one use of the skill fails) in its present condition."""
         if (robot, skill) in self.broken:
             return 1.0
-        uf = self.spec.conditions.use_failure
-        if self.is_good(robot, skill):
-            return skill_value(uf.good, skill, FALLBACK_USE_FAILURE["good"])
-        return skill_value(uf.bad, skill, FALLBACK_USE_FAILURE["bad"])
+        good = self.is_good(robot, skill)
+        p = self._use_failure.get((skill, good))
+        if p is None:
+            uf = self.spec.conditions.use_failure
+            p = self._use_failure[(skill, good)] = (
+                skill_value(uf.good, skill, FALLBACK_USE_FAILURE["good"]) if good
+                else skill_value(uf.bad, skill, FALLBACK_USE_FAILURE["bad"]))
+        return p
 
     def use(self, robot: str, skill: str) -> bool:
         """One use of the skill: True when it works (one draw of its own stream).
@@ -124,7 +132,10 @@ class Uncertainty:
 
     def use_drain(self, skill: str) -> float:
         """Volts one use of the skill takes."""
-        return skill_value(self.spec.battery.use_drain, skill, 0.0)
+        v = self._use_drain.get(skill)
+        if v is None:
+            v = self._use_drain[skill] = skill_value(self.spec.battery.use_drain, skill, 0.0)
+        return v
 
     # ------------------------------------------------------------------ stalls
     def stall_rate(self, robot: str) -> float:
