@@ -15,9 +15,10 @@
 * against (only with --only against --ref REF): the same missions in a campaign worker with
   this tree's code and with git REF's (`git archive`, e.g. main), in alternating child
   processes, CPU median of each; the ratio is REF's time over this tree's.
-* builds (only with --only builds): the same, the plain build (this interpreter) against the
-  compiled one (`--compiled-python`, default `.venv-compiled`, which
-  `python3 scripts/dev.py compiled -c pass` makes; `docs/compiled.md`).
+* builds (only with --only builds): the same, the plain build (this interpreter, or
+  `--plain-python`'s) against the compiled one (`--compiled-python`, default `.venv-compiled`,
+  which `python3 scripts/dev.py compiled -c pass` makes; `docs/compiled.md`). Each side runs
+  on its own environment's interpreter, which the output names, so interpreters compare too.
 
 Run under the compiled build (`python3 scripts/dev.py compiled bench/campaign.py ...`), every
 figure is the compiled build's; the last line says which build ran.
@@ -195,20 +196,31 @@ def _print_ratios(got: dict[str, list[dict[str, float]]], base: str, new: str, r
         print(f"| {case} | {a:.0f} ms | {b:.0f} ms | {a / b:.2f} |")
 
 
-def bench_builds(compiled_python: Path, rounds: int, repeat: int) -> None:
-    """The plain build (this interpreter) against the compiled one, alternating child
-    processes the way `bench_against` does, CPU medians of the rounds."""
+def bench_builds(compiled_python: Path, plain_python: Path | None, rounds: int,
+                 repeat: int) -> None:
+    """The plain build (this interpreter, or `plain_python`'s environment) against the
+    compiled one, alternating child processes the way `bench_against` does, CPU medians of
+    the rounds. Each side runs on its environment's interpreter, so two interpreters compare
+    too (`docs/compiled.md`)."""
     import json
     import subprocess
 
-    import bnmrta
-
-    if bnmrta.compiled():
-        sys.exit("--only builds: run it with the plain build's python (.venv), not the compiled")
-    if not compiled_python.exists():
-        sys.exit(f"--only builds: {compiled_python} is missing; make it with "
-                 "`python3 scripts/dev.py compiled -c pass`")
-    pythons = {"plain": Path(sys.executable), "compiled": compiled_python}
+    for python in (compiled_python, plain_python):
+        if python is not None and not python.exists():
+            sys.exit(f"--only builds: {python} is missing (the compiled build: "
+                     "`python3 scripts/dev.py compiled -c pass`)")
+    pythons: dict[str, Path] = {}
+    for python in (plain_python or Path(sys.executable), compiled_python):
+        # each side named by its build and the interpreter it runs on
+        made = subprocess.run([str(python), "-c", "import os, platform, sys, bnmrta; print("
+                               "'compiled' if bnmrta.compiled() else 'plain', "
+                               "platform.python_version(), "
+                               "os.path.realpath(sys._base_executable))"],
+                              check=True, capture_output=True, text=True)
+        build, version, exe = made.stdout.split()
+        pythons[f"{build} on {exe} {version}"] = python
+    if len(pythons) < 2:
+        sys.exit("--only builds: both sides are the same build on the same interpreter")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env["OPENBLAS_NUM_THREADS"] = "1"
     got: dict[str, list[dict[str, float]]] = {k: [] for k in pythons}
@@ -219,7 +231,8 @@ def bench_builds(compiled_python: Path, rounds: int, repeat: int) -> None:
                                    str(repeat)], env=env, check=True, capture_output=True,
                                   text=True, cwd=ROOT)
             got[name].append(json.loads(done.stdout.strip().splitlines()[-1]))
-    _print_ratios(got, "plain", "compiled", rounds, repeat)
+    base, new = pythons
+    _print_ratios(got, base, new, rounds, repeat)
 
 
 def _units(n: int, start: int = 0) -> list[Unit]:
@@ -269,6 +282,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--compiled-python", type=Path,
                     default=ROOT / ".venv-compiled" / "bin" / "python",
                     help="the compiled build's interpreter for --only builds")
+    ap.add_argument("--plain-python", type=Path, default=None,
+                    help="the plain build's interpreter for --only builds (default: this one)")
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--scaling", type=int, default=80, help="missions for the scaling test")
     ap.add_argument("--throughput", type=int, default=200, help="missions for throughput")
@@ -289,7 +304,7 @@ def main(argv: list[str]) -> int:
     if args.only == "against":
         bench_against(args.ref, args.rounds, args.repeat)
     if args.only == "builds":
-        bench_builds(args.compiled_python, args.rounds, args.repeat)
+        bench_builds(args.compiled_python, args.plain_python, args.rounds, args.repeat)
     import bnmrta
 
     build = "compiled" if bnmrta.compiled() else "plain"

@@ -54,12 +54,24 @@ def _sources_digest() -> str:
     return h.hexdigest()
 
 
+def _interpreter() -> str:
+    """The interpreter running this script (its base, outside any virtual environment)."""
+    return f"{os.path.realpath(sys._base_executable)} {sys.version.split()[0]}"
+
+
 def ensure_compiled() -> None:
     """Install the compiled build (non-editable, so the checkout's plain modules never shadow
-    it) into `.venv-compiled`, with the mypy that `pyproject.toml` pins as the compiler."""
+    it) into `.venv-compiled`, with the mypy that `pyproject.toml` pins as the compiler, on
+    the interpreter running this script: `/usr/bin/python3 scripts/dev.py compiled ...` makes
+    it on that one (an environment made on another is made again; `docs/compiled.md`)."""
+    stamp = COMPILED_VENV / ".installed"
+    made_on = COMPILED_VENV / ".interpreter"
+    if COMPILED_VENV.exists() and not (made_on.exists()
+                                       and made_on.read_text() == _interpreter()):
+        shutil.rmtree(COMPILED_VENV)
     if not (COMPILED_BIN / "python").exists():
         venv.EnvBuilder(with_pip=True).create(COMPILED_VENV)
-    stamp = COMPILED_VENV / ".installed"
+        made_on.write_text(_interpreter())
     want = _sources_digest()
     if stamp.exists() and stamp.read_text() == want:
         return
