@@ -57,7 +57,6 @@ class Settings:
     order: tuple[str, ...] = field(default=())
     #: the mission's system (how the team coordinates)
     system: SystemSpec = field(init=False, repr=False, compare=False)
-    _task_index: dict[str, Task] = field(init=False, repr=False, compare=False)
     _release_index: dict[str, tuple[tuple[str, str, float], ...]] = field(
         init=False, repr=False, compare=False)
     _dependents: dict[str, tuple[str, ...]] = field(init=False, repr=False, compare=False)
@@ -84,16 +83,11 @@ class Settings:
             for dep in t.release_dependencies():
                 deps.setdefault(dep, []).append(t.id)
         init = object.__setattr__
-        init(self, "_task_index", {t.id: t for t in tasks})
         init(self, "_release_index", {t.id: release_conditions_of(t) for t in tasks})
         init(self, "_dependents", {k: tuple(dict.fromkeys(v)) for k, v in deps.items()})
         init(self, "system", self.mission.system)
         init(self, "_rank", {r: i for i, r in reversed(list(enumerate(self.order)))})
         init(self, "_candidates", self._find_candidates())
-
-    def task(self, tid: str) -> Task:
-        """A task of the mission by id (a dict lookup; `Mission.task` scans)."""
-        return self._task_index[tid]
 
     def release_conditions(self, tid: str) -> tuple[tuple[str, str, float], ...]:
         """A task's release conditions parsed once: (kind, task, seconds) with kind "t",
