@@ -97,7 +97,10 @@ def main(argv: list[str]) -> int:
     rest = argv[1:]
     if what == "test":
         ensure_env("test")
-        code = _run(BIN / "python", "-m", "pytest", *rest)
+        # the whole suite runs on every core (pytest-xdist); the tests that run real processes
+        # against the wall clock all go to one worker, one after another (tests/conftest.py)
+        spread = [] if rest else ["-n", "auto", "--dist", "loadgroup"]
+        code = _run(BIN / "python", "-m", "pytest", *spread, *rest)
         return 0 if code == 5 and rest else code
     if what == "check":
         ensure_env("test")

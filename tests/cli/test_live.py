@@ -22,11 +22,11 @@ from bnmrta.learning.store import read_records
 from bnmrta.mission.team import free_loopback_port, spawn
 from bnmrta.runtime.wire import KEY_ENV, generate_team_key
 from tests.cli.test_run import snapshot
-from tests.conftest import MISSIONS
+from tests.conftest import MISSIONS, WALL_CLOCK
 
 CH8 = MISSIONS / "ch8_centralized.yaml"
 SPEED = 4.0
-pytestmark = pytest.mark.timeout(150)
+pytestmark = [pytest.mark.timeout(150), WALL_CLOCK]
 
 
 def earlier_report(rep: Path) -> dict[str, bytes]:

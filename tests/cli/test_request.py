@@ -23,10 +23,12 @@ from bnmrta.errors import InputError
 from bnmrta.mission.operator import Delivery
 from bnmrta.mission.requests import Ack
 from bnmrta.mission.team import Team, start_team
+from tests.conftest import WALL_CLOCK
 from tests.mission.conftest import MISSIONS
 from tests.mission.test_live_team import wait_line
 
 CH8 = MISSIONS / "ch8_distributed.yaml"
+pytestmark = WALL_CLOCK
 
 
 @pytest.mark.parametrize("body,line", [

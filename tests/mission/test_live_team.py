@@ -25,13 +25,14 @@ from bnmrta.mission.team import Team, start_team
 from bnmrta.runtime.base import Message
 from bnmrta.runtime.live import LiveRuntime, TransportConfig
 from bnmrta.runtime.wire import KEY_ENV
+from tests.conftest import WALL_CLOCK
 from tests.runtime.conftest import Spawner
 
 ROOT = Path(__file__).resolve().parents[2]
 MISSIONS = ROOT / "missions"
 CH9 = MISSIONS / "ch9_search_and_rescue.yaml"
 SPEED = 4.0
-pytestmark = pytest.mark.timeout(90)
+pytestmark = [pytest.mark.timeout(90), WALL_CLOCK]
 
 
 def mission(name: str) -> tuple[Path, Mission]:

@@ -14,11 +14,12 @@ from pathlib import Path
 import pytest
 
 from bnmrta.runtime.wire import KEY_ENV
+from tests.conftest import WALL_CLOCK
 from tests.runtime.conftest import TEAM_KEY
 
 from .conftest import MISSIONS
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.timeout(60), WALL_CLOCK]
 WAITING = "waiting for the world to start the mission"
 
 

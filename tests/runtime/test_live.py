@@ -12,11 +12,12 @@ import pytest
 from bnmrta.runtime.base import Message, Performative, Runtime
 from bnmrta.runtime.live import LiveRuntime, TransportConfig
 from bnmrta.runtime.wire import LIVELINESS_TOPIC
+from tests.conftest import WALL_CLOCK
 
 from .conftest import free_port
 
 KEY = b"runtime-test-key-0123456789"
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.timeout(60), WALL_CLOCK]
 
 
 def until(pred: object, timeout: float = 5.0) -> bool:

@@ -17,10 +17,11 @@ import pytest
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.runtime.live import LiveRuntime, TransportConfig
 from bnmrta.runtime.wire import LIVELINESS_TOPIC
+from tests.conftest import WALL_CLOCK
 
 from .conftest import TEAM_KEY, Child, Spawner, free_port
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.timeout(60), WALL_CLOCK]
 MISSION = "proc"
 
 

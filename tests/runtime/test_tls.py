@@ -19,10 +19,12 @@ import pytest
 from bnmrta.mission.team import free_loopback_port
 from bnmrta.runtime.base import Message, Performative
 from bnmrta.runtime.live import LiveRuntime, TransportConfig
+from tests.conftest import WALL_CLOCK
 
 KEY = b"tls-test-team-key-0123456789abcdef"
 pytestmark = [
     pytest.mark.timeout(60),
+    WALL_CLOCK,
     pytest.mark.skipif(shutil.which("openssl") is None, reason="no openssl command"),
 ]
 

@@ -21,12 +21,12 @@ from bnmrta.io.mission_file import load_mission
 from bnmrta.serve.app import create_app
 from bnmrta.serve.server import ConsoleServer
 from bnmrta.serve.simulated import SimulatedRun
-from tests.conftest import MISSIONS
+from tests.conftest import MISSIONS, WALL_CLOCK
 
 TOKEN = "browser-test-token-0123456789"
 CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
                   "--disable-component-update", "--no-first-run"]
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.timeout(180), WALL_CLOCK]
 
 
 def chromium() -> str | None:

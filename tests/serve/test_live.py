@@ -22,12 +22,12 @@ from bnmrta.mission.team import Team, free_loopback_port, start_team
 from bnmrta.runtime.wire import KEY_ENV
 from bnmrta.serve.app import create_app
 from bnmrta.serve.join import JoinedTeam
-from tests.conftest import MISSIONS
+from tests.conftest import MISSIONS, WALL_CLOCK
 
 TOKEN = "live-console-token-0123456789"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 SPEED = 4.0
-pytestmark = pytest.mark.timeout(240)
+pytestmark = [pytest.mark.timeout(240), WALL_CLOCK]
 
 
 def until(what: Callable[[], Any], timeout: float, why: str) -> Any:

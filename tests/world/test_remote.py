@@ -18,8 +18,9 @@ from bnmrta.runtime.wire import liveliness_message
 from bnmrta.world.hardware import Hardware
 from bnmrta.world.remote import HardwareServer, RemoteHardware
 from bnmrta.world.sim import World
+from tests.conftest import WALL_CLOCK
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.timeout(60), WALL_CLOCK]
 ROOT = Path(__file__).resolve().parents[2]
 
 
