@@ -76,6 +76,24 @@ def test_each_use_fails_with_the_probability_of_its_condition() -> None:
         assert [e.data["use"] for e in malfunctions] == sorted(e.data["use"] for e in malfunctions)
 
 
+def test_the_counters_snapshot_is_the_same_until_a_counter_moves() -> None:
+    """`diagnostics` hands out one snapshot while nothing moved (the condition agent tells an
+    unchanged one by identity) and a new one, with the new counts, after a use."""
+    m = fleet(1, world={"conditions": {"use_failure": {"good": {"*": 0.5}, "bad": {"*": 0.5}}}})
+    w = World(m, Loop(), 5)
+    before = w.diagnostics("R0")
+    assert w.diagnostics("R0") is before
+    w.hardware("R0").range_scan()
+    after = w.diagnostics("R0")
+    assert after is not before and before["uses"] == {}
+    assert after["uses"] == {"sensor": 1} and w.diagnostics("R0") is after
+    for _ in range(20):       # failed uses too (p = 0.5 each: all 20 work with p 1e-6)
+        w.hardware("R0").range_scan()
+    last = w.diagnostics("R0")
+    assert last["uses"] == {"sensor": 21} and last["faults"]["sensor"] >= 1
+    assert last["faults"] == w.robots["R0"].faults and last["faults"] is not w.robots["R0"].faults
+
+
 def test_a_failed_skill_never_works() -> None:
     m = fleet(1, failed_skills=["sensor"])
     w = World(m, Loop(), 0)

@@ -180,6 +180,8 @@ class ConditionAgent(Agent):
     def setup(self) -> None:
         self.estimate: ConditionEstimate | None = None
         self._seen: dict[str, Any] = {}
+        #: the device counters' snapshot the last check read (`World.diagnostics`)
+        self._diag: dict[str, Any] | None = None
         self._report_step = self.settings.mission.world.estimator.report_step
         if self.settings.mission.world.estimating:
             self.estimate = self._estimator()
@@ -228,6 +230,9 @@ class ConditionAgent(Agent):
         est.predict(self.now())
         probe = getattr(hw, "diagnostics", None)
         diag: dict[str, Any] = probe() if callable(probe) else {}
+        if diag is self._diag:
+            return      # the simulated world's snapshot, unchanged: no counter moved
+        self._diag = diag
         uses, faults = diag.get("uses", {}), diag.get("faults", {})
         seen_uses, seen_faults = self._seen.get("uses", {}), self._seen.get("faults", {})
         odometer = float(diag.get("odometer", 0.0))

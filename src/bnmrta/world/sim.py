@@ -155,6 +155,8 @@ class RobotState:
     uses: dict[str, int] = field(default_factory=dict)     # per skill
     faults: dict[str, int] = field(default_factory=dict)   # failed uses per skill
     brownout: TimerHandle | None = None
+    #: `World.diagnostics`' snapshot of the counters above; None once one of them moved
+    counters: dict[str, Any] | None = None
 
 
 def _advance(p: Point, waypoints: Sequence[Point], budget: float
@@ -309,9 +311,17 @@ class World:
 
     def diagnostics(self, robot_id: str) -> dict[str, Any]:
         """The robot's own counters: uses and failed uses per skill, inches driven. A failed
-        use is one the device reported (a motor, camera, servo or sensor error)."""
+        use is one the device reported (a motor, camera, servo or sensor error).
+
+        The same dict is returned until a counter moves (callers read it, never change it):
+        a robot's condition agent polls it several times a second, mostly while nothing
+        moved, and tells an unchanged snapshot by identity."""
         r = self.robots[robot_id]
-        return {"uses": dict(r.uses), "faults": dict(r.faults), "odometer": r.odometer}
+        snapshot = r.counters
+        if snapshot is None:
+            snapshot = r.counters = {"uses": dict(r.uses), "faults": dict(r.faults),
+                                     "odometer": r.odometer}
+        return snapshot
 
     def robot_view(self, robot_id: str) -> Robot:
         """The robot as the task networks should see it now: pose, battery, failure, conditions."""
@@ -651,6 +661,7 @@ class World:
         r = self.robots[robot_id]
         r.position = p
         r.odometer += length
+        r.counters = None
         r.battery -= r.spec.battery_drain * length
         if carrying and self.uncertain is not None:     # the arm works while it carries
             r.battery -= self.spec.battery.work_drain * length / r.spec.speed
@@ -896,6 +907,7 @@ class World:
         probability of its hidden condition, and takes its volts."""
         r = self.robots[robot_id]
         r.uses[skill] = r.uses.get(skill, 0) + 1
+        r.counters = None
         if self.uncertain is not None:
             ok = self.uncertain.use(robot_id, skill)
             drain = self.uncertain.use_drain(skill)
@@ -908,6 +920,7 @@ class World:
         if ok:
             return True
         r.faults[skill] = r.faults.get(skill, 0) + 1
+        r.counters = None
         if self.uncertain is not None:
             self._log("skill_malfunction", robot_id, skill=skill, use=r.uses[skill])
         else:
