@@ -52,6 +52,32 @@ def test_robot_list_keeps_state_apart_from_spec(tmp_path: Path) -> None:
         assert kb.robot_record("R1").task == "T1"      # task is kept unless set_task
 
 
+@pytest.mark.parametrize("where", ["file", "memory"])
+def test_a_robot_record_is_a_value(tmp_path: Path, where: str) -> None:
+    """Records compare by their fields, are unhashable (their conditions are a dict), and the
+    KB gives a new record for each write: the one read before keeps what it said."""
+    path = tmp_path / "kb.sqlite" if where == "file" else ":memory:"
+    with KnowledgeBase(path, "R1") as kb:
+        kb.put_robot(_robot())
+        kb.update_robot("R1", conditions={"camera": 0.4})
+        rec = kb.robot_record("R1")
+        assert kb.robot_record("R1") is rec                      # the same until written
+        [listed] = kb.robot_records()
+        assert listed == rec and listed.conditions is not rec.conditions
+        kb.set_robot_tasks({"R1": "T2"})
+        held = kb.robot_record("R1")
+        assert held.task == "T2" and rec.task is None and held != rec
+        assert (held.position, held.battery, held.conditions) == (
+            rec.position, rec.battery, rec.conditions)
+        kb.update_robot("R1", position=(1.0, 2.0))
+        moved = kb.robot_record("R1")
+        assert moved.position == (1.0, 2.0) and held.position == (0.0, -10.0)
+        assert moved.task == "T2" and moved.as_robot().position == (1.0, 2.0)
+        assert "task='T2'" in repr(moved)
+        with pytest.raises(TypeError):
+            hash(moved)
+
+
 def test_robot_tasks_are_the_records_holders_in_robot_order(tmp_path: Path) -> None:
     """What a bid carries of who holds what, read in one query: the same pairs, in the same
     order, as the full robot records give."""

@@ -31,9 +31,9 @@ import sqlite3
 import tempfile
 import threading
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 from bnmrta.core.domain import Box, Point, Priority, Robot, Task
 
@@ -106,24 +106,57 @@ class TaskRecord:
     rev: tuple[float, str] | None = None
 
 
-@dataclass(frozen=True)
 class RobotRecord:
-    """One row of the robot list: the static spec and what is known of the robot now."""
+    """One row of the robot list: the static spec and what is known of the robot now.
 
-    spec: Robot
-    position: Point
-    battery: float
-    failed: bool
-    conditions: dict[str, float]
-    task: str | None
-    seen_at: float | None
-    out_of_service: bool = False
-    #: `as_robot`'s answer, once asked (set in `__post_init__`: a mypyc-compiled dataclass
-    #: leaves an `init=False` field's default unset)
-    _robot: Robot | None = field(init=False, repr=False, compare=False)
+    Immutable: the KB makes a new record for every write of the row. Its fields are `Final`
+    (mypy rejects rebinding one; the compiled build refuses it at run time). A plain class,
+    not a frozen dataclass: the KB makes one for every pose and battery written (about 1,500
+    in a quick mission), and a frozen dataclass sets each field through `object.__setattr__`
+    in a generated `__init__` that even the compiled build runs as Python.
+    """
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "_robot", None)
+    __slots__ = ("_robot", "battery", "conditions", "failed", "out_of_service", "position",
+                 "seen_at", "spec", "task")
+
+    def __init__(self, spec: Robot, position: Point, battery: float, failed: bool,
+                 conditions: dict[str, float], task: str | None, seen_at: float | None,
+                 out_of_service: bool = False) -> None:
+        self.spec: Final[Robot] = spec
+        self.position: Final[Point] = position
+        self.battery: Final[float] = battery
+        self.failed: Final[bool] = failed
+        self.conditions: Final[dict[str, float]] = conditions
+        self.task: Final[str | None] = task
+        self.seen_at: Final[float | None] = seen_at
+        self.out_of_service: Final[bool] = out_of_service
+        #: `as_robot`'s answer, once asked
+        self._robot: Robot | None = None
+
+    def _fields(self) -> tuple[object, ...]:
+        return (self.spec, self.position, self.battery, self.failed, self.conditions,
+                self.task, self.seen_at, self.out_of_service)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, RobotRecord):
+            return NotImplemented
+        return self._fields() == other._fields()
+
+    def __repr__(self) -> str:
+        return (f"RobotRecord(spec={self.spec!r}, position={self.position!r}, "
+                f"battery={self.battery!r}, failed={self.failed!r}, "
+                f"conditions={self.conditions!r}, task={self.task!r}, "
+                f"seen_at={self.seen_at!r}, out_of_service={self.out_of_service!r})")
+
+    def with_task(self, task: str | None) -> RobotRecord:
+        """The same row holding `task`."""
+        return RobotRecord(self.spec, self.position, self.battery, self.failed, self.conditions,
+                           task, self.seen_at, self.out_of_service)
+
+    def fresh(self) -> RobotRecord:
+        """The same row with a `conditions` dict of its own (what a query of the file gives)."""
+        return RobotRecord(self.spec, self.position, self.battery, self.failed,
+                           dict(self.conditions), self.task, self.seen_at, self.out_of_service)
 
     def as_robot(self) -> Robot:
         """The robot as the task networks see it now (pose, battery, conditions, failure),
@@ -132,10 +165,9 @@ class RobotRecord:
         robot = self._robot
         if robot is None:
             cond = {**self.spec.skill_condition, **self.conditions}
-            robot = self.spec.model_copy(update={
+            robot = self._robot = self.spec.model_copy(update={
                 "position": self.position, "battery": self.battery, "failed": self.failed,
                 "skill_condition": cond})
-            object.__setattr__(self, "_robot", robot)
         return robot
 
 
@@ -464,7 +496,7 @@ class KnowledgeBase:
             held[rid] = tid
             rec = self._robot_rows.get(rid)
             if rec is not None:
-                self._robot_rows[rid] = dataclasses.replace(rec, task=tid)
+                self._robot_rows[rid] = rec.with_task(tid)
         if self._memory:
             for rid, tid in changed.items():
                 self._write_robot(rid, {"task": tid})
@@ -509,8 +541,7 @@ class KnowledgeBase:
 
     def robot_records(self) -> list[RobotRecord]:
         if self._memory:    # fresh records, as a query gives
-            return [dataclasses.replace(r, conditions=dict(r.conditions))
-                    for r in self._robot_mirror().values()]
+            return [r.fresh() for r in self._robot_mirror().values()]
         rows = self._reading("robots").execute(
             f"SELECT {_ROBOT_COLS} FROM robots ORDER BY ord").fetchall()
         return [self._robot_record(r) for r in rows]

@@ -97,8 +97,15 @@ def sensed_bounds(x: float, y: float, reach: float, x0: float, y0: float, x1: fl
     >>> sensed_bounds(0.0, 0.0, 5.0, 6.0, -1.0, 9.0, 1.0) is None
     True
     """
-    # `distance_to_box`, the same operations on the same numbers
-    if math.hypot(max(x0 - x, 0.0, x - x1), max(y0 - y, 0.0, y - y1)) > reach:
+    # `distance_to_box`: the same gaps (the larger of the two sides', else 0; a zero's sign,
+    # the only thing `max` might pick differently, does not change `hypot`), without a
+    # three-argument `max`, which even the compiled build calls as a Python builtin
+    gx, gy = x0 - x, y0 - y
+    if x - x1 > gx:
+        gx = x - x1
+    if y - y1 > gy:
+        gy = y - y1
+    if math.hypot(gx if gx > 0.0 else 0.0, gy if gy > 0.0 else 0.0) > reach:
         return None
     lo = (max(x0, x - reach), max(y0, y - reach))
     hi = (min(x1, x + reach), min(y1, y + reach))

@@ -773,8 +773,9 @@ class World:
         signs too."""
         (a, b), (c, d) = bounds
         key: tuple[Any, ...] = bounds
-        if 0.0 in (a, b, c, d):
-            key = (a, b, c, d, *(math.copysign(1.0, v) for v in (a, b, c, d)))
+        if a == 0.0 or b == 0.0 or c == 0.0 or d == 0.0:
+            key = (a, b, c, d, math.copysign(1.0, a), math.copysign(1.0, b),
+                   math.copysign(1.0, c), math.copysign(1.0, d))
         part = self._parts.get(key)
         if part is None:
             part = self._parts[key] = sensed_box(bounds[0], bounds[1])
