@@ -13,6 +13,7 @@ from bnmrta.world.geometry import contains
 from bnmrta.world.grid import Grid
 from bnmrta.world.hardware import Hardware
 from bnmrta.world.sim import FAILED_CONDITION, World
+from bnmrta.world.travel import GridCache
 
 from .conftest import Loop
 
@@ -203,6 +204,31 @@ def test_carrying_without_waypoints_senses_and_routes_around(loop: Loop) -> None
     assert w.target_positions()["T2"] == (10.0, 5.0)
     kinds = [e.kind for e in w.events]
     assert "obstacle_sensed" in kinds and "blocked" not in kinds
+
+
+def test_the_body_routes_on_the_team_cache_s_grid_of_the_same_cells(loop: Loop) -> None:
+    """A world given the team's grid cache routes on the cache's grid that blocks the same
+    lattice points as the robot's own map (its fields searched once for both), and on its
+    own map while the cache has no such grid: the same paths either way."""
+    hidden = Box(min=(7, 1), max=(8, 9), known=False)
+    m = mission(map={"bounds": [[-20, -20], [20, 20]], "obstacles": [hidden]})
+    grids = GridCache(m)
+    w = World(m, loop, grids=grids)
+    base = grids.grid_of([])
+    assert w._route_map("A") is base and w._robot_map("A") is not base
+    done = Recorder(loop)
+    w.hardware("A").move_target((5, 0), (10, 5), done)
+    loop.run()
+    assert done.calls[-1][1] is True and w.target_positions()["T2"] == (10.0, 5.0)
+    own = w._robot_map("A")
+    assert bool(own.blocked.any()) and w._route_map("A") is own    # no such grid cached
+    parts = [Box(min=lo, max=hi, known=False) for lo, hi in sorted(w._marked["A"])]
+    team = grids.grid_of(parts)                     # the agents' grid of what A sensed
+    assert w._route_map("A") is team and team is not own
+    p, q = (10.0, 5.0), (-5.0, 3.0)
+    assert team.path(p, q) == own.path(p, q)
+    alone = World(m, Loop())                        # no cache: its own map, always
+    assert alone._route_map("A") is alone._robot_map("A")
 
 
 def test_robot_failure_ends_the_drive_and_reports_table_6_9(loop: Loop) -> None:

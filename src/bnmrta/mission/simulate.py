@@ -77,11 +77,13 @@ def run_mission(mission: Mission, seed: int | None = None, *,
     wall0 = time.perf_counter()
     seed = mission.seed if seed is None else seed
     runtime = SimRuntime(mission.network, seed=seed)
-    world = World(mission, runtime, seed)
+    # one grid cache for the whole simulated team and the world's robot maps (`World`)
+    grids = GridCache(mission)
+    world = World(mission, runtime, seed, grids=grids)
     cfg = Settings.from_mission(mission, tables or mission_tables(mission), **(settings or {}))
     monitor = Monitor(mission, runtime, on_event)
     with _closed_after(runtime, world), _kb_folder(kb_dir) as (base, kept):
-        team = _assemble_team(mission, runtime, world, cfg, monitor, base)
+        team = _assemble_team(mission, runtime, world, cfg, monitor, base, grids)
         try:
             _start(team, runtime, monitor)
             if mission.requests:
@@ -148,8 +150,7 @@ def _kb_folder(kb_dir: str | Path | None) -> Iterator[tuple[Path, bool]]:
 
 
 def _assemble_team(mission: Mission, runtime: SimRuntime, world: World, cfg: Settings,
-                   monitor: Monitor, base: Path) -> _Team:
-    grids = GridCache(mission)      # one cache for the whole simulated team
+                   monitor: Monitor, base: Path, grids: GridCache) -> _Team:
     team = _Team({}, {})
     for r in mission.robots:
         path = base if str(base) == MEMORY else base / f"{r.id}.sqlite"

@@ -39,6 +39,7 @@ from bnmrta.world import faults as _faults
 from bnmrta.world.geometry import contains, segment_hits_box, sensed_bounds, sensed_box
 from bnmrta.world.grid import Grid, PlanningError, mission_grid
 from bnmrta.world.streams import Streams
+from bnmrta.world.travel import GridCache
 from bnmrta.world.truth import TruthModel
 from bnmrta.world.uncertainty import Uncertainty
 
@@ -188,7 +189,8 @@ class World:
 
     def __init__(self, mission: Mission, runtime: Clock,
                  rng: np.random.Generator | int | None = None, *, reach: float = 3.0,
-                 seed: int | None = None, truth_tables: TableSet | None = None) -> None:
+                 seed: int | None = None, truth_tables: TableSet | None = None,
+                 grids: GridCache | None = None) -> None:
         self.mission = mission
         self.clock = runtime
         self.rng = (rng if isinstance(rng, np.random.Generator)
@@ -230,6 +232,8 @@ class World:
         self._parts: dict[tuple[Any, ...], Box] = {}
         self._marked: dict[str, set[tuple[Point, Point]]] = {}  # parts on a robot's map
         self._maps: dict[str, Grid] = {}
+        #: a simulated team's grid cache (`_route_map`)
+        self._grids = grids
         self._travelled: set[str] = set()
         self._map_version: dict[str, int] = {}
         self._hw: dict[str, SimHardware] = {}
@@ -694,7 +698,7 @@ class World:
         if self._map_version.get(robot_id, 0) == before or m.dst is None:
             return True
         try:
-            m.waypoints = self._steps(r.position, self._robot_map(robot_id).path(r.position,
+            m.waypoints = self._steps(r.position, self._route_map(robot_id).path(r.position,
                                                                               m.dst))
         except PlanningError:
             self._finish(robot_id, m, False)
@@ -787,6 +791,14 @@ class World:
         if robot_id not in self._maps:
             self._maps[robot_id] = mission_grid(self.mission)
         return self._maps[robot_id]
+
+    def _route_map(self, robot_id: str) -> Grid:
+        """The grid a robot's body routes on: its own map, or the grid of the team's cache
+        that blocks the same lattice points (the same spec, so the same paths to the last
+        bit), whose distance fields the robot's agents may have searched already."""
+        own = self._robot_map(robot_id)
+        shared = self._grids.same_cells(own) if self._grids is not None else None
+        return shared if shared is not None else own
 
     def _hw_map_update(self, robot_id: str, boxes: list[Box]) -> None:
         """Mark sensed parts on the robot's map. A part marked before is left out: its lattice
@@ -888,7 +900,7 @@ class World:
         if waypoints is None:
             try:
                 self.scan(robot_id)
-                path = self._robot_map(robot_id).path(r.position, dst)
+                path = self._route_map(robot_id).path(r.position, dst)
             except PlanningError as e:
                 self._log("refused", robot_id, call="move_target", reason=str(e))
                 self._later(on_done, False)

@@ -418,6 +418,11 @@ class GridCache:
             g = self._grids[key] = self._by_cells.setdefault(g.blocked.tobytes(), g)
         return g
 
+    def same_cells(self, grid: Grid) -> Grid | None:
+        """The cache's grid that blocks the same lattice points as `grid` (a grid of this
+        cache's map spec), or None."""
+        return self._by_cells.get(grid.blocked.tobytes())
+
     def grid_at(self, source: object, version: int,
                 obstacles: Callable[[], Sequence[Box]]) -> Grid:
         """`grid_of(obstacles())`, looked up by the source's map version: a knowledge base's
