@@ -10,7 +10,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = ROOT / "missions"
 THESIS_RATES = Path(__file__).resolve().parent / "fixtures" / "thesis_rates"
-#: Tests that run real processes against the wall clock. Under `pytest -n 2 --dist loadgroup`
+#: Tests that run real processes against the wall clock. Under `pytest -n auto --dist loadgroup`
 #: (`scripts/dev.py test`) they all go to one worker, one at a time as before, so two live teams
 #: never share the cores' time slices while the other worker runs the CPU-bound tests.
 WALL_CLOCK = pytest.mark.xdist_group("wall_clock")
