@@ -920,7 +920,7 @@ class World:
         probability of its hidden condition, and takes its volts."""
         r = self.robots[robot_id]
         r.uses[skill] = r.uses.get(skill, 0) + 1
-        r.counters = None
+        r.counters = None       # (this use's counts, a failed one's too: a new snapshot)
         if self.uncertain is not None:
             ok = self.uncertain.use(robot_id, skill)
             drain = self.uncertain.use_drain(skill)
@@ -933,7 +933,6 @@ class World:
         if ok:
             return True
         r.faults[skill] = r.faults.get(skill, 0) + 1
-        r.counters = None
         if self.uncertain is not None:
             self._log("skill_malfunction", robot_id, skill=skill, use=r.uses[skill])
         else:
