@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from bnmrta.core.tables import TableSet
 from bnmrta.learning.em import EMLearner, TaskSpec, log_likelihood, task_skills
@@ -97,8 +98,9 @@ def held_out_curve(missions: Sequence[Sequence[Record]], tasks: TaskSpec, learne
 def _fold_scores(train: list[Record], test: list[Record], tasks: dict[str, tuple[str, ...]],
                  learner: EMLearner) -> tuple[float, ...]:
     """The held-out records' log-likelihood under the initial tables and after each update."""
-    em = EMLearner(**{**learner.get_params(), "tol": None, "until_ll": None,
-                      "unknown_tasks": "ignore"})
+    params: dict[str, Any] = {**learner.get_params(), "tol": None, "until_ll": None,
+                              "unknown_tasks": "ignore"}
+    em = EMLearner(**params)
     known = [r for r in test if r.task in tasks]
     scores = [log_likelihood(known, tasks, learner.initial_tables(), learner.priors)]
 

@@ -21,6 +21,7 @@ import hashlib
 from typing import Any, cast
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 from numpy.random.bit_generator import ISeedSequence
 
 #: The most streams' seed sequences `Streams.get` keeps for the process (`_SEEDS`).
@@ -33,12 +34,14 @@ def _words(part: str) -> tuple[int, int]:
     return int.from_bytes(digest[:4], "little"), int.from_bytes(digest[4:8], "little")
 
 
+@mypyc_attr(native_class=False)
 class _Seed(ISeedSequence):
     """A stream's `SeedSequence` with the states it generated kept: the same words for the
     same request, as the sequence itself gives (its pool never changes), without mixing
     them again. Why: a campaign worker runs one mission and seed under several policies,
     each run making the same few dozen streams, and deriving a stream's state costs ten
-    times what making its generator from the state does."""
+    times what making its generator from the state does. (A Python class in the compiled
+    build too: a compiled class cannot derive from numpy's `ISeedSequence`.)"""
 
     def __init__(self, seq: np.random.SeedSequence) -> None:
         self.seq = seq
