@@ -10,14 +10,15 @@ import os
 
 from setuptools import setup
 
-#: the simulation's hot path: the simulated runtime, the agents and their settings, the
-#: simulated world, the knowledge base, exact inference, the exact allocator, and the mission's
-#: run loop and monitor. Left out, besides every edge (io, cli, serve, report): what measured
-#: no faster or slower compiled (the robots' assembly, the allocation problem and result, the
-#: rate models: `docs/compiled.md`), the pydantic models, protocols, and frozen dataclasses
-#: that cross process boundaries (`evaluation/runs.py`).
+#: the simulation's hot path: the simulated runtime and its messages, the agents and their
+#: settings, the simulated world, the knowledge base, exact inference, the exact allocator, and
+#: the mission's run loop and monitor. Left out, besides every edge (io, cli, serve, report):
+#: what measured no faster or slower compiled (the robots' assembly, the allocation problem
+#: and result, the rate models: `docs/compiled.md`), the pydantic models, protocols, and frozen
+#: dataclasses that cross process boundaries (`evaluation/runs.py`).
 COMPILED = [
     "runtime/sim.py",
+    "runtime/message.py",
     "agents/framework.py",
     "agents/settings.py",
     "agents/execution.py",

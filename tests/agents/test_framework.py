@@ -279,22 +279,3 @@ def test_a_backup_decides_as_if_every_beat_were_written_down(ctx: RobotContext) 
                     plain[n] = t
     got = [(d["t"], d["of"]) for k, d in ctx.shared["events"] if k == "takeover"]
     assert len(expected) > 20 and got == expected
-
-
-def test_an_agents_message_is_the_dataclasss_field_for_field() -> None:
-    """`_message` builds the instance's dict itself: the same fields, values and order as
-    `Message(...)`, so equality, `asdict` and the wire form cannot tell them apart."""
-    from dataclasses import asdict, fields
-
-    from bnmrta.agents.framework import _message
-    from bnmrta.runtime.base import Message, Performative
-
-    for receiver, conv, reply in ((None, "", ""), ("R2/auctioneer", "c9", "m4")):
-        args = (Performative.PROPOSE, "R1/bidder", "mrta/bid", {"rates": [0.5]}, receiver,
-                conv, reply)
-        made = _message(*args)
-        want = Message(*args)
-        assert made == want
-        assert list(made.__dict__) == [f.name for f in fields(Message)]
-        assert asdict(made) == asdict(want)
-        assert made.to_json() == want.to_json()

@@ -179,8 +179,8 @@ class Agent:
         """Publish a message from this agent (to the network, or to own node's agents)."""
         if self.state is not AgentState.RUNNING:
             return
-        self.ctx.runtime.publish(_message(performative, self.endpoint, topic, content or {},
-                                          receiver, conversation_id, in_reply_to))
+        self.ctx.runtime.publish(Message(performative, self.endpoint, topic, content, receiver,
+                                         conversation_id, in_reply_to))
 
     def local(self, topic: str, content: dict[str, Any] | None = None,
               to: str | None = None, performative: Performative = Performative.INFORM) -> None:
@@ -218,24 +218,6 @@ class Agent:
 #: how many times any agent's lifecycle state changed (in this process): an agency's
 #: heartbeat names the same agents until it moves
 _STATE_CHANGES = [0]
-
-_new, _set = object.__new__, object.__setattr__
-
-
-def _message(performative: Performative, sender: str, topic: str, content: dict[str, Any],
-             receiver: str | None, conversation_id: str, in_reply_to: str) -> Message:
-    """`Message(...)` for the agents' sends: the frozen dataclass's `__init__` sets each field
-    through `object.__setattr__` (a simulated mission sends thousands of messages); this gives
-    the new instance its whole field dict at once, every field in `Message`'s order, the
-    runtime's stamp (`msg_id`, `sent_at`) at its defaults (tests/agents/test_framework.py
-    compares it with `Message(...)`)."""
-    msg: Message = _new(Message)
-    _set(msg, "__dict__", {"performative": performative, "sender": sender, "topic": topic,
-                           "content": content, "receiver": receiver,
-                           "conversation_id": conversation_id, "in_reply_to": in_reply_to,
-                           "msg_id": "", "sent_at": 0.0})
-    return msg
-
 
 class _Once:
     """An agent's one-shot timer: forgotten when it fires, run only while the agent runs."""

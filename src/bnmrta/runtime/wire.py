@@ -26,7 +26,6 @@ disappearing the same way on both runtimes.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import hmac
 import json
@@ -153,7 +152,7 @@ def canonical(obj: Any) -> bytes:
     return _CANONICAL.encode(obj).encode("utf-8")
 
 
-_FIELDS = tuple(f.name for f in dataclasses.fields(Message))
+_FIELDS = Message.FIELDS
 _PERFORMATIVES: dict[Any, Performative] = {p.value: p for p in Performative}
 
 
@@ -167,15 +166,14 @@ def message_to_dict(msg: Message) -> dict[str, Any]:
 def message_from_dict(d: Mapping[str, Any]) -> Message:
     """The inverse of `message_to_dict`; unknown fields are ignored, so that a newer sender's
     extra fields do not break an older receiver."""
+    if not isinstance(d.get("content", {}), dict) or not isinstance(d.get("topic", ""), str):
+        raise WireError("not a message: content must be an object and topic a string")
     try:
         kwargs = {name: d[name] for name in _FIELDS if name in d}
         kwargs["performative"] = _PERFORMATIVES[d["performative"]]
-        msg = Message(**kwargs)
+        return Message(**kwargs)
     except (KeyError, TypeError, ValueError) as e:
         raise WireError(f"not a message: {e}") from None
-    if not isinstance(msg.content, dict) or not isinstance(msg.topic, str):
-        raise WireError("not a message: content must be an object and topic a string")
-    return msg
 
 
 def encode_message(msg: Message) -> bytes:
