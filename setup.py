@@ -18,6 +18,7 @@ from setuptools import setup
 #: dataclasses that cross process boundaries (`evaluation/runs.py`).
 COMPILED = [
     "runtime/sim.py",
+    "runtime/agenda.py",
     "runtime/message.py",
     "agents/framework.py",
     "agents/settings.py",

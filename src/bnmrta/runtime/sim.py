@@ -1,4 +1,5 @@
-"""A discrete-event simulated runtime: one heap of timed events, a simulated clock, a lossy network.
+"""A discrete-event simulated runtime: one agenda of timed events, a simulated clock, a lossy
+network.
 
 Nothing sleeps: `run` pops the next event and jumps the clock to it, so a mission runs as fast as
 the processor allows. Real time is a small variant (SimPy's `RealtimeEnvironment`): `run_paced`
@@ -10,20 +11,22 @@ Every random choice (loss, jitter, duplication) comes from one seeded
 pure function of its seed.
 
 The network applies only between nodes: agents of the same robot talk over its local bus, which
-neither loses nor delays (it still goes through the heap, so a handler never runs inside
+neither loses nor delays (it still goes through the agenda, so a handler never runs inside
 `publish`), and delivers a local topic's message as sent, without the runtime's id and time
 (nothing reads them). Between nodes a copy is lost with probability `drop`; delivered copies
 take `delay + U(0, jitter)` seconds; with probability `duplicate` a second copy follows.
 
 A mission runs thousands of events a simulated minute, most of them periodic timers and local
-messages, so the loop is kept lean: a delivery is an entry of its own on the heap, on a timer
+messages, so the loop is kept lean: a delivery is an entry of its own on the agenda, on a timer
 shared by all deliveries (none is cancelled), which the loop hands to `_deliver` without a
-callback object per message; a cancelled entry is dropped as it is popped.
+callback object per message; a cancelled entry is dropped as it is popped. The agenda
+(`bnmrta.runtime.agenda`) keeps the events due at one time in a first-in, first-out bucket,
+so the many events due now (local messages) are queued and taken without a heap's
+comparisons.
 """
 
 from __future__ import annotations
 
-import heapq
 import math
 import random
 import sys
@@ -32,16 +35,16 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 from mypy_extensions import mypyc_attr
 
 from bnmrta.core.domain import NetworkSpec
+from bnmrta.runtime.agenda import Agenda
 from bnmrta.runtime.base import Handler, Message, node_of
 
 
 class SimTimer:
-    """A scheduled callback; `cancel` makes the heap skip it."""
+    """A scheduled callback; `cancel` makes the run loop skip it."""
 
     __slots__ = ("cancelled", "when")
 
@@ -53,8 +56,8 @@ class SimTimer:
         self.cancelled = True
 
 
-#: the timer of every message delivery (none is ever cancelled): a heap entry on it is
-#: `(when, seq, _LIVE, node, message)`; every other is `(when, seq, timer, callback)`
+#: the timer of every message delivery (none is ever cancelled): an agenda entry on it is
+#: `(when, _LIVE, node, message)`; every other is `(when, timer, callback)`
 _LIVE = SimTimer(0.0)
 
 
@@ -77,9 +80,8 @@ class SimRuntime:
         self.network = network or NetworkSpec()
         self.rng = random.Random(seed)
         self._now = 0.0
-        self._seq = 0
         # timers' and deliveries' entries (see `_LIVE`)
-        self._heap: list[tuple[Any, ...]] = []
+        self._agenda = Agenda()
         # topic -> node -> endpoint -> handler (insertion-ordered, so delivery order is fixed)
         self._subs: dict[str, dict[str, dict[str, Handler]]] = {}
         self._by_endpoint: dict[str, set[str]] = {}
@@ -98,8 +100,7 @@ class SimRuntime:
         when = self._now + (delay if delay.__class__ is float and delay > 0.0
                             else max(0.0, float(delay)))
         timer = SimTimer(when)
-        self._seq += 1
-        heapq.heappush(self._heap, (when, self._seq, timer, callback))
+        self._agenda.push((when, timer, callback))
         return timer
 
     def subscribe(self, endpoint: str, topic: str, handler: Handler) -> None:
@@ -164,9 +165,7 @@ class SimRuntime:
     def _schedule_delivery(self, delay: float, node: str, msg: Message) -> None:
         # a delivery is never cancelled: it shares one timer that never is, and its entry
         # carries what `_deliver` needs (no timer object or callback per message)
-        self._seq += 1
-        heapq.heappush(self._heap, (self._now + (delay if delay > 0.0 else 0.0), self._seq,
-                                    _LIVE, node, msg))
+        self._agenda.push((self._now + (delay if delay > 0.0 else 0.0), _LIVE, node, msg))
 
     def _deliver(self, node: str, msg: Message) -> None:
         if node in self._down:
@@ -194,7 +193,7 @@ class SimRuntime:
         mission is a web of cycles that only the cyclic collector frees, by visiting every
         object the mission made. Without them reference counting frees it as soon as it is
         dropped. Nothing runs after this, and `call_soon` only queues."""
-        self._heap.clear()
+        self._agenda.clear()
         self._subs.clear()
         self._by_endpoint.clear()
 
@@ -206,26 +205,27 @@ class SimRuntime:
             self._down.discard(node)
 
     def pending(self) -> int:
-        return sum(1 for e in self._heap if not e[2].cancelled)
+        return sum(1 for e in self._agenda if not e[1].cancelled)
 
     @property
     def queued(self) -> int:
-        """Entries on the event heap, cancelled ones included (what it holds in memory)."""
-        return len(self._heap)
+        """Entries on the agenda, cancelled ones included (what it holds in memory)."""
+        return len(self._agenda)
 
     def step(self) -> bool:
         """Run the next event; False when none is left."""
-        while self._heap:
-            entry = heapq.heappop(self._heap)
-            timer = entry[2]
+        agenda = self._agenda
+        while agenda:
+            entry = agenda.pop()
+            timer = entry[1]
             if timer.cancelled:
                 continue
             self._now = entry[0]
             self.events_run += 1
             if timer is _LIVE:
-                self._deliver(entry[3], entry[4])
+                self._deliver(entry[2], entry[3])
             else:
-                entry[3]()
+                entry[2]()
             return True
         return False
 
@@ -235,36 +235,29 @@ class SimRuntime:
         `max_events` ran. Returns the clock. (`stop` is asked before every event that runs;
         a cancelled entry is dropped without asking, as nothing changed since.)"""
         n = 0
-        heap = self._heap
-        pop = heapq.heappop
+        agenda = self._agenda
         limit = math.inf if until is None else until
         cap = sys.maxsize if max_events is None else max_events
-        while heap:
+        while agenda:
             if stop is not None and stop():
                 break
             if n >= cap:
                 break
-            entry = pop(heap)
-            while entry[2].cancelled:
-                if not heap:
-                    break
-                entry = pop(heap)
-            else:
-                when = entry[0]
-                if when > limit:
-                    heapq.heappush(heap, entry)     # not run: back where it was
+            entry = agenda.pop_due(limit)
+            while entry is not None and entry[1].cancelled:
+                entry = agenda.pop_due(limit)
+            if entry is None:                       # none left by `limit`: the clock's there
+                if agenda:
                     self._now = limit
-                    break
-                self._now = when
-                self.events_run += 1
-                n += 1
-                if entry[2] is _LIVE:
-                    self._deliver(entry[3], entry[4])
-                else:
-                    entry[3]()
-                continue
-            break                                   # only cancelled entries were left
-        if not heap and until is not None and self._now < until:
+                break
+            self._now = entry[0]
+            self.events_run += 1
+            n += 1
+            if entry[1] is _LIVE:
+                self._deliver(entry[2], entry[3])
+            else:
+                entry[2]()
+        if not agenda and until is not None and self._now < until:
             self._now = until                       # nothing left: the clock runs on
         return self._now
 
@@ -275,12 +268,12 @@ class SimRuntime:
         `max_rate` events run within one simulated second or more than `max_queued` are
         queued (an "event storm" verdict saying which and when). `run(stop)` runs the loop
         (default `run(until=limit, stop=stop)`; a paced one). The checks run before every
-        event, so they read the clock and the heap directly (one call an event, not four)."""
+        event, so they read the clock and the agenda directly (one call an event, not four)."""
         verdict: str | None = None
         # the simulated second counted (its end: the clock never runs backwards, so the
         # second changes exactly when the clock reaches its end) and the events run before it
         second_ends, before = -math.inf, self.events_run
-        heap = self._heap
+        agenda = self._agenda
 
         def stop() -> bool:
             nonlocal verdict, second_ends, before
@@ -295,7 +288,7 @@ class SimRuntime:
                 verdict = (f"event storm: more than {max_rate} events within one simulated "
                            f"second (at t={now:.2f} s)")
                 return True
-            if len(heap) > max_queued:
+            if len(agenda) > max_queued:
                 verdict = (f"event storm: more than {max_queued} events queued "
                            f"(at t={now:.2f} s)")
                 return True
@@ -369,10 +362,12 @@ class SimRuntime:
 
     def _peek_time(self) -> float:
         """The time of the next event that is not cancelled (inf when none)."""
-        heap = self._heap
-        while heap and heap[0][2].cancelled:
-            heapq.heappop(heap)
-        return heap[0][0] if heap else float("inf")
+        agenda = self._agenda
+        entry = agenda.peek()
+        while entry is not None and entry[1].cancelled:
+            agenda.pop()
+            entry = agenda.peek()
+        return float("inf") if entry is None else entry[0]
 
     def _next_time(self, until: float | None) -> float:
         """When the paced loop must act next: the next event, or `until` before it."""
