@@ -189,7 +189,7 @@ def _schedule_crashes(team: _Team, runtime: SimRuntime, world: World, monitor: M
 @dataclass(frozen=True)
 class EventBudget:
     """What a simulated run may hold and do, so it ends whatever its agents do: at most
-    `max_queued` entries on the event heap (memory) and `max_rate` events run within one
+    `max_queued` entries on the runtime's agenda (memory) and `max_rate` events run within one
     simulated second (a storm of messages answering each other, or a loop at zero delay, would
     otherwise freeze the clock short of the time limit).
 
