@@ -25,9 +25,6 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
-#: the classes of which one mission makes its own instances: none may outlive the mission
-MISSION_CLASSES = ("Agent", "RobotContext", "RobotNode", "KnowledgeBase", "SimRuntime",
-                   "World", "Monitor")
 
 
 def _missions() -> list[tuple[str, Any, Any]]:
@@ -43,8 +40,8 @@ def _missions() -> list[tuple[str, Any, Any]]:
 
 
 def _mission_instances() -> Counter[str]:
-    """Live instances of the package's classes whose kind is one of `MISSION_CLASSES`
-    (a subclass counts as its kind: every agent is an `Agent`)."""
+    """Live instances of the classes of which one mission makes its own: none may outlive
+    the mission (a subclass counts as its kind: every agent is an `Agent`)."""
     from bnmrta.agents.framework import Agent, RobotContext, RobotNode
     from bnmrta.kb import KnowledgeBase
     from bnmrta.mission.monitor import Monitor

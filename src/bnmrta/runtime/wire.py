@@ -152,13 +152,12 @@ def canonical(obj: Any) -> bytes:
     return _CANONICAL.encode(obj).encode("utf-8")
 
 
-_FIELDS = Message.FIELDS
 _PERFORMATIVES: dict[Any, Performative] = {p.value: p for p in Performative}
 
 
 def message_to_dict(msg: Message) -> dict[str, Any]:
     """Every field of the message, as JSON values (the performative as its FIPA name)."""
-    out: dict[str, Any] = {name: getattr(msg, name) for name in _FIELDS}
+    out = msg.as_dict()
     out["performative"] = str(msg.performative.value)
     return out
 
@@ -169,7 +168,7 @@ def message_from_dict(d: Mapping[str, Any]) -> Message:
     if not isinstance(d.get("content", {}), dict) or not isinstance(d.get("topic", ""), str):
         raise WireError("not a message: content must be an object and topic a string")
     try:
-        kwargs = {name: d[name] for name in _FIELDS if name in d}
+        kwargs = {name: d[name] for name in Message.FIELDS if name in d}
         kwargs["performative"] = _PERFORMATIVES[d["performative"]]
         return Message(**kwargs)
     except (KeyError, TypeError, ValueError) as e:
